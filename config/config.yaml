@@ -72,3 +72,6 @@ acquisition:
 realizations:
   seeds: [1, 2]
 outputs: [packing, dem, strain, model, shots, ensemble, report]
+ensemble:
+  quantiles: [0.05, 0.5, 0.95]
+  fault_zone_threshold: {max_shear_strain: 0.05, volumetric_strain: 0.02}

@@ -1,0 +1,202 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: Fault-zone scene
+description: >
+  One scene of the DEM-to-seismic workflow. Lengths in metres, times in seconds, angles in
+  degrees, stiffnesses in Pa (force per metre thickness per metre), densities in kg/m3.
+  Coordinates: x to the right, z upward (height above the model base).
+type: object
+additionalProperties: false
+required: [name, domain, particles, materials, layers, fault, snapshots, grid, realizations, outputs]
+$defs:
+  positive: {type: number, exclusiveMinimum: 0}
+  nonnegative: {type: number, minimum: 0}
+  friction: {type: number, minimum: 0, maximum: 10}
+  material:
+    type: object
+    additionalProperties: false
+    required: [stiffness_repulsion, stiffness_attraction, stiffness_tangential,
+               friction_static, friction_dynamic, particle_density, vp0, rho0]
+    properties:
+      stiffness_repulsion: {$ref: "#/$defs/positive", description: "K_r^- [Pa]"}
+      stiffness_attraction: {$ref: "#/$defs/nonnegative", description: "K_r^+ [Pa]"}
+      stiffness_tangential: {$ref: "#/$defs/nonnegative", description: "K_t [Pa]"}
+      friction_static: {$ref: "#/$defs/friction", description: "mu_s"}
+      friction_dynamic: {$ref: "#/$defs/friction", description: "mu_d <= mu_s"}
+      particle_density: {$ref: "#/$defs/positive", description: "rho_p [kg/m3]"}
+      vp0: {$ref: "#/$defs/positive", description: "reference P velocity [m/s]"}
+      rho0: {$ref: "#/$defs/positive", description: "reference bulk density [kg/m3]"}
+properties:
+  name: {type: string, pattern: "^[A-Za-z0-9_.-]+$", description: "names results/<name>/"}
+  description: {type: string, default: ""}
+  domain:
+    type: object
+    additionalProperties: false
+    required: [width, height]
+    properties:
+      width: {$ref: "#/$defs/positive"}
+      height: {$ref: "#/$defs/positive"}
+  particles:
+    type: object
+    additionalProperties: false
+    required: [diameter_min, diameter_max]
+    properties:
+      distribution: {enum: [uniform], default: uniform, description: "diameters uniform in [min, max]"}
+      diameter_min: {$ref: "#/$defs/positive"}
+      diameter_max: {$ref: "#/$defs/positive"}
+  materials:
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/material"}
+  layers:
+    type: array
+    minItems: 1
+    description: bottom to top; each layer reaches from the previous top to its own top
+    items:
+      type: object
+      additionalProperties: false
+      required: [material, top]
+      properties:
+        material: {type: string}
+        top: {$ref: "#/$defs/positive"}
+  fault:
+    type: object
+    additionalProperties: false
+    required: [x0, dip, throw, rate]
+    properties:
+      x0: {type: number, description: "where the fault meets the model base [m]"}
+      dip: {type: number, exclusiveMinimum: 0, maximum: 90}
+      dip_direction: {enum: [right, left], default: right}
+      direction: {enum: [normal, reverse], default: normal}
+      throw: {$ref: "#/$defs/positive"}
+      rate: {$ref: "#/$defs/positive", description: "loading velocity along the fault [m/s]"}
+  snapshots:
+    type: object
+    additionalProperties: false
+    required: [throws]
+    properties:
+      throws:
+        type: array
+        minItems: 1
+        items: {$ref: "#/$defs/positive"}
+  dem:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      gravity: {$ref: "#/$defs/nonnegative", default: 9.81}
+      damping: {$ref: "#/$defs/nonnegative", default: 100.0}
+      bond_range_factor: {$ref: "#/$defs/nonnegative", default: 0.05}
+      bonds: {type: boolean, default: true}
+      friction: {type: boolean, default: true}
+      wall_friction: {$ref: "#/$defs/friction", default: 0.3}
+  numerics:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      dt_safety: {$ref: "#/$defs/positive", default: 0.1}
+      mass_scaling: {$ref: "#/$defs/positive", default: 1.0}
+      precision: {enum: [float64, float32], default: float64}
+      skin: {$ref: "#/$defs/positive", default: 0.2}
+      neighbour_capacity: {type: integer, minimum: 1, maximum: 64, default: 16}
+      settle_ke_tolerance: {$ref: "#/$defs/positive", default: 1.0e-4}
+      settle_max_time: {$ref: "#/$defs/positive", default: 20.0}
+      checkpoint_every: {type: integer, minimum: 1, default: 20000}
+  grid:
+    type: object
+    additionalProperties: false
+    required: [spacing]
+    properties:
+      spacing: {$ref: "#/$defs/positive"}
+      window:
+        type: object
+        additionalProperties: false
+        required: [x_min, x_max, z_min, z_max]
+        properties:
+          x_min: {type: number}
+          x_max: {type: number}
+          z_min: {type: number}
+          z_max: {type: number}
+  rockphys:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      vp_law: {enum: [paper_quadratic], default: paper_quadratic}
+      density_law: {enum: [mass_conservation, gardner], default: mass_conservation}
+      gardner:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          a: {$ref: "#/$defs/positive", default: 0.31}
+          b: {$ref: "#/$defs/positive", default: 0.25}
+      fill_above_surface: {enum: [air, water, rock], default: air}
+  acquisition:
+    type: object
+    additionalProperties: false
+    properties:
+      shots:
+        type: object
+        additionalProperties: false
+        required: [first, last, count]
+        properties:
+          first: {type: number}
+          last: {type: number}
+          count: {type: integer, minimum: 1}
+      source_depth: {$ref: "#/$defs/nonnegative", default: 2.0}
+      receivers:
+        type: object
+        additionalProperties: false
+        required: [first, last, spacing]
+        properties:
+          first: {type: number}
+          last: {type: number}
+          spacing: {$ref: "#/$defs/positive"}
+          depth: {$ref: "#/$defs/nonnegative", default: 2.0}
+      peak_frequency: {$ref: "#/$defs/positive", default: 25.0}
+      record_length: {$ref: "#/$defs/positive", default: 0.5}
+      components:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [pressure, vx, vz]}
+        default: [pressure]
+      physics: {enum: [acoustic, elastic], default: acoustic}
+      dx: {$ref: "#/$defs/positive", default: 1.0}
+      space_order: {enum: [2, 4, 6, 8, 10, 12], default: 4}
+      min_points_per_wavelength: {$ref: "#/$defs/positive", default: 6.0}
+      absorbing_width: {$ref: "#/$defs/nonnegative", default: 40.0}
+      top: {enum: [free_surface, absorbing], default: free_surface}
+  realizations:
+    type: object
+    additionalProperties: false
+    required: [seeds]
+    properties:
+      seeds:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
+  ensemble:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      quantiles:
+        type: array
+        items: {type: number, minimum: 0, maximum: 1}
+        default: [0.05, 0.5, 0.95]
+      fault_zone_threshold:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          max_shear_strain: {$ref: "#/$defs/positive", default: 0.05}
+          volumetric_strain: {$ref: "#/$defs/positive", default: 0.02}
+  outputs:
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items: {enum: [packing, dem, strain, model, shots, ensemble, report]}
