@@ -251,15 +251,28 @@ class SceneLoader(yaml.SafeLoader):
     """YAML loader that reads ``7.8e9`` as a float (PyYAML's YAML 1.1 wants ``7.8e+9``)."""
 
 
-SceneLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+_FLOAT_PATTERN = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                    |[-+]?\.(?:inf|Inf|INF)
-                   |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."),
-)
+                   |\.(?:nan|NaN|NAN))$""", re.X)
+SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
+
+
+def coerce_yaml11_floats(data: Any) -> Any:
+    """Turn strings such as ``"7.8e9"`` (read by a plain YAML 1.1 loader) into floats, in place.
+
+    Snakemake reads config files with PyYAML's default loader, which keeps ``7.8e9`` as a
+    string; the scene schema wants a number. Only strings that are floats under YAML 1.2
+    are converted; every other value is left alone.
+    """
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
+    for key, value in list(items):
+        if isinstance(value, str) and _FLOAT_PATTERN.match(value) and any(c.isdigit() for c in value):
+            data[key] = float(value.replace("_", ""))
+        elif isinstance(value, dict | list):
+            coerce_yaml11_floats(value)
+    return data
 
 
 def read_yaml(path: str | Path) -> Any:

@@ -1,0 +1,35 @@
+# The fault-zone workflow: one chain per realization (seed), then ensemble statistics and
+# the report. `snakemake --cores 2` runs the default scene (config/config.yaml);
+# `snakemake --cores 2 --configfile config/scenes/X.yaml` another scene (it replaces the
+# default scene, it is not merged into it). Targets follow the scene's `outputs`.
+import os
+import sys
+
+from snakemake.utils import min_version, validate
+
+min_version("8.0")
+
+if not config:
+
+    configfile: "config/config.yaml"
+
+
+from pipeline.config import coerce_yaml11_floats
+
+coerce_yaml11_floats(config)  # Snakemake's YAML loader reads 7.8e9 as a string
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+# Stage commands call `python` of the environment Snakemake runs in.
+shell.prefix(f"export PATH={os.path.dirname(sys.executable)}:$PATH; ")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/scene.smk"
+include: "workflow/rules/pack.smk"
+
+
+rule all:
+    input:
+        final_targets(),
+    default_target: True

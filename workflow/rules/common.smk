@@ -1,0 +1,43 @@
+# Shared definitions: the validated scene, result paths and the final targets.
+import os
+import shutil
+
+from pipeline.config import scene_from_dict
+
+SCENE = scene_from_dict(config, source="config")
+RESULTS = f"results/{SCENE.name}"
+LOGS = f"logs/{SCENE.name}"
+REALIZATIONS = list(range(len(SCENE.realizations.seeds)))
+# The DEM stage's device: FAULTDEM_DEVICE if set (cpu, cuda, cuda:N), else CUDA where an
+# NVIDIA driver is present, else the CPU.
+DEM_DEVICE = os.environ.get("FAULTDEM_DEVICE") or ("cuda" if shutil.which("nvidia-smi") else "cpu")
+# Per-realization products, in chain order, and the file each is written to.
+PER_REALIZATION = {
+    "packing": "packing.nc",
+    "dem": "dem.nc",
+    "strain": "strain.nc",
+    "model": "model.nc",
+    "shots": "shots.nc",
+}
+
+
+wildcard_constraints:
+    k=r"\d+",
+
+
+def realization_files(product):
+    """The file of `product` for every realization."""
+    return expand(f"{RESULTS}/r{{k}}/{PER_REALIZATION[product]}", k=REALIZATIONS)
+
+
+def final_targets():
+    """What the scene's `outputs` ask for, and nothing else."""
+    targets = []
+    for product in PER_REALIZATION:
+        if SCENE.wants(product):
+            targets += realization_files(product)
+    if SCENE.wants("ensemble"):
+        targets.append(f"{RESULTS}/ensemble.nc")
+    if SCENE.wants("report"):
+        targets.append(f"{RESULTS}/report/index.html")
+    return targets
