@@ -352,7 +352,7 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
     _check(0.0 < f["x0"] < d["width"], "fault.x0",
            f"{f['x0']} m is outside the domain (0, {d['width']})")
     throws = raw["snapshots"]["throws"]
-    _check(all(b > a for a, b in zip(throws, throws[1:])), "snapshots.throws",
+    _check(all(b > a for a, b in zip(throws[:-1], throws[1:], strict=True)), "snapshots.throws",
            f"{throws} must be strictly increasing")
     _check(throws[-1] <= f["throw"], "snapshots.throws",
            f"largest snapshot {throws[-1]} m exceeds fault.throw {f['throw']} m")

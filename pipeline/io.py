@@ -79,7 +79,7 @@ def provenance(
     inputs: Iterable[str | Path] = (),
 ) -> dict[str, str | int]:
     """Global attributes that say where a file came from (DESIGN.md §3)."""
-    now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     inputs = [Path(p) for p in inputs]
     attrs: dict[str, str | int] = {
         "Conventions": CONVENTIONS,
