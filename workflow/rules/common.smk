@@ -1,6 +1,5 @@
 # Shared definitions: the validated scene, result paths and the final targets.
 import os
-import shutil
 
 from pipeline.config import scene_from_dict
 
@@ -8,9 +7,10 @@ SCENE = scene_from_dict(config, source="config")
 RESULTS = f"results/{SCENE.name}"
 LOGS = f"logs/{SCENE.name}"
 REALIZATIONS = list(range(len(SCENE.realizations.seeds)))
-# The DEM stage's device: FAULTDEM_DEVICE if set (cpu, cuda, cuda:N), else CUDA where an
-# NVIDIA driver is present, else the CPU.
-DEM_DEVICE = os.environ.get("FAULTDEM_DEVICE") or ("cuda" if shutil.which("nvidia-smi") else "cpu")
+# The DEM stage's device: FAULTDEM_DEVICE if set (cpu, cuda, cuda:N), else `auto`: each
+# DEM job locks a free GPU of its own (pipeline.devices), or runs on the CPU without one.
+# With N GPUs run `snakemake --cores C --resources gpu=N`.
+DEM_DEVICE = os.environ.get("FAULTDEM_DEVICE", "auto")
 # Per-realization products, in chain order, and the file each is written to.
 PER_REALIZATION = {
     "packing": "packing.nc",
