@@ -1,0 +1,392 @@
+"""Devito equations of the 2D acoustic and elastic solvers (staggered grid, leapfrog in time).
+
+Grid dimensions are ``(x, z)`` with ``z`` the depth, positive down. Pressure/normal stresses
+live on the nodes, ``v_x`` at ``(x + h/2, z)``, ``v_z`` at ``(x, z + h/2)``, ``s_xz`` at
+``(x + h/2, z + h/2)`` (Virieux 1986; Devito's staggering convention). Material coefficients
+are stored already averaged at the location where they are used, so Devito never averages.
+
+Physics
+-------
+Acoustic, variable density (first-order velocity-pressure form)::
+
+    v_t = -b grad p                 b = 1/rho (arithmetic mean at velocity nodes)
+    p_t = -K div v + c^2 W(t) delta  K = rho c^2,  W = int w dt
+
+which in a homogeneous medium is ``(1/c^2) p_tt - lap p = w delta``.
+
+Elastic, isotropic (velocity-stress)::
+
+    v_t = b div sigma (+ b F delta for a force source)
+    sxx_t = (lam + 2 mu) dvx/dx + lam dvz/dz  (- vp^2 W delta for an explosive source)
+    szz_t = lam dvx/dx + (lam + 2 mu) dvz/dz  (- vp^2 W delta)
+    sxz_t = mu_xz (dvx/dz + dvz/dx)          mu_xz: harmonic mean of the 4 nodes' mu
+
+Fluid cells (mu = 0) need nothing special; vacuum (air) cells have b = lam = mu = 0.
+
+Boundaries
+----------
+Absorbing: convolutional PML (C-PML, Komatitsch & Martin 2007) with kappa = 1: each
+spatial derivative ``d_x f`` becomes ``d_x f + psi`` with the memory variable
+``psi <- b_x psi + a_x d_x f``; profiles ``d = d0 (s/L)^2``,
+``d0 = -3 v_max ln(R) / (2 L)``, ``alpha = pi f0 (1 - s/L)``.
+
+Free surface (flat, at the grid row ``j0``, depth 0): image method. Acoustic: ``p = 0`` at
+``j0``, ``p`` odd and ``v_z`` even about ``j0``. Elastic: stress imaging (Levander 1988):
+``s_zz = 0`` at ``j0``, ``s_zz`` and ``s_xz`` odd about it, velocities above computed from the
+imaged stresses, and at ``j0`` itself ``s_xx`` from ``4 mu (lam + mu)/(lam + 2 mu) dvx/dx``
+(the exact consequence of ``s_zz = 0``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from devito import (
+    Eq,
+    Function,
+    Grid,
+    SparseTimeFunction,
+    TensorTimeFunction,
+    TimeFunction,
+    VectorTimeFunction,
+)
+
+__all__ = [
+    "FieldSet",
+    "cpml_profile",
+    "staggered_weight_sum",
+    "acoustic_equations",
+    "elastic_equations",
+]
+
+
+def staggered_weight_sum(space_order: int) -> float:
+    """Sum of the absolute weights of Devito's staggered first-derivative stencil.
+
+    Parameters
+    ----------
+    space_order : int
+        Even stencil order.
+
+    Returns
+    -------
+    float
+        ``sum |c_m|`` for ``d f/dx ~ sum c_m (f(x + (m - 1/2) h) - f(x - (m - 1/2) h)) / h``;
+        the leapfrog scheme is stable for ``v_max dt / h <= 1 / (sqrt(2) sum |c_m|)``.
+    """
+    from sympy import Rational, finite_diff_weights
+
+    half = space_order // 2
+    pts = [Rational(2 * m - 1, 2) for m in range(1, half + 1)]
+    pts = [-p for p in reversed(pts)] + pts
+    weights = finite_diff_weights(1, pts, 0)[1][-1]
+    return float(sum(abs(float(w)) for w in weights)) / 2.0
+
+
+def cpml_profile(
+    n: int,
+    n_lo: int,
+    n_hi: int,
+    h: float,
+    dt: float,
+    vmax: float,
+    f0: float,
+    staggered: bool,
+    reflection: float = 1e-4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """C-PML coefficients ``(a, b)`` along one axis.
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes along the axis.
+    n_lo, n_hi : int
+        Layer widths in nodes at the low and high ends (0: no layer).
+    h, dt : float
+        Grid spacing [m], time step [s].
+    vmax : float
+        Velocity used for the damping amplitude [m/s].
+    f0 : float
+        Peak frequency [Hz] (``alpha_max = pi f0``).
+    staggered : bool
+        Evaluate at ``i + 1/2`` instead of ``i``.
+    reflection : float
+        Theoretical normal-incidence reflection coefficient R.
+
+    Returns
+    -------
+    a, b : ndarray
+        ``psi <- b psi + a df``; both zero outside the layers.
+    """
+    pos = np.arange(n, dtype=float) + (0.5 if staggered else 0.0)
+    s = np.zeros(n)
+    if n_lo > 0:
+        s = np.maximum(s, (n_lo - pos) / n_lo)
+    if n_hi > 0:
+        s = np.maximum(s, (pos - (n - 1 - n_hi)) / n_hi)
+    s = np.clip(s, 0.0, 1.0)
+    a = np.zeros(n)
+    b = np.zeros(n)
+    inside = s > 0
+    if inside.any():
+        width = max(n_lo, n_hi) * h
+        d0 = -3.0 * vmax * np.log(reflection) / (2.0 * width)
+        d = d0 * s[inside] ** 2
+        alpha = np.pi * f0 * (1.0 - s[inside])
+        b[inside] = np.exp(-(d + alpha) * dt)
+        a[inside] = d * (b[inside] - 1.0) / (d + alpha)
+    return a, b
+
+
+@dataclass
+class FieldSet:
+    """The Devito objects of one solver configuration (fields, coefficients, sparse points)."""
+
+    grid: Grid
+    physics: str
+    fields: dict = field(default_factory=dict)
+    coeffs: dict = field(default_factory=dict)
+    memory: dict = field(default_factory=dict)
+    src: SparseTimeFunction | None = None
+    recs: dict = field(default_factory=dict)
+
+    def zero(self) -> None:
+        """Reset wavefields and PML memory variables to zero (before each shot)."""
+        for f in list(self.fields.values()) + list(self.memory.values()):
+            f.data_with_halo[:] = 0.0
+
+
+def _coef(grid: Grid, name: str, staggered) -> Function:
+    return Function(name=name, grid=grid, staggered=staggered, space_order=2)
+
+
+def _mem(grid: Grid, name: str, staggered, so: int) -> Function:
+    return Function(name=name, grid=grid, staggered=staggered, space_order=so)
+
+
+def _pml_coefficients(grid: Grid) -> dict:
+    x, z = grid.dimensions
+    out = {}
+    for axis in ("x", "z"):
+        for loc in ("i", "h"):
+            for kind in ("a", "b"):
+                stag = {("x", "h"): x, ("z", "h"): z}.get((axis, loc))
+                name = f"pml_{kind}{axis}{loc}"
+                out[name] = _coef(grid, name, stag)
+    return out
+
+
+def _sparse(grid: Grid, name: str, npoint: int, nt: int) -> SparseTimeFunction:
+    return SparseTimeFunction(name=name, grid=grid, npoint=npoint, nt=nt)
+
+
+def acoustic_equations(
+    grid: Grid,
+    space_order: int,
+    nt: int,
+    nrec: int,
+    components: tuple[str, ...],
+    free_surface_row: int | None,
+) -> tuple[FieldSet, list]:
+    """Build the acoustic variable-density fields and update equations.
+
+    Parameters
+    ----------
+    grid : devito.Grid
+        2D grid with dimensions ``(x, z)``, z down.
+    space_order : int
+        Spatial order of the staggered stencils.
+    nt : int
+        Number of time samples of the source and receivers.
+    nrec : int
+        Number of receivers.
+    components : tuple of str
+        Recorded components among ``pressure``, ``vx``, ``vz``.
+    free_surface_row : int or None
+        Grid row of the flat free surface (image method), or None (top absorbing).
+
+    Returns
+    -------
+    fieldset : FieldSet
+        Fields, coefficients (``K``, ``bx``, ``bz``, ``c2`` and the C-PML ``pml_*``), the
+        source (``src``: data is ``W_{n+1/2}``) and receivers.
+    equations : list
+        Equations for :class:`devito.Operator`, in execution order.
+    """
+    x, z = grid.dimensions
+    t = grid.stepping_dim
+    so = space_order
+    hx, hz = x.spacing, z.spacing
+    dt = grid.stepping_dim.spacing
+    p = TimeFunction(name="p", grid=grid, space_order=so, time_order=1)
+    v = VectorTimeFunction(name="v", grid=grid, space_order=so, time_order=1)
+    vx, vz = v[0], v[1]
+    fs = FieldSet(grid=grid, physics="acoustic")
+    fs.fields = {"p": p, "vx": vx, "vz": vz}
+    fs.coeffs = {
+        "K": _coef(grid, "K", None),
+        "c2": _coef(grid, "c2", None),
+        "bx": _coef(grid, "bx", x),
+        "bz": _coef(grid, "bz", z),
+        **_pml_coefficients(grid),
+    }
+    c = fs.coeffs
+    fs.memory = {
+        "psi_px": _mem(grid, "psi_px", x, so),
+        "psi_pz": _mem(grid, "psi_pz", z, so),
+        "psi_vx": _mem(grid, "psi_vx", None, so),
+        "psi_vz": _mem(grid, "psi_vz", None, so),
+    }
+    m = fs.memory
+    dpx = p.dx(x0=x + hx / 2)
+    dpz = p.dz(x0=z + hz / 2)
+    eqs = [
+        Eq(m["psi_px"], c["pml_bxh"] * m["psi_px"] + c["pml_axh"] * dpx),
+        Eq(m["psi_pz"], c["pml_bzh"] * m["psi_pz"] + c["pml_azh"] * dpz),
+        Eq(vx.forward, vx - dt * c["bx"] * (dpx + m["psi_px"])),
+        Eq(vz.forward, vz - dt * c["bz"] * (dpz + m["psi_pz"])),
+    ]
+    if free_surface_row is not None:
+        j0 = free_surface_row
+        eqs += [Eq(vz[t + 1, x, j0 - 1 - k], vz[t + 1, x, j0 + k]) for k in range(so // 2 + 1)]
+    dvx = vx.forward.dx(x0=x)
+    dvz = vz.forward.dz(x0=z)
+    eqs += [
+        Eq(m["psi_vx"], c["pml_bxi"] * m["psi_vx"] + c["pml_axi"] * dvx),
+        Eq(m["psi_vz"], c["pml_bzi"] * m["psi_vz"] + c["pml_azi"] * dvz),
+        Eq(p.forward, p - dt * c["K"] * (dvx + m["psi_vx"] + dvz + m["psi_vz"])),
+    ]
+    fs.src = _sparse(grid, "src", 1, nt)
+    eqs += fs.src.inject(field=p.forward, expr=fs.src * dt * c["c2"] / (hx * hz))
+    if free_surface_row is not None:
+        j0 = free_surface_row
+        eqs += [Eq(p[t + 1, x, j0], 0.0)]
+        eqs += [Eq(p[t + 1, x, j0 - k], -p[t + 1, x, j0 + k]) for k in range(1, so // 2 + 2)]
+    exprs = {"pressure": p, "vx": 0.5 * (vx + vx.forward), "vz": 0.5 * (vz + vz.forward)}
+    for comp in components:
+        rec = _sparse(grid, f"rec_{comp}", nrec, nt)
+        fs.recs[comp] = rec
+        eqs += rec.interpolate(expr=exprs[comp])
+    return fs, eqs
+
+
+def elastic_equations(
+    grid: Grid,
+    space_order: int,
+    nt: int,
+    nrec: int,
+    components: tuple[str, ...],
+    free_surface_row: int | None,
+    source: str = "explosive",
+) -> tuple[FieldSet, list]:
+    """Build the isotropic elastic velocity-stress fields and update equations.
+
+    Parameters
+    ----------
+    grid : devito.Grid
+        2D grid with dimensions ``(x, z)``, z down.
+    space_order : int
+        Spatial order of the staggered stencils.
+    nt : int
+        Number of time samples of the source and receivers.
+    nrec : int
+        Number of receivers.
+    components : tuple of str
+        Recorded components among ``pressure`` (``-(sxx + szz)/2``), ``vx``, ``vz``.
+    free_surface_row : int or None
+        Grid row of the flat free surface (stress imaging), or None (top absorbing).
+    source : str
+        ``explosive`` (into ``sxx`` and ``szz``; data ``W_{n+1/2}``), ``fz`` or ``fx``
+        (point force; data ``F(t_n)``).
+
+    Returns
+    -------
+    fieldset : FieldSet
+        Fields, coefficients (``c11``, ``c13``, ``c33`` for ``sxx``; ``d13``, ``d33`` for
+        ``szz``; ``muxz``; ``bx``, ``bz``; ``c2`` = vp^2; C-PML ``pml_*``), source, receivers.
+    equations : list
+        Equations for :class:`devito.Operator`, in execution order.
+    """
+    x, z = grid.dimensions
+    t = grid.stepping_dim
+    so = space_order
+    hx, hz = x.spacing, z.spacing
+    dt = grid.stepping_dim.spacing
+    v = VectorTimeFunction(name="v", grid=grid, space_order=so, time_order=1)
+    tau = TensorTimeFunction(name="tau", grid=grid, space_order=so, time_order=1, symmetric=True)
+    vx, vz = v[0], v[1]
+    txx, tzz, txz = tau[0, 0], tau[1, 1], tau[0, 1]
+    fs = FieldSet(grid=grid, physics="elastic")
+    fs.fields = {"vx": vx, "vz": vz, "txx": txx, "tzz": tzz, "txz": txz}
+    fs.coeffs = {
+        "c11": _coef(grid, "c11", None),
+        "c13": _coef(grid, "c13", None),
+        "d13": _coef(grid, "d13", None),
+        "d33": _coef(grid, "d33", None),
+        "c2": _coef(grid, "c2", None),
+        "muxz": _coef(grid, "muxz", (x, z)),
+        "bx": _coef(grid, "bx", x),
+        "bz": _coef(grid, "bz", z),
+        **_pml_coefficients(grid),
+    }
+    c = fs.coeffs
+    mem_specs = {
+        "psi_xx_x": x, "psi_xz_z": x,       # at vx nodes
+        "psi_xz_x": z, "psi_zz_z": z,       # at vz nodes
+        "psi_vx_x": None, "psi_vz_z": None,  # at normal-stress nodes
+        "psi_vx_z": (x, z), "psi_vz_x": (x, z),  # at shear-stress nodes
+    }
+    fs.memory = {k: _mem(grid, k, s, so) for k, s in mem_specs.items()}
+    m = fs.memory
+    d_txx_x = txx.dx(x0=x + hx / 2)
+    d_txz_z = txz.dz(x0=z)
+    d_txz_x = txz.dx(x0=x)
+    d_tzz_z = tzz.dz(x0=z + hz / 2)
+    eqs = [
+        Eq(m["psi_xx_x"], c["pml_bxh"] * m["psi_xx_x"] + c["pml_axh"] * d_txx_x),
+        Eq(m["psi_xz_z"], c["pml_bzi"] * m["psi_xz_z"] + c["pml_azi"] * d_txz_z),
+        Eq(m["psi_xz_x"], c["pml_bxi"] * m["psi_xz_x"] + c["pml_axi"] * d_txz_x),
+        Eq(m["psi_zz_z"], c["pml_bzh"] * m["psi_zz_z"] + c["pml_azh"] * d_tzz_z),
+        Eq(vx.forward, vx + dt * c["bx"] * (d_txx_x + m["psi_xx_x"] + d_txz_z + m["psi_xz_z"])),
+        Eq(vz.forward, vz + dt * c["bz"] * (d_txz_x + m["psi_xz_x"] + d_tzz_z + m["psi_zz_z"])),
+    ]
+    fs.src = _sparse(grid, "src", 1, nt)
+    if source == "fz":
+        eqs += fs.src.inject(field=vz.forward, expr=fs.src * dt * c["bz"] / (hx * hz))
+    elif source == "fx":
+        eqs += fs.src.inject(field=vx.forward, expr=fs.src * dt * c["bx"] / (hx * hz))
+    d_vx_x = vx.forward.dx(x0=x)
+    d_vz_z = vz.forward.dz(x0=z)
+    d_vx_z = vx.forward.dz(x0=z + hz / 2)
+    d_vz_x = vz.forward.dx(x0=x + hx / 2)
+    exx = d_vx_x + m["psi_vx_x"]
+    ezz = d_vz_z + m["psi_vz_z"]
+    eqs += [
+        Eq(m["psi_vx_x"], c["pml_bxi"] * m["psi_vx_x"] + c["pml_axi"] * d_vx_x),
+        Eq(m["psi_vz_z"], c["pml_bzi"] * m["psi_vz_z"] + c["pml_azi"] * d_vz_z),
+        Eq(m["psi_vx_z"], c["pml_bzh"] * m["psi_vx_z"] + c["pml_azh"] * d_vx_z),
+        Eq(m["psi_vz_x"], c["pml_bxh"] * m["psi_vz_x"] + c["pml_axh"] * d_vz_x),
+        Eq(txx.forward, txx + dt * (c["c11"] * exx + c["c13"] * ezz)),
+        Eq(tzz.forward, tzz + dt * (c["d13"] * exx + c["d33"] * ezz)),
+        Eq(txz.forward, txz + dt * c["muxz"] * (d_vx_z + m["psi_vx_z"] + d_vz_x + m["psi_vz_x"])),
+    ]
+    if source == "explosive":
+        amp = -fs.src * dt * c["c2"] / (hx * hz)
+        eqs += fs.src.inject(field=txx.forward, expr=amp)
+        eqs += fs.src.inject(field=tzz.forward, expr=amp)
+    if free_surface_row is not None:
+        j0 = free_surface_row
+        eqs += [Eq(tzz[t + 1, x, j0], 0.0)]
+        eqs += [Eq(tzz[t + 1, x, j0 - k], -tzz[t + 1, x, j0 + k]) for k in range(1, j0 + 1)]
+        eqs += [Eq(txz[t + 1, x, j0 - 1 - k], -txz[t + 1, x, j0 + k]) for k in range(j0)]
+    exprs = {
+        "pressure": -0.5 * (txx + tzz),
+        "vx": 0.5 * (vx + vx.forward),
+        "vz": 0.5 * (vz + vz.forward),
+    }
+    for comp in components:
+        rec = _sparse(grid, f"rec_{comp}", nrec, nt)
+        fs.recs[comp] = rec
+        eqs += rec.interpolate(expr=exprs[comp])
+    return fs, eqs

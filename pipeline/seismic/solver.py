@@ -1,0 +1,514 @@
+"""Acoustic and elastic 2D solvers: build the Devito Operator once, reuse it for every shot.
+
+A :class:`Solver` fixes everything that shapes the generated code (physics, space order,
+grid, number of time steps, receivers, recorded components, source type, threads) and the
+time step ``dt``. Models (``set_model``) and shot positions (``shot``) only change data, so
+one compiled Operator serves all shots and all realizations of a scene; Devito's on-disk JIT
+cache also spares a later process the C compilation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from devito import Grid, Operator, SpaceDimension
+
+from pipeline.seismic.analytic import ricker_upper_frequency
+from pipeline.seismic.operators import (
+    FieldSet,
+    acoustic_equations,
+    cpml_profile,
+    elastic_equations,
+    staggered_weight_sum,
+)
+
+__all__ = [
+    "DEVITO_COURANT",
+    "critical_dt",
+    "choose_dt",
+    "points_per_wavelength",
+    "DispersionError",
+    "check_dispersion",
+    "GridLayout",
+    "Solver",
+]
+
+#: Courant number ``vmax dt / h`` of the critical dt of Devito's seismic models in 2D
+#: (``Model.critical_dt``: 0.42 h / vmax); stricter than the staggered leapfrog limit for
+#: every space order up to 16 (0.707, 0.606, 0.550 for orders 2, 4, 8).
+DEVITO_COURANT = 0.42
+
+
+def critical_dt(dx: float, vmax: float, space_order: int) -> float:
+    """Stability limit of the 2D staggered leapfrog scheme.
+
+    Parameters
+    ----------
+    dx : float
+        Grid spacing [m] (square cells).
+    vmax : float
+        Largest P velocity of the model [m/s].
+    space_order : int
+        Staggered stencil order.
+
+    Returns
+    -------
+    float
+        ``dx / (sqrt(2) vmax sum|c_m|)`` [s]; von Neumann limit of the scheme.
+    """
+    return dx / (math.sqrt(2.0) * vmax * staggered_weight_sum(space_order))
+
+
+def choose_dt(dx: float, vmax: float, space_order: int, courant: float = DEVITO_COURANT) -> float:
+    """The time step used everywhere: ``min(courant, 0.9 * exact limit) * dx / vmax``.
+
+    Rounded down to a whole microsecond when above 10 us (SEG-Y stores integer us), else to
+    three significant digits.
+
+    Parameters
+    ----------
+    dx, vmax : float
+        Grid spacing [m] and largest velocity [m/s] of what is modelled.
+    space_order : int
+        Stencil order.
+    courant : float
+        Target Courant number (default Devito's 0.42).
+
+    Returns
+    -------
+    float
+        dt [s].
+    """
+    dt = min(courant * dx / vmax, 0.9 * critical_dt(dx, vmax, space_order))
+    if dt >= 1e-5:
+        return math.floor(dt * 1e6) / 1e6
+    digits = -int(math.floor(math.log10(dt))) + 2
+    return math.floor(dt * 10**digits) / 10**digits
+
+
+def points_per_wavelength(dx: float, vmin: float, f0: float) -> float:
+    """Grid points per minimum wavelength ``vmin / (2.5 f0) / dx``.
+
+    Parameters
+    ----------
+    dx : float
+        Grid spacing [m].
+    vmin : float
+        Smallest non-zero wave speed modelled [m/s] (Vs for elastic, Vp for acoustic).
+    f0 : float
+        Ricker peak frequency [Hz]; the upper frequency is ``2.5 f0``.
+
+    Returns
+    -------
+    float
+        Points per wavelength.
+    """
+    return vmin / ricker_upper_frequency(f0) / dx
+
+
+class DispersionError(ValueError):
+    """The grid is too coarse for the wavelet: fewer points per wavelength than required."""
+
+
+def check_dispersion(
+    dx: float, vmin: float, f0: float, min_ppw: float, allow_coarse: bool = False
+) -> float:
+    """Refuse a grid spacing below ``min_ppw`` points per minimum wavelength.
+
+    Parameters
+    ----------
+    dx, vmin, f0 : float
+        Grid spacing [m], smallest non-zero velocity [m/s], Ricker peak frequency [Hz].
+    min_ppw : float
+        Required points per wavelength at ``2.5 f0``.
+    allow_coarse : bool
+        Return instead of raising (studies of the dispersion error).
+
+    Returns
+    -------
+    float
+        The points per wavelength.
+
+    Raises
+    ------
+    DispersionError
+        With the numbers and the largest acceptable dx.
+    """
+    ppw = points_per_wavelength(dx, vmin, f0)
+    if ppw < min_ppw and not allow_coarse:
+        fmax = ricker_upper_frequency(f0)
+        raise DispersionError(
+            f"dx = {dx:g} m gives {ppw:.2f} points per minimum wavelength "
+            f"(v_min = {vmin:.1f} m/s at f_max = 2.5 x {f0:g} Hz = {fmax:g} Hz: "
+            f"wavelength {vmin / fmax:.2f} m) < min_points_per_wavelength = {min_ppw:g}; "
+            f"use dx <= {vmin / fmax / min_ppw:.4g} m, a lower peak_frequency, or --allow-coarse"
+        )
+    return ppw
+
+
+@dataclass(frozen=True)
+class GridLayout:
+    """Where the region of interest sits in the finite-difference grid.
+
+    Attributes
+    ----------
+    nx_roi, nz_roi : int
+        Nodes of the region of interest (x, depth).
+    dx : float
+        Spacing [m].
+    x0, depth0 : float
+        Position of the first region-of-interest node [m] (depth below the initial surface).
+    npml : int
+        Absorbing layer width in nodes (sides, bottom, and top when absorbing).
+    n_top : int
+        Rows above the region of interest: ``npml`` (absorbing top) or ``space_order``
+        image rows (free surface, at row ``n_top``).
+    top : str
+        ``free_surface`` or ``absorbing``.
+    """
+
+    nx_roi: int
+    nz_roi: int
+    dx: float
+    x0: float
+    depth0: float
+    npml: int
+    n_top: int
+    top: str
+
+    @classmethod
+    def build(
+        cls, nx_roi: int, nz_roi: int, dx: float, x0: float, depth0: float,
+        absorbing_width: float, top: str, space_order: int,
+    ) -> GridLayout:
+        """Layout for a region of interest; the layer width is rounded up to whole nodes."""
+        if top not in ("free_surface", "absorbing"):
+            raise ValueError(f"top must be 'free_surface' or 'absorbing', not {top!r}")
+        npml = max(int(math.ceil(absorbing_width / dx - 1e-9)), 1)
+        n_top = space_order if top == "free_surface" else npml
+        return cls(nx_roi, nz_roi, dx, x0, depth0, npml, n_top, top)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Full grid shape ``(nx, nz)``."""
+        return (self.nx_roi + 2 * self.npml, self.n_top + self.nz_roi + self.npml)
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """Physical position of grid node (0, 0) [m]."""
+        return (self.x0 - self.npml * self.dx, self.depth0 - self.n_top * self.dx)
+
+    @property
+    def free_surface_row(self) -> int | None:
+        """Grid row of the flat free surface, or None."""
+        return self.n_top if self.top == "free_surface" else None
+
+    @property
+    def roi(self) -> tuple[slice, slice]:
+        """Index slices of the region of interest in the full grid."""
+        return (slice(self.npml, self.npml + self.nx_roi), slice(self.n_top, self.n_top + self.nz_roi))
+
+    def pad(self, arr: np.ndarray) -> np.ndarray:
+        """Extend a region-of-interest array ``(nx_roi, nz_roi)`` to the full grid.
+
+        Sides and bottom replicate the edge values; above a free surface the rows are the
+        mirror image of those below it (the image method needs the buoyancy there); above
+        an absorbing top they replicate the top row.
+        """
+        arr = np.asarray(arr, dtype=float)
+        if arr.shape != (self.nx_roi, self.nz_roi):
+            raise ValueError(f"array shape {arr.shape} != region of interest {(self.nx_roi, self.nz_roi)}")
+        out = np.pad(arr, ((self.npml, self.npml), (0, self.npml)), mode="edge")
+        if self.top == "free_surface":
+            k = self.n_top
+            if out.shape[1] <= k:
+                raise ValueError("region of interest thinner than the image rows")
+            top = out[:, 1 : k + 1][:, ::-1]
+        else:
+            top = np.repeat(out[:, :1], self.n_top, axis=1)
+        return np.concatenate([top, out], axis=1)
+
+
+def _harmonic4(mu: np.ndarray) -> np.ndarray:
+    """Harmonic mean of mu over the 4 nodes around each (i + 1/2, j + 1/2); 0 if any is 0."""
+    mp = np.pad(mu, ((0, 1), (0, 1)), mode="edge")
+    quad = np.stack([mp[:-1, :-1], mp[1:, :-1], mp[:-1, 1:], mp[1:, 1:]])
+    with np.errstate(divide="ignore"):
+        inv = np.where(quad > 0, 1.0 / np.where(quad > 0, quad, 1.0), np.inf)
+    out = 4.0 / inv.sum(axis=0)
+    return np.where(np.isfinite(inv).all(axis=0), out, 0.0)
+
+
+def _mean_x(b: np.ndarray) -> np.ndarray:
+    bp = np.pad(b, ((0, 1), (0, 0)), mode="edge")
+    return 0.5 * (bp[:-1] + bp[1:])
+
+
+def _mean_z(b: np.ndarray) -> np.ndarray:
+    bp = np.pad(b, ((0, 0), (0, 1)), mode="edge")
+    return 0.5 * (bp[:, :-1] + bp[:, 1:])
+
+
+class Solver:
+    """A 2D acoustic or elastic finite-difference solver with a cached Devito Operator.
+
+    Parameters
+    ----------
+    physics : {'acoustic', 'elastic'}
+        Equations solved.
+    layout : GridLayout
+        Grid, region of interest, absorbing layers and top boundary.
+    space_order : int
+        Staggered stencil order (even).
+    dt : float
+        Time step [s], fixed for the solver's life; checked against the stability limit
+        for ``vmax`` and against every model given to :meth:`set_model`.
+    nt : int
+        Number of time samples (``t = n dt``, ``n = 0 .. nt-1``).
+    vmax : float
+        Largest velocity any model may have [m/s] (dt and the C-PML are built for it).
+    f0 : float
+        Ricker peak frequency [Hz] (C-PML frequency shift).
+    nrec : int
+        Number of receivers per shot.
+    components : sequence of str
+        Recorded components among ``pressure``, ``vx``, ``vz``.
+    source : {'pressure', 'explosive', 'fz', 'fx'}
+        Source type ('pressure' for acoustic; elastic: explosive or point force).
+    nthreads : int
+        OpenMP threads; 1 builds plain C (no OpenMP).
+    pml_reflection : float
+        Theoretical C-PML reflection coefficient.
+    """
+
+    def __init__(
+        self,
+        physics: str,
+        layout: GridLayout,
+        space_order: int,
+        dt: float,
+        nt: int,
+        vmax: float,
+        f0: float,
+        nrec: int,
+        components: Sequence[str] = ("pressure",),
+        source: str | None = None,
+        nthreads: int = 1,
+        pml_reflection: float = 1e-4,
+    ) -> None:
+        if physics not in ("acoustic", "elastic"):
+            raise ValueError(f"physics must be 'acoustic' or 'elastic', not {physics!r}")
+        if space_order % 2 or space_order < 2:
+            raise ValueError(f"space_order must be even and >= 2, not {space_order}")
+        bad = set(components) - {"pressure", "vx", "vz"}
+        if bad or not components:
+            raise ValueError(f"unknown or no components: {sorted(bad)}")
+        source = source or ("pressure" if physics == "acoustic" else "explosive")
+        allowed = ("pressure",) if physics == "acoustic" else ("explosive", "fz", "fx")
+        if source not in allowed:
+            raise ValueError(f"source {source!r} not available for {physics} (use one of {allowed})")
+        limit = critical_dt(layout.dx, vmax, space_order)
+        if dt > limit:
+            raise ValueError(
+                f"dt = {dt:.4g} s exceeds the stability limit {limit:.4g} s "
+                f"(dx = {layout.dx:g} m, vmax = {vmax:g} m/s, space order {space_order})"
+            )
+        self.physics = physics
+        self.layout = layout
+        self.space_order = space_order
+        self.dt = float(dt)
+        self.nt = int(nt)
+        self.vmax = float(vmax)
+        self.f0 = float(f0)
+        self.nrec = int(nrec)
+        self.components = tuple(components)
+        self.source = source
+        self.nthreads = int(nthreads)
+        self.pml_reflection = pml_reflection
+        dims = (SpaceDimension(name="x"), SpaceDimension(name="z"))
+        nx, nz = layout.shape
+        self.grid = Grid(
+            shape=(nx, nz),
+            extent=((nx - 1) * layout.dx, (nz - 1) * layout.dx),
+            origin=layout.origin,
+            dimensions=dims,
+            dtype=np.float32,
+        )
+        if physics == "acoustic":
+            self.fields, self._eqs = acoustic_equations(
+                self.grid, space_order, self.nt, self.nrec, self.components, layout.free_surface_row
+            )
+        else:
+            self.fields, self._eqs = elastic_equations(
+                self.grid, space_order, self.nt, self.nrec, self.components,
+                layout.free_surface_row, source=source,
+            )
+        self._operator: Operator | None = None
+        self.build_seconds: float | None = None
+        self.model_vmax: float | None = None
+        self._set_pml()
+
+    # -- operator -------------------------------------------------------------------------
+    @property
+    def operator(self) -> Operator:
+        """The Devito Operator, built on first use and then reused."""
+        if self._operator is None:
+            start = time.perf_counter()
+            language = "openmp" if self.nthreads > 1 else "C"
+            self._operator = Operator(self._eqs, language=language, name=f"{self.physics}_so{self.space_order}")
+            self.build_seconds = time.perf_counter() - start
+        return self._operator
+
+    def _set_pml(self) -> None:
+        lay = self.layout
+        nx, nz = lay.shape
+        c = self.fields.coeffs
+        z_lo = lay.npml if lay.top == "absorbing" else 0
+        for axis, n, lo, hi in (("x", nx, lay.npml, lay.npml), ("z", nz, z_lo, lay.npml)):
+            for loc, stag in (("i", False), ("h", True)):
+                a, b = cpml_profile(n, lo, hi, lay.dx, self.dt, self.vmax, self.f0, stag, self.pml_reflection)
+                if axis == "x":
+                    a2, b2 = np.repeat(a[:, None], nz, 1), np.repeat(b[:, None], nz, 1)
+                else:
+                    a2, b2 = np.repeat(a[None, :], nx, 0), np.repeat(b[None, :], nx, 0)
+                c[f"pml_a{axis}{loc}"].data[:] = a2
+                c[f"pml_b{axis}{loc}"].data[:] = b2
+
+    # -- model ----------------------------------------------------------------------------
+    def set_model(self, vp: np.ndarray, vs: np.ndarray | None, rho: np.ndarray) -> None:
+        """Load a model given on the full grid ``(nx, nz)`` (see :meth:`GridLayout.pad`).
+
+        Cells with ``vp <= 0`` or ``rho <= 0`` are vacuum (air): zero buoyancy and moduli.
+        ``vs`` is ignored by the acoustic solver; ``vs = 0`` makes an elastic cell fluid.
+
+        Raises
+        ------
+        ValueError
+            Wrong shape, NaN, or a velocity above the solver's ``vmax`` (dt was fixed for it).
+        """
+        shape = self.layout.shape
+        vp = np.asarray(vp, dtype=float)
+        rho = np.asarray(rho, dtype=float)
+        vs = np.zeros(shape) if vs is None else np.asarray(vs, dtype=float)
+        for name, arr in (("vp", vp), ("vs", vs), ("rho", rho)):
+            if arr.shape != shape:
+                raise ValueError(f"{name} has shape {arr.shape}, the grid is {shape}")
+            if not np.isfinite(arr).all():
+                raise ValueError(f"{name} holds NaN or inf")
+        air = (vp <= 0) | (rho <= 0)
+        vmax = float(vp[~air].max()) if (~air).any() else 0.0
+        if vmax > self.vmax * (1 + 1e-6):
+            raise ValueError(f"model vp max {vmax:g} m/s exceeds the solver's vmax {self.vmax:g} m/s")
+        if self.physics == "elastic" and np.any(vs[~air] * math.sqrt(2) > vp[~air] * (1 + 1e-9)):
+            raise ValueError("vs > vp / sqrt(2): negative lambda")
+        self.model_vmax = vmax
+        b = np.where(air, 0.0, 1.0 / np.where(air, 1.0, rho))
+        rho_s = np.where(air, 0.0, rho)
+        c2 = np.where(air, 0.0, vp**2)
+        j0 = self.layout.free_surface_row
+        c = self.fields.coeffs
+        c["bx"].data[:] = _mean_x(b)
+        c["bz"].data[:] = _mean_z(b)
+        c["c2"].data[:] = c2
+        if self.physics == "acoustic":
+            kappa = rho_s * c2
+            if j0 is not None:
+                kappa[:, : j0 + 1] = 0.0
+            c["K"].data[:] = kappa
+            return
+        mu = np.where(air, 0.0, rho_s * vs**2)
+        lam = rho_s * c2 - 2.0 * mu
+        l2m = lam + 2.0 * mu
+        c11, c13, d13, d33 = l2m.copy(), lam.copy(), lam.copy(), l2m.copy()
+        muxz = _harmonic4(mu)
+        if j0 is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                surf = np.where(l2m[:, j0] > 0, 4.0 * mu[:, j0] * (lam[:, j0] + mu[:, j0]) / l2m[:, j0], 0.0)
+            c11[:, j0] = surf
+            c13[:, j0] = d13[:, j0] = d33[:, j0] = 0.0
+            for arr in (c11, c13, d13, d33):
+                arr[:, :j0] = 0.0
+            muxz[:, :j0] = 0.0
+        c["c11"].data[:] = c11
+        c["c13"].data[:] = c13
+        c["d13"].data[:] = d13
+        c["d33"].data[:] = d33
+        c["muxz"].data[:] = muxz
+
+    # -- shots ----------------------------------------------------------------------------
+    def source_signal(self, wavelet: np.ndarray) -> np.ndarray:
+        """Samples fed to the source: ``W_{n+1/2} = dt sum_{k<=n} w_k`` (pressure/explosive,
+        injected into a rate equation) or ``w_n`` (force)."""
+        wavelet = np.asarray(wavelet, dtype=float)
+        if wavelet.shape != (self.nt,):
+            raise ValueError(f"wavelet has {wavelet.shape} samples, the solver {self.nt}")
+        if self.source in ("pressure", "explosive"):
+            return self.dt * np.cumsum(wavelet)
+        return wavelet
+
+    def shot(
+        self, source_xz: Sequence[float], receivers_xz: np.ndarray, wavelet: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Run one shot on the current model.
+
+        Parameters
+        ----------
+        source_xz : (float, float)
+            Source position (x, depth) [m].
+        receivers_xz : ndarray, shape (nrec, 2)
+            Receiver positions (x, depth) [m].
+        wavelet : ndarray, shape (nt,)
+            Source time function at ``n dt``.
+
+        Returns
+        -------
+        dict
+            Component name -> traces ``(nrec, nt)`` (float64 copies).
+        """
+        if self.model_vmax is None:
+            raise RuntimeError("set_model() first")
+        rec_xz = np.asarray(receivers_xz, dtype=float).reshape(-1, 2)
+        if rec_xz.shape[0] != self.nrec:
+            raise ValueError(f"{rec_xz.shape[0]} receivers given, the solver was built for {self.nrec}")
+        self._check_inside(np.vstack([np.asarray(source_xz, float).reshape(1, 2), rec_xz]))
+        fs: FieldSet = self.fields
+        fs.zero()
+        fs.src.coordinates.data[:] = np.asarray(source_xz, dtype=float).reshape(1, 2)
+        fs.src.data[:] = self.source_signal(wavelet)[:, None]
+        for rec in fs.recs.values():
+            rec.coordinates.data[:] = rec_xz
+            rec.data[:] = 0.0
+        kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
+        if self.nthreads > 1:
+            kwargs["nthreads"] = self.nthreads
+        op = self.operator
+        op.apply(**kwargs)
+        out = {comp: np.array(rec.data, dtype=float).T.copy() for comp, rec in fs.recs.items()}
+        for comp, arr in out.items():
+            if not np.isfinite(arr).all():
+                raise FloatingPointError(f"{comp} traces hold NaN/inf: unstable run")
+        return out
+
+    def _check_inside(self, pts: np.ndarray) -> None:
+        lay = self.layout
+        x_lo, d_lo = lay.x0, lay.depth0
+        x_hi = lay.x0 + (lay.nx_roi - 1) * lay.dx
+        d_hi = lay.depth0 + (lay.nz_roi - 1) * lay.dx
+        tol = 1e-6 * lay.dx
+        bad = (pts[:, 0] < x_lo - tol) | (pts[:, 0] > x_hi + tol) | (pts[:, 1] < d_lo - tol) | (pts[:, 1] > d_hi + tol)
+        if bad.any():
+            p = pts[np.argmax(bad)]
+            raise ValueError(
+                f"point (x={p[0]:g}, depth={p[1]:g}) m outside the region of interest "
+                f"x in [{x_lo:g}, {x_hi:g}], depth in [{d_lo:g}, {d_hi:g}]"
+            )
+
+    @property
+    def grid_points(self) -> int:
+        """Number of grid nodes updated per time step (whole grid, layers included)."""
+        nx, nz = self.layout.shape
+        return nx * nz
