@@ -127,8 +127,7 @@ def strain_panels(
     diverging = field == "volumetric_strain"
     if vlim is None:
         vlim = symmetric_limit(values)
-    cmap = plt.get_cmap("RdBu_r" if diverging else "magma_r").copy()
-    cmap.set_bad("0.85")
+    cmap = plt.get_cmap("RdBu_r" if diverging else "magma_r").with_extremes(bad="0.85")
     x0, x1, z0, z1 = _extent(ds)
     aspect = (z1 - z0) / (x1 - x0)
     n = len(throws)
@@ -201,8 +200,7 @@ def field_map(
         vmin = float(finite.min()) if finite.size else 0.0
     if vmax is None:
         vmax = float(finite.max()) if finite.size else 1.0
-    colours = plt.get_cmap(cmap).copy()
-    colours.set_bad("0.85")
+    colours = plt.get_cmap(cmap).with_extremes(bad="0.85")
     x0, x1, z0, z1 = _extent(ds)
     own = ax is None
     if own:
