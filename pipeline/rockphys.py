@@ -21,11 +21,14 @@ Recipe (DESIGN.md §4.3, the paper's quadratic law)::
      (``density_capped_count``) and in total (attribute ``density_capped_cells``).
    * ``gardner``: ``rho [g/cm3] = a Vp[m/s]^b`` (``rockphys.gardner.a``, ``.b``), written in
      kg/m3 (x 1000).
-4. Cells without rock (``rock_mask == 0``: above the free surface, outside the particles)
-   are filled per ``rockphys.fill_above_surface``: ``air`` -> vp = vs = rho = 0; ``water``
-   -> vp 1500 m/s, vs 0, rho 1000 kg/m3; ``rock`` -> the undeformed top-layer material
-   (vp0, vp0 / sqrt(3), and rho0, or Gardner's density of vp0 under ``gardner``).
-   ``rock_mask`` is copied unchanged: masked cells stay masked.
+4. Cells without rock (``rock_mask == 0``) above the rock of their column (above the free
+   surface) and in columns without rock are filled per ``rockphys.fill_above_surface``:
+   ``air`` -> vp = vs = rho = 0; ``water`` -> vp 1500 m/s, vs 0, rho 1000 kg/m3; ``rock`` ->
+   the undeformed top-layer material (vp0, vp0 / sqrt(3), and rho0, or Gardner's density of
+   vp0 under ``gardner``). Cells without rock *below* the lowest rock cell of a column
+   (a grid window reaching under the particles) take that lowest cell's values (a half-space
+   below, never a hole of air), counted in ``extended_below_count``. ``rock_mask`` is copied
+   unchanged: masked cells stay masked.
 
 A rock cell with a NaN strain is refused (the grid stage fills rock cells); NaN strain
 outside rock is ignored.
@@ -178,6 +181,7 @@ class ModelFields:
     clamped_low: NDArray[np.bool_]
     clamped_high: NDArray[np.bool_]
     density_capped: NDArray[np.bool_]
+    extended_below: NDArray[np.bool_]
 
 
 def fill_values(scene: Scene) -> tuple[float, float, float]:
@@ -249,10 +253,35 @@ def rock_properties(
     else:
         raise ConfigError(f"rockphys.density_law: unknown law '{rp.density_law}'")
     fvp, fvs, frho = fill_values(scene)
-    vp = np.where(rock, vp, fvp)
-    vs = np.where(rock, vs, fvs)
-    rho = np.where(rock, rho, frho)
-    return ModelFields(vp, vs, rho, low & rock, high & rock, capped & rock)
+    below, lowest = below_rock(rock)
+    out = []
+    for field, fill in ((vp, fvp), (vs, fvs), (rho, frho)):
+        field = np.where(rock, field, fill)
+        base = np.take_along_axis(field, lowest, axis=-2)  # the lowest rock cell of each column
+        out.append(np.where(below, base, field))
+    return ModelFields(*out, low & rock, high & rock, capped & rock, below)
+
+
+def below_rock(rock: NDArray[np.bool_]) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    """Cells below the lowest rock cell of their column (``z`` is the second-last axis).
+
+    Parameters
+    ----------
+    rock : ndarray of bool, shape (..., nz, nx)
+        Rock cells; ``z`` increases with the index along axis -2.
+
+    Returns
+    -------
+    below : ndarray of bool, shape (..., nz, nx)
+        Non-rock cells under the lowest rock cell of a column that has rock.
+    lowest : ndarray of int64, shape (..., 1, nx)
+        Index of each column's lowest rock cell (0 where a column has none).
+    """
+    rock = np.asarray(rock, dtype=bool)
+    lowest = np.argmax(rock, axis=-2)[..., None, :]
+    has = rock.any(axis=-2)[..., None, :]
+    iz = np.arange(rock.shape[-2]).reshape((rock.shape[-2], 1))
+    return has & (iz < lowest), lowest
 
 
 def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -> xr.Dataset:
@@ -294,6 +323,7 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
         "low": f.clamped_low.sum(axis=(1, 2)).astype(np.int64),
         "high": f.clamped_high.sum(axis=(1, 2)).astype(np.int64),
         "capped": f.density_capped.sum(axis=(1, 2)).astype(np.int64),
+        "below": f.extended_below.sum(axis=(1, 2)).astype(np.int64),
     }
     clamped = count["low"] + count["high"]
     dims = ("throw", "z", "x")
@@ -305,15 +335,15 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
         {
             "vp": (dims, f.vp, {
                 "units": "m s-1", "long_name": "P-wave velocity (paper quadratic law of eps_v)",
-                "comment": f"cells without rock filled with {fill}",
+                "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
             }),
             "vs": (dims, f.vs, {
                 "units": "m s-1", "long_name": "S-wave velocity Vp/sqrt(3)",
-                "comment": f"cells without rock filled with {fill}",
+                "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
             }),
             "rho": (dims, f.rho, {
                 "units": "kg m-3", "long_name": rho_name,
-                "comment": f"cells without rock filled with {fill}",
+                "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
             }),
             "rock_mask": (dims, strain["rock_mask"].values.astype(np.int8), {
                 "units": "1", "long_name": "rock mask (1 rock, 0 no rock), copied from strain.nc",
@@ -335,6 +365,10 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
             "density_capped_count": (("throw",), count["capped"], {
                 "units": "count",
                 "long_name": f"rock cells with 1 + eps_v below {MIN_VOLUME_RATIO}, density capped",
+            }),
+            "extended_below_count": (("throw",), count["below"], {
+                "units": "count",
+                "long_name": "cells without rock below a column's rock, given its lowest rock cell's values",
             }),
         },
         coords={

@@ -270,3 +270,28 @@ def test_chain_with_grid_stage(tmp_path, scene):
     # at throw 3 the velocity drops somewhere along the fault (dilation) and rises elsewhere
     vp1 = model["vp"].values[1][model["rock_mask"].values[1] == 1]
     assert vp1.min() < 3000.0 < vp1.max()
+
+
+def test_cells_below_the_rock_extend_the_lowest_rock_cell(two_material_scene):
+    eps, mat, mask = synthetic_strain()
+    mask[:, 0, 3] = 0  # a window reaching under the particles in one column
+    mask[:, 0:2, 4] = 0
+    eps[mask == 0] = np.nan
+    mat[mask == 0] = -1
+    ds = rp.compute_model(strain_dataset(eps, mat, mask), two_material_scene)
+    for var in ("vp", "vs", "rho"):
+        v = ds[var].values
+        np.testing.assert_array_equal(v[:, 0, 3], v[:, 1, 3])
+        np.testing.assert_array_equal(v[:, 0, 4], v[:, 2, 4])
+        np.testing.assert_array_equal(v[:, 1, 4], v[:, 2, 4])
+        assert (v[:, 0, 3] > 0).all()  # never air under the rock
+    np.testing.assert_array_equal(ds["extended_below_count"].values, [3, 3])
+    np.testing.assert_array_equal(ds["rock_mask"].values, mask)  # still masked
+    np.testing.assert_allclose(ds["vp"].values[:, -1, :], 0.0)  # air above
+
+
+def test_below_rock_helper():
+    rock = np.array([[0, 0, 1], [0, 1, 1], [1, 1, 0], [0, 0, 0]], dtype=bool)  # (z, x)
+    below, lowest = rp.below_rock(rock)
+    np.testing.assert_array_equal(lowest[0], [2, 1, 0])
+    np.testing.assert_array_equal(below, [[1, 1, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0]])
