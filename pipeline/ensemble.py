@@ -1,0 +1,683 @@
+"""Stage ``ensemble``: statistics over the realizations of a scene, fault metrics, trace statistics.
+
+``python -m pipeline.ensemble --scene S.yaml --out ensemble.nc FILES...``
+
+FILES are the per-realization products: ``strain.nc`` (required for every realization),
+``model.nc`` and, optionally, ``shots.nc`` and ``dem.nc``. Each file is identified by its
+global attributes, not its name: ``stage`` gives the kind (grid -> strain, rockphys -> model,
+seismic -> shots, fault -> dem) and ``realization`` the realization. A kind given for one
+realization must be given for all, at most once each; all files must come from the same
+scene (same ``scene_sha256``) and share the grid, throws and acquisition.
+
+Per-cell statistics (dims ``throw, z, x``)
+------------------------------------------
+For each field ``f`` of ``volumetric_strain``, ``max_shear_strain`` (strain.nc) and ``vp``,
+``vs``, ``rho`` (model.nc): ``f_mean``, ``f_std`` (sample standard deviation, ``ddof = 1``),
+``f_sem`` (standard error of the mean ``f_std / sqrt(n)``), ``f_quantile`` (the scene's
+``ensemble.quantiles``, linear interpolation as ``numpy.nanquantile``) and ``f_count``.
+
+Cells that are rock in some realizations and not in others: a cell enters the statistics of
+a field only in the realizations where it is rock and the value is finite (strain fields:
+not NaN; model fields: ``rock_mask == 1``, so the air/water fill above the free surface never
+mixes into rock statistics). ``f_count`` is that number of realizations ``n``; the mean and
+quantiles are over those ``n`` values (defined for ``n >= 1``), the standard deviation and
+SEM need ``n >= 2``; elsewhere they are NaN. The statistics are therefore conditional on the
+cell being rock; ``rock_probability`` (the fraction of realizations in which the cell is rock)
+says how often that is.
+
+``fault_zone_probability`` is the fraction of all ``N`` realizations in which the cell is rock
+and ``max_shear_strain > threshold_max_shear_strain`` or ``|volumetric_strain| >
+threshold_volumetric_strain`` (the scene's ``ensemble.fault_zone_threshold``): an unconditional
+probability (divide by ``rock_probability`` for the conditional one).
+
+Convergence: ``f_sem_domain_mean(n_realizations, throw)`` is the mean over cells (with at
+least two valid values) of the SEM computed from the first ``n`` realizations, in realization
+order, for ``n = 1 .. N`` (NaN at ``n = 1``); ``f_sem_fault_zone_mean`` is the same over the
+cells with a non-zero fault-zone probability. With independent realizations both decay as
+``1 / sqrt(n)``.
+
+Fault metrics per realization and throw (dims ``realization, throw``)
+---------------------------------------------------------------------
+See :mod:`pipeline.metrics`: ``fault_dip`` (line fitted to the main shear band, degrees from
+the horizontal towards the hanging wall; ``fault_dip_lower`` / ``fault_dip_upper`` for the
+lower and upper halves), ``fault_zone_width`` (perpendicular to the band, median along dip;
+the profile along dip in ``fault_zone_width_profile(realization, throw, z)``), ``fault_throw``
+(offset of marker-band boundaries), ``surface_throw`` (offset of the free surface),
+``broken_bonds`` and ``broken_bond_fraction`` (from dem.nc). For each metric ``m``:
+``m_mean(throw)``, ``m_std(throw)`` over realizations (NaN-aware, ``ddof = 1``) and
+``m_sem_decay(n_realizations, throw)``. A smaller dynamic friction gives a flatter fault
+(the paper): compare ``fault_dip_mean`` between scenes (``friction_dynamic`` attribute).
+
+Seismic (if shots.nc are given; dims ``shot, component, receiver, time``)
+-------------------------------------------------------------------------
+``traces_mean``, ``traces_std`` (trace-wise over realizations), ``rms_amplitude(realization,
+shot, component, receiver)`` (RMS over time) with ``rms_amplitude_mean`` / ``_std``,
+``trace_correlation_mean(shot, component, receiver)`` (zero-lag Pearson correlation of a
+receiver's traces, averaged over all pairs of realizations) and
+``gather_correlation(realization, realization_other, shot, component)`` (Pearson correlation
+of whole gathers between two realizations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from numpy.typing import NDArray
+
+from pipeline import metrics
+from pipeline.cli import stage_entry, stage_parser
+from pipeline.config import Scene, load_scene
+from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+
+LOG = logging.getLogger("pipeline.ensemble")
+
+#: Kind of a per-realization file, from its ``stage`` global attribute.
+KIND_OF_STAGE = {"grid": "strain", "rockphys": "model", "seismic": "shots", "fault": "dem"}
+#: Fields summarised per cell: name -> (kind of file, units, long name).
+FIELDS = {
+    "volumetric_strain": ("strain", "1", "relative volumetric strain (det F - 1)"),
+    "max_shear_strain": ("strain", "1", "maximum shear strain (Green-Lagrange)"),
+    "vp": ("model", "m s-1", "P-wave velocity"),
+    "vs": ("model", "m s-1", "S-wave velocity"),
+    "rho": ("model", "kg m-3", "density"),
+}
+FIELD_DIMS = ("throw", "z", "x")
+
+STRAIN_SPEC = {
+    "volumetric_strain": VarSpec("1", FIELD_DIMS, allow_nan=True),
+    "max_shear_strain": VarSpec("1", FIELD_DIMS, allow_nan=True),
+    "rock_mask": VarSpec(None, FIELD_DIMS),
+    "marker_layer": VarSpec(None, FIELD_DIMS),
+    "throw": VarSpec("m"),
+    "x": VarSpec("m"),
+    "z": VarSpec("m"),
+}
+MODEL_SPEC = {
+    "vp": VarSpec("m s-1", FIELD_DIMS, allow_nan=True),
+    "vs": VarSpec("m s-1", FIELD_DIMS, allow_nan=True),
+    "rho": VarSpec("kg m-3", FIELD_DIMS, allow_nan=True),
+    "rock_mask": VarSpec(None, FIELD_DIMS),
+    "throw": VarSpec("m"),
+    "x": VarSpec("m"),
+    "z": VarSpec("m"),
+}
+SHOTS_SPEC = {
+    "traces": VarSpec(None, ("shot", "component", "receiver", "time"), allow_nan=False),
+    "receiver_x": VarSpec("m", ("receiver",)),
+    "source_x": VarSpec("m", ("shot",)),
+    "time": VarSpec("s", ("time",)),
+}
+DEM_SPEC = {
+    "broken_bonds_total": VarSpec(None, ("throw",)),
+    "throw": VarSpec("m"),
+}
+SPECS = {"strain": STRAIN_SPEC, "model": MODEL_SPEC, "shots": SHOTS_SPEC, "dem": DEM_SPEC}
+
+FloatArray = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Realization:
+    """The files of one realization, by kind, and its seed."""
+
+    index: int
+    seed: int | None = None
+    files: dict[str, Path] = field(default_factory=dict)
+
+
+def collect_inputs(paths: Iterable[str | Path]) -> list[Realization]:
+    """Group per-realization files by their ``realization`` and ``stage`` attributes.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        strain.nc, model.nc, shots.nc, dem.nc files of any realizations, in any order.
+
+    Returns
+    -------
+    list of Realization
+        Sorted by realization index.
+
+    Raises
+    ------
+    InputError
+        A missing or unreadable file, an unknown stage, a file without a realization, the
+        same kind twice for a realization, files of different scenes, a kind present for
+        some realizations only, or no strain.nc at all.
+    """
+    groups: dict[int, Realization] = {}
+    scenes: dict[str, Path] = {}
+    for raw in paths:
+        path = Path(raw)
+        if not path.is_file():
+            raise InputError(f"{path}: no such file")
+        try:
+            with xr.open_dataset(path, engine="netcdf4") as handle:
+                attrs = dict(handle.attrs)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
+        stage = attrs.get("stage")
+        if stage not in KIND_OF_STAGE:
+            raise InputError(f"{path}: global attribute 'stage' is {stage!r}, expected one of "
+                             f"{', '.join(KIND_OF_STAGE)} (strain/model/shots/dem files)")
+        if "realization" not in attrs:
+            raise InputError(f"{path}: global attribute 'realization' is missing")
+        k = int(attrs["realization"])
+        kind = KIND_OF_STAGE[stage]
+        entry = groups.setdefault(k, Realization(k))
+        if kind in entry.files:
+            raise InputError(f"{path}: realization {k} already has a {kind} file ({entry.files[kind]})")
+        entry.files[kind] = path
+        if "seed" in attrs:
+            entry.seed = int(attrs["seed"])
+        scenes.setdefault(str(attrs.get("scene_sha256", "")), path)
+    if not groups:
+        raise InputError("no input files")
+    if len(scenes) > 1:
+        (_, a), (_, b) = list(scenes.items())[:2]
+        raise InputError(f"{b}: from a different scene than {a} (scene_sha256 differs)")
+    realizations = [groups[k] for k in sorted(groups)]
+    kinds = set().union(*(r.files for r in realizations))
+    for r in realizations:
+        if "strain" not in r.files:
+            raise InputError(f"realization {r.index}: no strain.nc among the inputs")
+        missing = kinds - set(r.files)
+        if missing:
+            some = next(iter(r.files.values()))
+            raise InputError(f"realization {r.index}: no {', '.join(sorted(missing))} file "
+                             f"(other realizations have one; e.g. beside {some})")
+    return realizations
+
+
+def _check_same(path: Path, name: str, ref: FloatArray, got: FloatArray) -> None:
+    if ref.shape != got.shape or not np.allclose(ref, got, rtol=0, atol=1e-6 * max(1.0, np.abs(ref).max())):
+        raise InputError(f"{path}: coordinate '{name}' differs from the first realization's")
+
+
+# ---------------------------------------------------------------------------------------------
+# NaN-aware statistics over axis 0 (realizations)
+# ---------------------------------------------------------------------------------------------
+
+
+def nan_quantile(a: FloatArray, q: Sequence[float]) -> FloatArray:
+    """Quantiles over axis 0 ignoring NaN, vectorised (``numpy.nanquantile``, linear method).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, ...)
+        Values, NaN where missing.
+    q : sequence of float
+        Quantile levels in [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (len(q), ...)
+        NaN where a column has no finite value.
+    """
+    a = np.asarray(a, float)
+    s = np.sort(a, axis=0)  # NaN sort to the end
+    n = np.isfinite(a).sum(axis=0)
+    out = np.full((len(q), *a.shape[1:]), np.nan)
+    for i, level in enumerate(q):
+        pos = level * np.maximum(n - 1, 0)
+        lo = np.floor(pos).astype(np.int64)
+        hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+        frac = pos - lo
+        v_lo = np.take_along_axis(s, lo[None], axis=0)[0]
+        v_hi = np.take_along_axis(s, hi[None], axis=0)[0]
+        # numpy's _lerp form, so that results match numpy.nanquantile to the last bit
+        val = v_lo + (v_hi - v_lo) * frac
+        val = np.where(frac >= 0.5, v_hi - (v_hi - v_lo) * (1 - frac), val)
+        out[i] = np.where(n > 0, val, np.nan)
+    return out
+
+
+def nan_stats(a: FloatArray, q: Sequence[float]) -> dict[str, FloatArray]:
+    """Count, mean, sample std (ddof 1), SEM and quantiles over axis 0, ignoring NaN.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, ...)
+        Values, NaN where missing.
+    q : sequence of float
+        Quantile levels.
+
+    Returns
+    -------
+    dict
+        ``count`` (int64), ``mean`` (NaN where count 0), ``std`` and ``sem`` (NaN where
+        count < 2), ``quantile`` (shape ``(len(q), ...)``).
+    """
+    a = np.asarray(a, float)
+    count = np.isfinite(a).sum(axis=0)
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(a, axis=0)
+        std = np.nanstd(a, axis=0, ddof=1)
+    std = np.where(count >= 2, std, np.nan)
+    sem = np.where(count >= 2, std / np.sqrt(np.maximum(count, 1)), np.nan)
+    return {"count": count.astype(np.int64), "mean": np.where(count >= 1, mean, np.nan),
+            "std": std, "sem": sem, "quantile": nan_quantile(a, q)}
+
+
+def running_sem(a: FloatArray) -> FloatArray:
+    """SEM from the first ``n`` entries along axis 0, for ``n = 1 .. N``, ignoring NaN.
+
+    Parameters
+    ----------
+    a : ndarray, shape (N, ...)
+        Values, NaN where missing.
+
+    Returns
+    -------
+    ndarray, shape (N, ...)
+        ``out[n - 1]`` = sample std (ddof 1) / sqrt(count) of ``a[:n]``; NaN where fewer
+        than two values. Welford's update, on values shifted by their overall mean.
+    """
+    a = np.asarray(a, float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        shift = np.nan_to_num(np.nanmean(a, axis=0))
+    cnt = np.zeros(a.shape[1:])
+    mean = np.zeros(a.shape[1:])
+    m2 = np.zeros(a.shape[1:])
+    out = np.full(a.shape, np.nan)
+    for n in range(a.shape[0]):
+        v = a[n] - shift
+        ok = np.isfinite(v)
+        cnt = cnt + ok
+        delta = np.where(ok, v - mean, 0.0)
+        mean = mean + np.where(ok, delta / np.maximum(cnt, 1), 0.0)
+        m2 = m2 + np.where(ok, delta * (np.where(ok, v, 0.0) - mean), 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[n] = np.where(cnt >= 2, np.sqrt(m2 / (cnt - 1)) / np.sqrt(cnt), np.nan)
+    return out
+
+
+def _cell_mean(a: FloatArray, mask: NDArray[np.bool_] | None = None) -> FloatArray:
+    """Mean over the trailing two (z, x) axes of the finite (and masked-in) values."""
+    a = np.where(mask, a, np.nan) if mask is not None else a
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(a, axis=(-2, -1))
+
+
+# ---------------------------------------------------------------------------------------------
+# Seismic statistics
+# ---------------------------------------------------------------------------------------------
+
+
+def trace_statistics(traces: FloatArray) -> dict[str, FloatArray]:
+    """Statistics of shot gathers over realizations.
+
+    Parameters
+    ----------
+    traces : ndarray, shape (N, shot, component, receiver, time)
+
+    Returns
+    -------
+    dict
+        ``mean``, ``std`` (ddof 1; NaN if N < 2) of shape (shot, component, receiver, time);
+        ``rms`` (N, shot, component, receiver); ``correlation_mean`` (shot, component,
+        receiver): zero-lag Pearson correlation of a receiver's traces averaged over pairs of
+        realizations (NaN if N < 2 or a trace is constant); ``gather_correlation`` (N, N,
+        shot, component): Pearson correlation of whole gathers.
+    """
+    t = np.asarray(traces, float)
+    n = t.shape[0]
+    mean = t.mean(axis=0)
+    std = t.std(axis=0, ddof=1) if n >= 2 else np.full(mean.shape, np.nan)
+    rms = np.sqrt(np.mean(t**2, axis=-1))
+    centred = t - t.mean(axis=-1, keepdims=True)
+    norm = np.sqrt(np.sum(centred**2, axis=-1, keepdims=True))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = centred / norm  # unit traces (NaN for a constant trace)
+    if n >= 2:
+        total = np.sum(u, axis=0)
+        pair_sum = 0.5 * (np.sum(total**2, axis=-1) - np.sum(u**2, axis=(0, -1)))
+        corr_mean = pair_sum / (n * (n - 1) / 2)
+    else:
+        corr_mean = np.full(t.shape[1:-1], np.nan)
+    g = t - t.mean(axis=(-2, -1), keepdims=True)
+    g = g.reshape(*t.shape[:3], -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gn = g / np.sqrt(np.sum(g**2, axis=-1, keepdims=True))
+    gather_corr = np.einsum("ascl,bscl->absc", gn, gn)
+    return {"mean": mean, "std": std, "rms": rms, "correlation_mean": corr_mean,
+            "gather_correlation": gather_corr}
+
+
+# ---------------------------------------------------------------------------------------------
+# The ensemble
+# ---------------------------------------------------------------------------------------------
+
+
+def _attrs(units: str, long_name: str, cell_methods: str | None = None, **extra: object) -> dict:
+    a: dict[str, object] = {"units": units, "long_name": long_name}
+    if cell_methods is not None:
+        a["cell_methods"] = cell_methods
+    a.update(extra)
+    return a
+
+
+def _metric_scales(scene: Scene, x: FloatArray, z: FloatArray) -> tuple[float, float]:
+    """Column distance range [near, far] of the throw measurement [m]."""
+    h = float(np.median(np.diff(x))) if x.size > 1 else scene.grid.spacing
+    near = max(10.0 * h, 0.1 * (z[-1] - z[0]))
+    far = near + max(0.2 * (x[-1] - x[0]), 10.0 * h)
+    return near, far
+
+
+METRICS = {
+    "fault_dip": ("degree", "dip of the main fault band from the horizontal towards the hanging wall"),
+    "fault_dip_lower": ("degree", "dip of the lower half of the main fault band"),
+    "fault_dip_upper": ("degree", "dip of the upper half of the main fault band"),
+    "fault_zone_width": ("m", "fault-zone width perpendicular to the band (median along dip)"),
+    "fault_throw": ("m", "throw measured on the marker-band boundaries"),
+    "surface_throw": ("m", "offset of the free surface across the fault"),
+    "broken_bonds": ("1", "number of broken bonds"),
+    "broken_bond_fraction": ("1", "fraction of the initial bonds broken"),
+}
+
+
+def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Dataset:
+    """Read the realizations' files and compute the ensemble dataset.
+
+    Parameters
+    ----------
+    scene : Scene
+        Gives the quantiles, the fault-zone thresholds and the fault's dip direction.
+    realizations : sequence of Realization
+        From :func:`collect_inputs`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The contents of ``ensemble.nc`` (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        An input lacks a variable, has wrong units or dims, or its grid, throws or
+        acquisition differ from the first realization's.
+    """
+    n_real = len(realizations)
+    q = tuple(float(v) for v in scene.ensemble.quantiles)
+    thr_s = scene.ensemble.threshold_max_shear_strain
+    thr_v = scene.ensemble.threshold_volumetric_strain
+    dip_dir = scene.fault.dip_direction
+    kinds = set(realizations[0].files)
+
+    ref = read_dataset(realizations[0].files["strain"], STRAIN_SPEC)
+    x, z, throws = (ref[c].values.astype(float) for c in ("x", "z", "throw"))
+    coord_attrs = {c: dict(ref[c].attrs) for c in ("x", "z", "throw")}
+    shape = (n_real, throws.size, z.size, x.size)
+    stacks = {f: np.full(shape, np.nan) for f, (k, *_) in FIELDS.items() if k in kinds}
+    rock = np.zeros(shape, bool)
+    near, far = _metric_scales(scene, x, z)
+    metric = {m: np.full((n_real, throws.size), np.nan) for m in METRICS}
+    width_profile = np.full((n_real, throws.size, z.size), np.nan)
+    centre = {c: np.full((n_real, throws.size), np.nan) for c in ("fault_centre_x", "fault_centre_z")}
+    shots_ref: xr.Dataset | None = None
+    traces: FloatArray | None = None
+
+    for r_i, real in enumerate(realizations):
+        s_path = real.files["strain"]
+        s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC)
+        for c, arr in (("x", x), ("z", z), ("throw", throws)):
+            _check_same(s_path, c, arr, s[c].values.astype(float))
+        mask = s["rock_mask"].values == 1
+        rock[r_i] = mask
+        for f in ("volumetric_strain", "max_shear_strain"):
+            stacks[f][r_i] = np.where(mask, s[f].values, np.nan)
+        if "model" in real.files:
+            m_path = real.files["model"]
+            m = read_dataset(m_path, MODEL_SPEC)
+            for c, arr in (("x", x), ("z", z), ("throw", throws)):
+                _check_same(m_path, c, arr, m[c].values.astype(float))
+            m_rock = m["rock_mask"].values == 1
+            for f in ("vp", "vs", "rho"):
+                stacks[f][r_i] = np.where(m_rock, m[f].values, np.nan)
+        # Fault metrics, per throw
+        shear = stacks["max_shear_strain"][r_i]
+        marker = np.where(mask, s["marker_layer"].values, -1)
+        surface = s["free_surface"].values if "free_surface" in s else None
+        for t_i in range(throws.size):
+            fit = metrics.fit_fault_band(x, z, shear[t_i], thr_s, dip_dir)
+            width, profile = metrics.band_width(x, z, shear[t_i], thr_s, fit)
+            throw_m, _ = metrics.marker_throw(x, z, marker[t_i], fit, dip_dir, near=near, far=far)
+            metric["fault_dip"][r_i, t_i] = fit.dip
+            metric["fault_dip_lower"][r_i, t_i] = fit.dip_lower
+            metric["fault_dip_upper"][r_i, t_i] = fit.dip_upper
+            metric["fault_zone_width"][r_i, t_i] = width
+            metric["fault_throw"][r_i, t_i] = throw_m
+            width_profile[r_i, t_i] = profile
+            centre["fault_centre_x"][r_i, t_i] = fit.x_c
+            centre["fault_centre_z"][r_i, t_i] = fit.z_c
+            if surface is not None:
+                metric["surface_throw"][r_i, t_i] = metrics.surface_throw(
+                    x, surface[t_i], fit, dip_dir, near=near, far=far)
+        if "dem" in real.files:
+            d_path = real.files["dem"]
+            d = read_dataset(d_path, DEM_SPEC)
+            d_throw = d["throw"].values.astype(float)
+            total = d["broken_bonds_total"].values.astype(float)
+            n_bonds = _initial_bonds(d)
+            for t_i, t in enumerate(throws):
+                hit = np.nonzero(np.isclose(d_throw, t, rtol=0, atol=1e-6 * max(1.0, abs(t))))[0]
+                if hit.size:
+                    metric["broken_bonds"][r_i, t_i] = total[hit[0]]
+                    if n_bonds:
+                        metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
+        if "shots" in real.files:
+            p_path = real.files["shots"]
+            p = read_dataset(p_path, SHOTS_SPEC)
+            if shots_ref is None:
+                shots_ref = p
+                traces = np.empty((n_real, *p["traces"].shape))
+            else:
+                for c in ("receiver_x", "source_x", "time"):
+                    _check_same(p_path, c, shots_ref[c].values.astype(float), p[c].values.astype(float))
+                if list(p["component"].values) != list(shots_ref["component"].values):
+                    raise InputError(f"{p_path}: components differ from the first realization's")
+            traces[r_i] = p["traces"].values
+        LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
+
+    coords = {
+        "realization": ("realization", np.array([r.index for r in realizations], np.int32),
+                        _attrs("1", "realization index")),
+        "seed": ("realization", np.array([-1 if r.seed is None else r.seed for r in realizations], np.int64),
+                 _attrs("1", "random seed of the realization")),
+        "throw": ("throw", throws, {**coord_attrs["throw"], **_attrs("m", "vertical throw of the fault")}),
+        "z": ("z", z, {**coord_attrs["z"], "units": "m",
+                       "long_name": coord_attrs["z"].get("long_name", "height above the model base")}),
+        "x": ("x", x, {**coord_attrs["x"], "units": "m",
+                       "long_name": coord_attrs["x"].get("long_name", "horizontal position")}),
+        "quantile": ("quantile", np.array(q), _attrs("1", "quantile level over realizations")),
+        "n_realizations": ("n_realizations", np.arange(1, n_real + 1, dtype=np.int32),
+                           _attrs("1", "number of realizations used (the first n)")),
+    }
+    data: dict[str, tuple] = {}
+    over = "realization"
+    for f, stack in stacks.items():
+        _, units, name = FIELDS[f]
+        st = nan_stats(stack, q)
+        valid = "(cells valid in count realizations)"
+        data[f"{f}_mean"] = (FIELD_DIMS, st["mean"], _attrs(units, f"ensemble mean of {name}",
+                                                            f"{over}: mean {valid}"))
+        data[f"{f}_std"] = (FIELD_DIMS, st["std"], _attrs(
+            units, f"ensemble standard deviation of {name}", f"{over}: standard_deviation {valid}",
+            comment="sample standard deviation (ddof = 1); NaN where fewer than 2 valid realizations"))
+        data[f"{f}_sem"] = (FIELD_DIMS, st["sem"], _attrs(
+            units, f"standard error of the ensemble mean of {name}",
+            f"{over}: standard_deviation {valid}", comment="std / sqrt(count)"))
+        data[f"{f}_quantile"] = (("quantile", *FIELD_DIMS), st["quantile"], _attrs(
+            units, f"ensemble quantiles of {name}", f"{over}: quantile {valid}",
+            comment="linear interpolation between order statistics (numpy.nanquantile 'linear')"))
+        data[f"{f}_count"] = (FIELD_DIMS, st["count"].astype(np.int32), _attrs(
+            "1", f"number of realizations in which the cell is rock with a finite {name}",
+            f"{over}: sum"))
+    rock_p = rock.mean(axis=0)
+    data["rock_probability"] = (FIELD_DIMS, rock_p, _attrs(
+        "1", "fraction of realizations in which the cell is rock", f"{over}: mean"))
+    with np.errstate(invalid="ignore"):
+        in_zone = rock & ((np.nan_to_num(stacks["max_shear_strain"], nan=-np.inf) > thr_s)
+                          | (np.abs(np.nan_to_num(stacks["volumetric_strain"], nan=0.0)) > thr_v))
+    zone_p = in_zone.mean(axis=0)
+    data["fault_zone_probability"] = (FIELD_DIMS, zone_p, _attrs(
+        "1", "fraction of realizations in which the cell is in the fault zone", f"{over}: mean",
+        comment=(f"fault zone: rock and max_shear_strain > {thr_s} or |volumetric_strain| > {thr_v}; "
+                 "denominator: all realizations")))
+    ever_zone = zone_p > 0
+    for f, stack in stacks.items():
+        _, units, name = FIELDS[f]
+        sem_n = running_sem(stack)
+        data[f"{f}_sem_domain_mean"] = (("n_realizations", "throw"), _cell_mean(sem_n), _attrs(
+            units, f"mean over cells of the SEM of {name} from the first n realizations",
+            "z: x: mean n_realizations: point"))
+        data[f"{f}_sem_fault_zone_mean"] = (("n_realizations", "throw"),
+                                            _cell_mean(sem_n, ever_zone[None]), _attrs(
+            units, f"mean over fault-zone cells of the SEM of {name} from the first n realizations",
+            "z: x: mean (where fault_zone_probability > 0) n_realizations: point"))
+    # Metrics
+    have_dem = "dem" in kinds
+    have_surface = bool(np.isfinite(metric["surface_throw"]).any())
+    for m, (units, name) in METRICS.items():
+        if m.startswith("broken_bond") and not have_dem:
+            continue
+        if m == "surface_throw" and not have_surface:
+            continue
+        vals = metric[m]
+        st = nan_stats(vals, q)
+        data[m] = (("realization", "throw"), vals, _attrs(units, name))
+        data[f"{m}_mean"] = (("throw",), st["mean"], _attrs(units, f"ensemble mean of the {name}",
+                                                            f"{over}: mean"))
+        data[f"{m}_std"] = (("throw",), st["std"], _attrs(units, f"ensemble standard deviation of the {name}",
+                                                          f"{over}: standard_deviation",
+                                                          comment="ddof = 1"))
+        data[f"{m}_sem_decay"] = (("n_realizations", "throw"), running_sem(vals), _attrs(
+            units, f"SEM of the ensemble mean {name} from the first n realizations",
+            f"{over}: standard_deviation"))
+    data["fault_zone_width_profile"] = (("realization", "throw", "z"), width_profile, _attrs(
+        "m", "fault-zone width perpendicular to the band, per height along dip"))
+    data["fault_centre_x"] = (("realization", "throw"), centre["fault_centre_x"],
+                              _attrs("m", "x of the weighted centre of the fitted fault line"))
+    data["fault_centre_z"] = (("realization", "throw"), centre["fault_centre_z"],
+                              _attrs("m", "height of the weighted centre of the fitted fault line"))
+    if traces is not None and shots_ref is not None:
+        _add_seismic(data, coords, traces, shots_ref)
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs.update(_global_attrs(scene, realizations, thr_s, thr_v, near, far))
+    return ds
+
+
+def _initial_bonds(d: xr.Dataset) -> float:
+    for key in ("n_bonds_initial", "bonds_total"):
+        if key in d.variables:
+            return float(np.asarray(d[key].values).ravel()[0])
+        if key in d.attrs:
+            return float(d.attrs[key])
+    return 0.0
+
+
+def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset) -> None:
+    st = trace_statistics(traces)
+    units = str(ref["traces"].attrs.get("units", "1"))
+    comp = [str(c) for c in ref["component"].values] if "component" in ref.coords else [
+        str(i) for i in range(traces.shape[2])]
+    coords["component"] = ("component", np.array(comp, dtype=object), _attrs("1", "receiver component"))
+    for c in ("shot", "receiver"):
+        vals = ref[c].values if c in ref.coords else np.arange(ref.sizes[c])
+        coords[c] = (c, vals, _attrs("1", f"{c} index"))
+    coords["time"] = ("time", ref["time"].values, _attrs("s", "time after source ignition"))
+    coords["receiver_x"] = ("receiver", ref["receiver_x"].values, _attrs("m", "receiver position x"))
+    coords["source_x"] = ("shot", ref["source_x"].values, _attrs("m", "source position x"))
+    coords["realization_other"] = ("realization_other", coords["realization"][1],
+                                   _attrs("1", "realization index (second of a pair)"))
+    dims = ("shot", "component", "receiver", "time")
+    data["traces_mean"] = (dims, st["mean"], _attrs(units, "ensemble mean of the traces",
+                                                    "realization: mean"))
+    data["traces_std"] = (dims, st["std"], _attrs(units, "ensemble standard deviation of the traces",
+                                                  "realization: standard_deviation", comment="ddof = 1"))
+    data["rms_amplitude"] = (("realization", *dims[:3]), st["rms"], _attrs(
+        units, "RMS amplitude of the trace", "time: root_mean_square"))
+    rms_st = nan_stats(st["rms"], (0.5,))
+    data["rms_amplitude_mean"] = (dims[:3], rms_st["mean"], _attrs(
+        units, "ensemble mean of the RMS trace amplitude", "time: root_mean_square realization: mean"))
+    data["rms_amplitude_std"] = (dims[:3], rms_st["std"], _attrs(
+        units, "ensemble standard deviation of the RMS trace amplitude",
+        "time: root_mean_square realization: standard_deviation"))
+    data["trace_correlation_mean"] = (dims[:3], st["correlation_mean"], _attrs(
+        "1", "zero-lag correlation of a receiver's traces, mean over pairs of realizations",
+        "realization: mean (over pairs)"))
+    data["gather_correlation"] = (("realization", "realization_other", "shot", "component"),
+                                  st["gather_correlation"], _attrs(
+        "1", "zero-lag correlation of whole shot gathers between two realizations"))
+
+
+def _global_attrs(scene: Scene, realizations: Sequence[Realization], thr_s: float, thr_v: float,
+                  near: float, far: float) -> dict[str, object]:
+    frictions = {name: m.friction_dynamic for name, m in scene.materials.items()}
+    return {
+        "title": f"ensemble statistics of scene {scene.name} over {len(realizations)} realizations",
+        "n_realizations": len(realizations),
+        "realizations": " ".join(str(r.index) for r in realizations),
+        "seeds": " ".join(str(r.seed) for r in realizations),
+        "input_paths": "; ".join(str(p) for r in realizations for p in r.files.values()),
+        "threshold_max_shear_strain": float(thr_s),
+        "threshold_volumetric_strain": float(thr_v),
+        "quantiles": " ".join(str(v) for v in scene.ensemble.quantiles),
+        "fault_dip_imposed": float(scene.fault.dip),
+        "fault_dip_direction": scene.fault.dip_direction,
+        "friction_dynamic": "; ".join(f"{k}: {v}" for k, v in frictions.items()),
+        "friction_dynamic_min": float(min(frictions.values())),
+        "throw_columns_near": float(near),
+        "throw_columns_far": float(far),
+        "masking": ("per-cell statistics use only the realizations where the cell is rock with a finite "
+                    "value (count in <field>_count); mean and quantiles need 1, std and SEM 2 values"),
+    }
+
+
+def _run(args: argparse.Namespace) -> None:
+    scene = load_scene(args.scene)
+    realizations = collect_inputs(args.files)
+    with xr.open_dataset(realizations[0].files["strain"], engine="netcdf4") as handle:
+        name, sha = handle.attrs.get("scene_name"), handle.attrs.get("scene_sha256")
+    if name is not None and name != scene.name:
+        raise InputError(f"{realizations[0].files['strain']}: from scene '{name}', not '{scene.name}'")
+    ds = build_ensemble(scene, realizations)
+    if sha is not None and sha != scene.sha256:
+        LOG.warning("the inputs were made with a different resolution of scene '%s' (sha256 %s, "
+                    "--scene has %s)", scene.name, sha, scene.sha256)
+        ds.attrs["inputs_scene_sha256"] = sha
+    inputs = [p for r in realizations for p in r.files.values()]
+    write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs)
+    fin = ds["fault_dip"].isel(throw=-1).values
+    LOG.info("wrote %s: %d realizations; dip at throw %.1f m: %s deg", args.out, len(realizations),
+             float(ds["throw"][-1]), ", ".join("nan" if not math.isfinite(v) else f"{v:.1f}" for v in fin))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m pipeline.ensemble``; returns the exit code."""
+    parser = stage_parser("ensemble", "Ensemble statistics, fault metrics and trace statistics over "
+                                      "the realizations of a scene.")
+    parser.add_argument("files", nargs="+", metavar="FILE",
+                        help="per-realization strain.nc, model.nc, shots.nc and dem.nc files")
+    return stage_entry(_run, parser, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
