@@ -513,8 +513,16 @@ def dem_dataset(
 
 
 def read_dem(path: str | Path) -> xr.Dataset:
-    """Read ``dem.nc`` with the checks the strain stage needs."""
-    return read_dataset(path, DEM_REQUIRED)
+    """Read ``dem.nc`` with the checks the strain stage needs (``z_initial`` optional, in m)."""
+    ds = read_dataset(path, DEM_REQUIRED)
+    if "z_initial" in ds:
+        units = ds["z_initial"].attrs.get("units")
+        if units != "m" or ds["z_initial"].dims != ("particle",):
+            raise InputError(f"{path}: variable 'z_initial' must be (particle,) in 'm', got "
+                             f"{ds['z_initial'].dims} in '{units}'")
+        if not np.isfinite(ds["z_initial"].values).all():
+            raise InputError(f"{path}: variable 'z_initial' holds NaN values, none allowed")
+    return ds
 
 
 # ------------------------------------------------------------------ fault band statistic
@@ -564,17 +572,23 @@ def fault_band_statistic(
     gam = sel["max_shear_strain"].values
 
     def ratio(a: float, b: float) -> float:
+        if not (np.isfinite(a) and np.isfinite(b)):
+            return float("nan")
         return float(a / b) if b > 0 else float("inf")
+
+    def mean(values: np.ndarray) -> float:
+        values = values[np.isfinite(values)]
+        return float(values.mean()) if values.size else float("nan")
 
     res = {
         "throw": float(sel["throw"]),
         "half_width": float(half_width),
         "band_cells": int(band.sum()),
         "away_cells": int(away.sum()),
-        "band_abs_volumetric": float(np.nanmean(eps[band])),
-        "away_abs_volumetric": float(np.nanmean(eps[away])),
-        "band_shear": float(np.nanmean(gam[band])),
-        "away_shear": float(np.nanmean(gam[away])),
+        "band_abs_volumetric": mean(eps[band]),
+        "away_abs_volumetric": mean(eps[away]),
+        "band_shear": mean(gam[band]),
+        "away_shear": mean(gam[away]),
     }
     res["ratio_volumetric"] = ratio(res["band_abs_volumetric"], res["away_abs_volumetric"])
     res["ratio_shear"] = ratio(res["band_shear"], res["away_shear"])
