@@ -163,6 +163,27 @@ def test_affine_recovered_on_grid(packing, small_scene, name):
     assert np.nanmax(np.abs(first["volumetric_strain"].values)) < TOL
 
 
+def test_smooth_field_converges_second_order(packing):
+    # x = X + a sin(kX) + c sin(kZ), z = Z + b sin(kZ): the fitted F differs from the local
+    # analytic F by the neglected Taylor term, |error| <= (a + b + c) k^2 D (D = 2 m, the
+    # neighbourhood size), so halving k quarters the error (ratio > 3 asserted).
+    x, z, r = packing
+    nb = sk.reference_neighbourhood(x, z, r)
+    ok = nb.flag == sk.FLAG_OK
+    a, b, c = 0.3, 0.2, 0.1
+    errors = []
+    for wavelength in (30.0, 60.0, 120.0):
+        k = 2 * np.pi / wavelength
+        xn = x + a * np.sin(k * x) + c * np.sin(k * z)
+        zn = z + b * np.sin(k * z)
+        exact = (1 + a * k * np.cos(k * x)) * (1 + b * k * np.cos(k * z)) - 1
+        eps = sk.particle_strain(nb, x, z, xn, zn)[0]
+        err = np.abs(eps - exact)[ok].max()
+        assert err < (a + b + c) * k * k * 2.0
+        errors.append(err)
+    assert errors[0] / errors[1] > 3.0 and errors[1] / errors[2] > 3.0
+
+
 def test_rigid_rotation_gives_no_strain(packing, small_scene):
     x, z, r = packing
     th = np.radians(30.0)
