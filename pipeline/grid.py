@@ -82,18 +82,14 @@ class GridSpec:
     def from_scene(cls, scene: Scene) -> GridSpec:
         """The scene's grid: ``grid.window`` covered by cells of ``grid.spacing``.
 
-        The number of cells is ``round(extent / spacing)``; a window that is not a whole
-        number of cells (to 1e-6 of a cell) is refused.
+        The cells start at ``(x_min, z_min)``; their number along each axis is
+        ``ceil(extent / spacing)`` (to 1e-6 of a cell), so a window that is not a whole number
+        of cells is extended by less than one cell at ``x_max`` / ``z_max``.
         """
         w, h = scene.grid.window, scene.grid.spacing
         counts = []
-        for key, lo, hi in (("x", w.x_min, w.x_max), ("z", w.z_min, w.z_max)):
-            n = (hi - lo) / h
-            if abs(n - round(n)) > 1e-6:
-                raise InputError(
-                    f"grid.window: the {key} extent {hi - lo} m is not a whole number of cells of {h} m"
-                )
-            counts.append(int(round(n)))
+        for lo, hi in ((w.x_min, w.x_max), (w.z_min, w.z_max)):
+            counts.append(max(1, int(np.ceil((hi - lo) / h - 1e-6))))
         return cls(float(w.x_min), float(w.z_min), float(h), counts[0], counts[1])
 
     @property

@@ -312,6 +312,15 @@ def test_material_and_marker_layers(packing, small_scene):
     assert ds.attrs["material_names"] == "rock soft"
 
 
+def test_grid_spec_cells(small_scene):
+    g = gm.GridSpec.from_scene(small_scene)
+    assert (g.nx, g.nz) == (90, 40)
+    np.testing.assert_allclose(g.x[[0, -1]], [-19.0, 159.0], rtol=1e-15)
+    g = gm.GridSpec.from_scene(small_scene.replace(**{"grid.spacing": 3.0}))  # 180/3, 80/3 = 26.7
+    assert (g.nx, g.nz) == (60, 27)
+    assert g.z_min + g.nz * g.spacing >= 60.0
+
+
 def test_marker_band_indices():
     idx = gm.marker_band(np.array([-1.0, 0.0, 9.99, 10.0, 99.9, 100.0, 150.0]), 100.0, 10)
     np.testing.assert_array_equal(idx, [0, 0, 0, 1, 9, 9, 9])
