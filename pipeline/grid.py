@@ -127,7 +127,23 @@ class StrainOptions:
 
 @dataclass
 class GriddedThrow:
-    """Gridded fields of one throw (arrays of shape (nz, nx) unless stated)."""
+    """Gridded fields of one throw.
+
+    Attributes
+    ----------
+    volumetric_strain, max_shear_strain : ndarray, shape (nz, nx)
+        Area-weighted strains (NaN outside rock).
+    solid_fraction : ndarray, shape (nz, nx)
+        Disc area in the cell over the cell area.
+    material, marker_layer : ndarray of int32, shape (nz, nx)
+        Dominant material and marker band by area (-1 outside rock).
+    rock_mask : ndarray of int8, shape (nz, nx)
+        1 rock, 0 no rock.
+    free_surface : ndarray, shape (nx,)
+        Highest disc point per column [m] (NaN where no disc).
+    filled_cells : int
+        Rock cells given the nearest valid cell's strain.
+    """
 
     volumetric_strain: NDArray[np.float64]
     max_shear_strain: NDArray[np.float64]
@@ -606,7 +622,18 @@ def fault_band_statistic_from_dem(
 
 
 def run(args: argparse.Namespace) -> Path:
-    """Do the stage for parsed command-line arguments."""
+    """Do the stage for parsed command-line arguments.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``scene``, ``input``, ``out``, ``plot`` and the numerical options of :func:`build_parser`.
+
+    Returns
+    -------
+    Path
+        The written ``strain.nc``.
+    """
     scene = load_scene(args.scene)
     dem = read_dem(args.input)
     opt = StrainOptions(
@@ -654,7 +681,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m pipeline.grid --scene S.yaml --input dem.nc --out strain.nc``."""
+    """Entry point: ``python -m pipeline.grid --scene S.yaml --input dem.nc --out strain.nc``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Command-line arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input (one line on stderr, nothing written).
+    """
     from pipeline.cli import stage_entry
 
     return stage_entry(run, build_parser(), argv)

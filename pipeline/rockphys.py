@@ -393,7 +393,18 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
 
 
 def run(args: argparse.Namespace) -> Path:
-    """Do the stage for parsed command-line arguments."""
+    """Do the stage for parsed command-line arguments.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``scene``, ``input`` and ``out``.
+
+    Returns
+    -------
+    Path
+        The written ``model.nc``.
+    """
     scene = load_scene(args.scene)
     strain = read_dataset(args.input, STRAIN_REQUIRED)
     ds = compute_model(strain, scene, source=str(args.input))
@@ -419,7 +430,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m pipeline.rockphys --scene S.yaml --input strain.nc --out model.nc``."""
+    """Entry point: ``python -m pipeline.rockphys --scene S.yaml --input strain.nc --out model.nc``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Command-line arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input (one line on stderr, nothing written).
+    """
     from pipeline.cli import stage_entry
 
     return stage_entry(run, build_parser(), argv)

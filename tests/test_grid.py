@@ -84,6 +84,11 @@ def test_disc_cell_weights_exact_cases():
     assert got.size == 4
     np.testing.assert_allclose(got, np.pi * 0.49 / 4, rtol=1e-14)
     assert sorted(cell[0][cell[0] >= 0]) == [2 * 10 + 1, 2 * 10 + 2, 3 * 10 + 1, 3 * 10 + 2]
+    # a disc centred on the grid's left edge keeps exactly the half inside the grid
+    cell, area = sk.disc_cell_weights(np.array([0.0]), np.array([5.0]), np.array([1.3]),
+                                      0.0, 0.0, 1.0, 10, 10)
+    assert area.sum() == pytest.approx(np.pi * 1.3**2 / 2, rel=1e-14)
+    assert (cell[area > 0] % 10 <= 1).all()
     # polydisperse discs on a fine grid: rows sum to pi R^2 to 1e-12
     rng = np.random.default_rng(1)
     n = 500
