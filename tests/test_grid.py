@@ -450,3 +450,22 @@ def test_paper_size_benchmark_under_a_minute():
     res = benchmark(n_target=290_000, n_throws=8)
     assert res["n_particles"] > 280_000
     assert res["wall_s"] < 60.0
+
+
+def test_plot_helpers(tmp_path, packing, small_scene):
+    import matplotlib.pyplot as plt
+
+    from pipeline import plotting
+
+    x, z, r = packing
+    ds = gm.compute_strain(dem_for(x, z, r, [sk.fault_displacement(x, z, 60.0, 60.0, 4.0)]), small_scene)
+    assert plotting.symmetric_limit(np.array([np.nan, -2.0, 1.0]), 1.0) == 2.0
+    assert plotting.symmetric_limit(np.array([np.nan])) == 1e-6
+    png = plotting.strain_panels(ds, tmp_path / "a" / "shear.png", field="max_shear_strain", throws=[1.0])
+    assert png.stat().st_size > 5_000
+    png = plotting.field_map(ds, "solid_fraction", tmp_path / "sf.png", throw=0.0)
+    assert png.stat().st_size > 5_000
+    fig, ax = plt.subplots()
+    assert plotting.field_map(ds, "volumetric_strain", "unused.png", ax=ax) is fig
+    plt.close(fig)
+    assert not (tmp_path / "unused.png").exists()
