@@ -1,0 +1,184 @@
+"""Rigid boundary segments with prescribed motion (DESIGN.md §4.1, Boundaries).
+
+A segment's end points move linearly with the fault slip ``s`` (metres along the fault):
+``p0(s) = a0 + b0 s`` and ``p1(s) = a1 + b1 s``; the material of the segment moves with
+velocity ``w * rate`` (what the friction sees). A segment whose length grows with the slip
+(the exposed footwall fault plane) is expressed the same way. Any other block kinematics
+can be written as such a list of segments.
+
+A vertex shared by two segments at a convex corner (seen from the discs) belongs to one
+segment only (``skip_start``/``skip_end`` on the other), so a disc touching the corner
+feels one contact, not two.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Vec = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One rigid line segment whose end points move linearly with the slip.
+
+    Parameters
+    ----------
+    name : str
+        Label (diagnostics).
+    a0, b0 : (float, float)
+        Start point at zero slip [m] and its rate of change with slip [m/m].
+    a1, b1 : (float, float)
+        End point at zero slip [m] and its rate of change with slip [m/m].
+    w : (float, float)
+        Material velocity per unit slip rate (unit vector of the block's motion, or 0).
+    skip_start, skip_end : bool
+        Whether the start/end vertex is left to the neighbouring segment.
+    """
+
+    name: str
+    a0: Vec
+    b0: Vec
+    a1: Vec
+    b1: Vec
+    w: Vec = (0.0, 0.0)
+    skip_start: bool = False
+    skip_end: bool = False
+
+    def endpoints(self, slip: float) -> tuple[Vec, Vec]:
+        """End points [m] at fault slip ``slip`` [m]."""
+        p0 = (self.a0[0] + self.b0[0] * slip, self.a0[1] + self.b0[1] * slip)
+        p1 = (self.a1[0] + self.b1[0] * slip, self.a1[1] + self.b1[1] * slip)
+        return p0, p1
+
+
+@dataclass(frozen=True)
+class Boundaries:
+    """A set of rigid segments, their slip rate and friction.
+
+    Parameters
+    ----------
+    segments : tuple of Segment
+        At most 32.
+    rate : float
+        Slip rate [m/s] while the boundaries move (faulting phase).
+    friction_static, friction_dynamic : float
+        Coulomb coefficients of the disc-segment contacts.
+    """
+
+    segments: tuple[Segment, ...]
+    rate: float = 0.0
+    friction_static: float = 0.3
+    friction_dynamic: float = 0.3
+
+    def __post_init__(self) -> None:
+        if len(self.segments) > 32:
+            raise ValueError(f"at most 32 boundary segments, got {len(self.segments)}")
+
+    @property
+    def speed_per_slip(self) -> float:
+        """Largest end-point displacement per unit slip (for the neighbour skin check)."""
+        best = 0.0
+        for seg in self.segments:
+            best = max(best, math.hypot(*seg.b0), math.hypot(*seg.b1))
+        return best
+
+
+def _mirror(seg: Segment, width: float) -> Segment:
+    """Mirror a segment about x = width / 2 (keeping the disc side consistent)."""
+
+    def px(p: Vec) -> Vec:
+        return (width - p[0], p[1])
+
+    def vx(p: Vec) -> Vec:
+        return (-p[0], p[1])
+
+    return Segment(seg.name, px(seg.a0), vx(seg.b0), px(seg.a1), vx(seg.b1), vx(seg.w),
+                   seg.skip_start, seg.skip_end)
+
+
+def fault_boundaries(
+    width: float,
+    height: float,
+    x0: float,
+    dip: float,
+    dip_direction: str = "right",
+    direction: str = "normal",
+    rate: float = 1.0,
+    friction: float = 0.3,
+    wall_height: float | None = None,
+) -> Boundaries:
+    """The rigid boundaries of a basement fault under a box of discs.
+
+    The left wall (x = 0) and the footwall base (z = 0 on the footwall side of ``x0``) are
+    fixed; the hanging-wall base and the far wall move along the slip vector (normal:
+    down-dip; reverse: up-dip). The fault plane through (x0, 0) at ``dip`` is a segment
+    from (x0, 0) to the hanging-wall base corner: for a normal fault it is the exposed
+    footwall face (fixed material), for a reverse fault the hanging-wall face (moving).
+    With ``dip_direction='left'`` everything is mirrored about the domain centre.
+
+    Parameters
+    ----------
+    width, height : float
+        Domain size [m]; z is up, the base is z = 0.
+    x0 : float
+        Where the fault meets the base [m].
+    dip : float
+        Dip angle [degrees] in (0, 90].
+    dip_direction : {'right', 'left'}
+        Side of ``x0`` on which the hanging wall lies.
+    direction : {'normal', 'reverse'}
+        Sense of motion of the hanging wall.
+    rate : float
+        Slip rate along the fault [m/s].
+    friction : float
+        Static and dynamic friction coefficient of the segments.
+    wall_height : float, optional
+        Height of the side walls [m] (default: twice the domain height).
+
+    Returns
+    -------
+    Boundaries
+    """
+    if dip_direction not in ("right", "left"):
+        raise ValueError(f"dip_direction must be 'right' or 'left', not {dip_direction!r}")
+    if direction not in ("normal", "reverse"):
+        raise ValueError(f"direction must be 'normal' or 'reverse', not {direction!r}")
+    top = 2.0 * height if wall_height is None else wall_height
+    if dip_direction == "left":
+        x0 = width - x0
+    rad = math.radians(dip)
+    cos = 0.0 if abs(math.cos(rad)) < 1e-15 else math.cos(rad)
+    sense = 1.0 if direction == "normal" else -1.0
+    u = (sense * cos, -sense * math.sin(rad))  # hanging-wall motion per unit slip
+    zero = (0.0, 0.0)
+    normal = direction == "normal"
+    segs = [
+        Segment("left_wall", (0.0, top), zero, (0.0, 0.0), zero),
+        Segment("footwall_base", (0.0, 0.0), zero, (x0, 0.0), zero),
+        # from (x0, 0) to the hanging-wall base corner; its length grows with the slip.
+        # Normal: the footwall corner at (x0, 0) is convex (vertex kept by the base);
+        # reverse: the hanging-wall corner at the far end is convex (kept by the HW base).
+        Segment("fault_plane", (x0, 0.0), zero, (x0, 0.0), u, zero if normal else u,
+                skip_start=normal, skip_end=not normal),
+        Segment("hangingwall_base", (x0, 0.0), u, (width, 0.0), u, u),
+        Segment("right_wall", (width, 0.0), u, (width, top), u, u),
+    ]
+    if dip_direction == "left":
+        segs = [_mirror(s, width) for s in segs]
+        names = {"left_wall": "right_wall", "right_wall": "left_wall"}
+        segs = [Segment(names.get(s.name, s.name), s.a0, s.b0, s.a1, s.b1, s.w, s.skip_start,
+                        s.skip_end) for s in segs]
+    return Boundaries(tuple(segs), rate=rate, friction_static=friction, friction_dynamic=friction)
+
+
+def box_boundaries(width: float, height: float, friction: float = 0.3) -> Boundaries:
+    """A fixed open box: left wall, base and right wall (no motion)."""
+    zero = (0.0, 0.0)
+    segs = (
+        Segment("left_wall", (0.0, height), zero, (0.0, 0.0), zero),
+        Segment("base", (0.0, 0.0), zero, (width, 0.0), zero),
+        Segment("right_wall", (width, 0.0), zero, (width, height), zero),
+    )
+    return Boundaries(segs, rate=0.0, friction_static=friction, friction_dynamic=friction)

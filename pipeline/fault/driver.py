@@ -1,0 +1,469 @@
+"""The faulting stage: settle, bond, fault, snapshot (``python -m pipeline.fault``).
+
+Recipe (DESIGN.md §3, §4.1; docs/contracts.md, dem.nc):
+
+1. read ``packing.nc`` (x, z, radius, mass, material, layer) and the scene;
+2. build the engine: contact law per material pair, the fault's rigid boundaries, the time
+   step from ``numerics.dt_safety`` (refused above the stability bound);
+3. settle under gravity until KE / (M g H) < ``numerics.settle_ke_tolerance`` (checked every
+   :data:`CHUNK` steps; failing past ``numerics.settle_max_time``);
+4. bond every pair with gap < r0 and save the settled reference (throw 0);
+5. move the hanging-wall boundaries at ``fault.rate`` along the slip vector, saving each
+   requested throw, and stop at the largest one;
+6. write ``dem.nc`` atomically. Checkpoints (``--resume``) are written every
+   ``numerics.checkpoint_every`` steps (at the next chunk boundary) and removed on success.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from pipeline.cli import StageError, stage_entry, stage_parser
+from pipeline.config import ConfigError, Scene, load_scene
+from pipeline.fault.boundaries import fault_boundaries
+from pipeline.fault.engine import ContactMaterial, DEMEngine, DEMError
+from pipeline.io import InputError, VarSpec, read_dataset, sha256_of, write_dataset
+
+log = logging.getLogger("pipeline.fault")
+
+#: steps between host checks (settling criterion, checkpoints, progress); a constant so
+#: that a run's step sequence does not depend on the device or on interruptions.
+CHUNK = 500
+CHECKPOINT_VERSION = 1
+
+PACKING_VARS = {
+    "x": VarSpec("m", ("particle",)),
+    "z": VarSpec("m", ("particle",)),
+    "radius": VarSpec("m", ("particle",)),
+    "mass": VarSpec("kg m-1", ("particle",)),
+    "material": VarSpec(None, ("particle",)),
+    "layer": VarSpec(None, ("particle",)),
+}
+
+
+def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
+    """Read and check ``packing.nc`` against the scene.
+
+    Raises
+    ------
+    InputError
+        Missing variables, wrong units, NaN, non-positive radius/mass, unknown material.
+    """
+    ds = read_dataset(path, PACKING_VARS)
+    n = ds.sizes.get("particle", 0)
+    if n == 0:
+        raise InputError(f"{path}: no particles")
+    for name in ("radius", "mass"):
+        if np.any(ds[name].values <= 0):
+            raise InputError(f"{path}: variable '{name}' holds non-positive values")
+    for name in ("x", "z"):
+        if not np.all(np.isfinite(ds[name].values)):
+            raise InputError(f"{path}: variable '{name}' holds non-finite values")
+    mat = ds["material"].values
+    if mat.dtype.kind not in "iu" or mat.min() < 0 or mat.max() >= len(scene.material_names):
+        raise InputError(
+            f"{path}: variable 'material' must hold integer indices 0..{len(scene.material_names) - 1} "
+            f"(materials {', '.join(scene.material_names)})"
+        )
+    return ds
+
+
+def build_engine(scene: Scene, packing: xr.Dataset, device: str = "cpu") -> DEMEngine:
+    """The engine for a scene and a packing (time step checked against its bound).
+
+    Raises
+    ------
+    ConfigError
+        The scene's time step exceeds the stability bound.
+    """
+    fault = scene.fault
+    max_throw = max(scene.snapshots.throws)
+    r_min = scene.particles.radius_min
+    mats = [
+        ContactMaterial(m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential,
+                        m.friction_static, m.friction_dynamic)
+        for m in scene.materials.values()
+    ]
+    bounds = fault_boundaries(
+        scene.domain.width, scene.domain.height, fault.x0, fault.dip, fault.dip_direction,
+        fault.direction, rate=fault.rate, friction=scene.dem.wall_friction,
+        wall_height=2.0 * scene.domain.height + max_throw,
+    )
+    num = scene.numerics
+    try:
+        return DEMEngine(
+            packing["x"].values, packing["z"].values, packing["radius"].values, packing["mass"].values,
+            packing["material"].values.astype(np.int32), mats, bounds,
+            gravity=scene.dem.gravity, damping=scene.dem.damping,
+            bond_range=scene.bond_range if scene.dem.bonds else 0.0,
+            bonds=scene.dem.bonds, friction=scene.dem.friction, dt_safety=num.dt_safety,
+            mass_scaling=num.mass_scaling, precision=num.precision, skin=num.skin * r_min,
+            neighbour_capacity=num.neighbour_capacity, max_slip=fault.slip_for_throw(max_throw),
+            device=device, batch=CHUNK,
+        )
+    except DEMError as exc:
+        if "stability bound" in str(exc):
+            raise ConfigError(f"numerics.dt_safety: {exc}") from None
+        raise StageError(str(exc)) from None
+
+
+class _Progress:
+    """A tqdm bar on a terminal (throw, steps/s, ETA); nothing in logs."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.bar = None
+        if sys.stderr.isatty():
+            with contextlib.suppress(ImportError):
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc=desc, unit="step", unit_scale=True, file=sys.stderr,
+                                dynamic_ncols=True)
+
+    def update(self, steps: int, **postfix: str) -> None:
+        if self.bar is not None:
+            self.bar.update(steps)
+            if postfix:
+                self.bar.set_postfix(postfix, refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class FaultRun:
+    """One faulting run: host-side bookkeeping around a :class:`DEMEngine`.
+
+    Parameters
+    ----------
+    scene : Scene
+    packing : xarray.Dataset
+    device : str
+    checkpoint : Path or None
+        Where checkpoints go (None: no checkpoints).
+    key : str
+        Identifies the inputs; a checkpoint with another key is not resumed.
+    """
+
+    def __init__(self, scene: Scene, packing: xr.Dataset, device: str, checkpoint: Path | None,
+                 key: str) -> None:
+        self.scene = scene
+        self.packing = packing
+        self.engine = build_engine(scene, packing, device)
+        self.checkpoint = checkpoint
+        self.key = key
+        eng = self.engine
+        self.tau = eng.tau
+        self.ref_energy = float(np.sum(eng.mass_np)) * (scene.dem.gravity or 9.81) * scene.domain.height
+        self.phase = "settle"
+        self.settle_steps = 0
+        self.settle_ke = math.nan
+        self.n_bonds = 0
+        self.snapshots: list[dict[str, np.ndarray | float | int]] = []
+        self.wall = {"settle": 0.0, "fault": 0.0}
+        self.last_checkpoint = 0
+        fault = scene.fault
+        self.slip_targets = [fault.slip_for_throw(t) for t in scene.snapshots.throws]
+        ds = fault.rate * self.tau
+        self.target_steps = [int(math.ceil(s / ds - 1e-9)) for s in self.slip_targets]
+
+    # ------------------------------------------------------------- checkpoints
+    def save_checkpoint(self) -> None:
+        """Write the full state atomically (temporary file, fsync, rename)."""
+        if self.checkpoint is None:
+            return
+        state = {f"engine/{k}": v for k, v in self.engine.get_state().items()}
+        meta = {
+            "version": CHECKPOINT_VERSION, "key": self.key, "phase": self.phase,
+            "settle_steps": self.settle_steps, "settle_ke": self.settle_ke, "n_bonds": self.n_bonds,
+            "wall_settle": self.wall["settle"], "wall_fault": self.wall["fault"],
+            "n_snapshots": len(self.snapshots),
+        }
+        for key, val in meta.items():
+            state[f"meta/{key}"] = np.array(val)
+        for i, snap in enumerate(self.snapshots):
+            for key, val in snap.items():
+                state[f"snap{i}/{key}"] = np.asarray(val)
+        path = self.checkpoint
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **state)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
+        self.last_checkpoint = self.engine.steps_done
+
+    def load_checkpoint(self) -> bool:
+        """Restore from the checkpoint if it exists and matches the inputs."""
+        if self.checkpoint is None or not self.checkpoint.is_file():
+            return False
+        with np.load(self.checkpoint) as data:
+            files = {k: data[k] for k in data.files}
+        if int(files.get("meta/version", -1)) != CHECKPOINT_VERSION or str(files.get("meta/key")) != self.key:
+            log.warning("checkpoint %s is from other inputs; starting afresh", self.checkpoint)
+            return False
+        self.engine.set_state({k[len("engine/"):]: v for k, v in files.items() if k.startswith("engine/")})
+        self.phase = str(files["meta/phase"])
+        self.settle_steps = int(files["meta/settle_steps"])
+        self.settle_ke = float(files["meta/settle_ke"])
+        self.n_bonds = int(files["meta/n_bonds"])
+        self.wall = {"settle": float(files["meta/wall_settle"]), "fault": float(files["meta/wall_fault"])}
+        self.snapshots = []
+        for i in range(int(files["meta/n_snapshots"])):
+            prefix = f"snap{i}/"
+            snap = {k[len(prefix):]: v for k, v in files.items() if k.startswith(prefix)}
+            self.snapshots.append(snap)
+        self.last_checkpoint = self.engine.steps_done
+        log.info("resumed from %s at step %d (%s)", self.checkpoint, self.engine.steps_done, self.phase)
+        return True
+
+    def _chunk(self, steps: int, moving: bool) -> None:
+        t0 = time.perf_counter()
+        try:
+            self.engine.run(steps, moving=moving)
+        except DEMError as exc:
+            raise StageError(str(exc)) from None
+        self.wall["fault" if moving else "settle"] += time.perf_counter() - t0
+        every = self.scene.numerics.checkpoint_every
+        if self.engine.steps_done // every > self.last_checkpoint // every:
+            self.save_checkpoint()
+
+    # ------------------------------------------------------------------ phases
+    def settle(self) -> None:
+        """Run until KE / (M g H) < tolerance; StageError past settle_max_time."""
+        num = self.scene.numerics
+        max_steps = int(math.ceil(num.settle_max_time / self.tau))
+        bar = _Progress(max_steps, "settle")
+        bar.update(self.engine.steps_done)
+        while self.phase == "settle":
+            self.settle_steps = self.engine.steps_done
+            ke = self.engine.kinetic_energy()
+            if not math.isfinite(ke):
+                raise StageError(f"numerical blow-up while settling: kinetic energy {ke}")
+            ratio = ke / self.ref_energy
+            if ratio < num.settle_ke_tolerance and self.settle_steps > 0:
+                self.settle_ke = ke
+                self.phase = "bond"
+                break
+            if self.settle_steps >= max_steps:
+                raise StageError(
+                    f"settling did not converge: KE/(M g H) = {ratio:.3g} > {num.settle_ke_tolerance:g} "
+                    f"after {self.settle_steps} steps ({self.settle_steps * self.tau:.3g} s > "
+                    f"numerics.settle_max_time = {num.settle_max_time:g} s)"
+                )
+            self._chunk(CHUNK, moving=False)
+            bar.update(CHUNK, ke=f"{ratio:.2e}")
+        bar.close()
+        log.info("settled after %d steps (%.3g s), KE = %.4g J/m", self.settle_steps,
+                 self.settle_steps * self.tau, self.settle_ke)
+
+    def _snapshot(self, throw: float) -> dict[str, np.ndarray | float | int]:
+        eng = self.engine
+        pos = eng.positions()
+        vel = eng.velocities()
+        return {
+            "throw": float(throw), "x": pos[:, 0], "z": pos[:, 1], "vx": vel[:, 0], "vz": vel[:, 1],
+            "broken": eng.broken_bonds().astype(np.int32), "ke": eng.kinetic_energy(),
+            "ee": eng.elastic_energy(), "time": eng.fault_steps * self.tau, "step": eng.steps_done,
+            "wall_throw": eng.slip * math.sin(math.radians(self.scene.fault.dip)),
+        }
+
+    def bond(self) -> None:
+        """Form the bonds of the settled packing and record the reference snapshot."""
+        self.n_bonds = self.engine.form_bonds()
+        log.info("%d bonds formed (gap < r0 = %.4g m)", self.n_bonds, self.engine.r0)
+        self.snapshots = [self._snapshot(0.0)]
+        self.phase = "fault"
+        self.save_checkpoint()
+
+    def fault(self) -> None:
+        """Move the boundaries to each requested throw and record it."""
+        eng = self.engine
+        throws = self.scene.snapshots.throws
+        total = self.target_steps[-1]
+        bar = _Progress(total, "fault")
+        bar.update(eng.fault_steps)
+        for throw, target in zip(throws, self.target_steps, strict=True):
+            if any(abs(float(s["throw"]) - throw) < 1e-12 for s in self.snapshots):
+                continue
+            while eng.fault_steps < target:
+                m = min(CHUNK - eng.fault_steps % CHUNK, target - eng.fault_steps)
+                self._chunk(m, moving=True)
+                wall_throw = eng.slip * math.sin(math.radians(self.scene.fault.dip))
+                bar.update(m, throw=f"{wall_throw:.2f} m")
+            self.snapshots.append(self._snapshot(throw))
+            log.info("throw %.3g m reached at step %d (%d broken bonds)", throw, eng.steps_done,
+                     int(self.snapshots[-1]["broken"].sum()) // 2)
+        bar.close()
+        self.phase = "done"
+
+    def run(self) -> None:
+        """All phases from wherever the run stands."""
+        if self.phase == "settle":
+            self.settle()
+        if self.phase == "bond":
+            self.bond()
+        if self.phase == "fault":
+            self.fault()
+
+    # ------------------------------------------------------------------ output
+    def dataset(self) -> xr.Dataset:
+        """The dem.nc dataset (docs/contracts.md)."""
+        snaps = self.snapshots
+        pk = self.packing
+        eng = self.engine
+
+        def stack(key: str) -> np.ndarray:
+            return np.stack([np.asarray(s[key]) for s in snaps])
+
+        def scalars(key: str, dtype: type = np.float64) -> np.ndarray:
+            return np.array([s[key] for s in snaps], dtype=dtype)
+
+        tp = ("throw", "particle")
+        broken = stack("broken").astype(np.int32)
+        mat_attrs = {k: v for k, v in pk["material"].attrs.items()}
+        mat_attrs.setdefault("units", "1")
+        mat_attrs.setdefault("long_name", "material index")
+        layer_attrs = {k: v for k, v in pk["layer"].attrs.items()}
+        layer_attrs.setdefault("units", "1")
+        layer_attrs.setdefault("long_name", "layer index (bottom = 0)")
+        ds = xr.Dataset(
+            {
+                "x": (tp, stack("x"), {"units": "m", "long_name": "disc centre x"}),
+                "z": (tp, stack("z"), {"units": "m", "long_name": "disc centre height above the base",
+                                       "positive": "up"}),
+                "vx": (tp, stack("vx"), {"units": "m s-1", "long_name": "disc velocity x"}),
+                "vz": (tp, stack("vz"), {"units": "m s-1", "long_name": "disc velocity z (up)"}),
+                "broken_bonds": (tp, broken, {"units": "1", "long_name": "bonds of the disc broken so far"}),
+                "broken_bonds_total": ("throw", broken.sum(axis=1).astype(np.int64) // 2,
+                                       {"units": "1", "long_name": "bonds broken so far (pairs)"}),
+                "kinetic_energy": ("throw", scalars("ke"), {"units": "J m-1", "long_name": "kinetic energy"}),
+                "elastic_energy": ("throw", scalars("ee"),
+                                   {"units": "J m-1", "long_name": "energy stored in contact springs"}),
+                "time": ("throw", scalars("time"), {"units": "s", "long_name": "time since faulting began"}),
+                "step": ("throw", scalars("step", np.int64), {"units": "1", "long_name": "time step index"}),
+                "wall_throw": ("throw", scalars("wall_throw"),
+                               {"units": "m", "long_name": "vertical throw of the hanging-wall boundary"}),
+                "radius": ("particle", pk["radius"].values, {"units": "m", "long_name": "disc radius"}),
+                "mass": ("particle", pk["mass"].values,
+                         {"units": "kg m-1", "long_name": "disc mass per metre of thickness"}),
+                "material": ("particle", pk["material"].values.astype(np.int32), mat_attrs),
+                "layer": ("particle", pk["layer"].values.astype(np.int32), layer_attrs),
+                "z_initial": ("particle", stack("z")[0],
+                              {"units": "m", "long_name": "height in the settled reference", "positive": "up"}),
+            },
+            coords={"throw": ("throw", scalars("throw"), {"units": "m", "long_name": "vertical fault throw"})},
+        )
+        fault_steps = int(scalars("step", np.int64)[-1]) - int(scalars("step", np.int64)[0])
+        wall_total = self.wall["settle"] + self.wall["fault"]
+        info = eng.step_info
+        ds.attrs.update({
+            "timestep": self.tau, "stability_bound": info.tau_max, "dt_safety": info.tau / info.base,
+            "steps_total": int(eng.steps_done), "settle_steps": int(self.settle_steps),
+            "fault_steps": fault_steps, "settle_time": self.settle_steps * self.tau,
+            "settle_kinetic_energy": self.settle_ke, "settle_ke_ratio": self.settle_ke / self.ref_energy,
+            "n_bonds_initial": int(self.n_bonds), "bonds_total": int(self.n_bonds),
+            "bond_range": eng.r0, "n_particles": int(eng.n), "precision": eng.precision,
+            "wall_time_settle": self.wall["settle"], "wall_time_fault": self.wall["fault"],
+            "wall_time_total": wall_total,
+            "particle_steps_per_second": eng.n * eng.steps_done / wall_total if wall_total > 0 else 0.0,
+            "device": str(eng.device), "material_names": " ".join(self.scene.material_names),
+        })
+        return ds
+
+
+def run_fault(
+    scene_path: str | Path,
+    input_path: str | Path,
+    out_path: str | Path,
+    device: str = "cpu",
+    resume: bool = False,
+    checkpoint: str | Path | None = None,
+) -> Path:
+    """Run the faulting stage end to end and write ``dem.nc``.
+
+    Parameters
+    ----------
+    scene_path, input_path, out_path : path
+        Scene YAML, packing.nc, dem.nc.
+    device : str
+        ``cpu``, ``cuda`` or ``cuda:N``.
+    resume : bool
+        Continue from the checkpoint if one matching these inputs exists.
+    checkpoint : path, optional
+        Checkpoint file (default ``<out>.checkpoint.npz``).
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    scene = load_scene(scene_path)
+    device = _check_device(device)
+    packing = read_packing(input_path, scene)
+    out_path = Path(out_path)
+    ckpt = Path(checkpoint) if checkpoint else out_path.with_name(out_path.name + ".checkpoint.npz")
+    key = f"{scene.sha256}:{sha256_of(input_path)}"
+    runner = FaultRun(scene, packing, device, ckpt, key)
+    if resume:
+        runner.load_checkpoint()
+    runner.run()
+    path = write_dataset(runner.dataset(), out_path, stage="fault", scene=scene, inputs=[input_path])
+    with contextlib.suppress(FileNotFoundError):
+        ckpt.unlink()
+    return path
+
+
+def _check_device(device: str) -> str:
+    import warp as wp
+
+    wp.init()
+    try:
+        wp.get_device(device)
+    except (RuntimeError, ValueError) as exc:
+        raise ConfigError(f"--device {device}: not available ({exc})") from None
+    if device.startswith("cuda") and not wp.is_cuda_available():
+        raise ConfigError(f"--device {device}: no CUDA device available")
+    return device
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The stage's argument parser."""
+    parser = stage_parser("fault", "DEM faulting: settle, bond and fault a disc packing (dem.nc).")
+    parser.add_argument("--input", required=True, help="packing.nc of the pack stage")
+    parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N (default cpu)")
+    parser.add_argument("--resume", action="store_true", help="continue from a matching checkpoint")
+    parser.add_argument("--checkpoint", default=None, help="checkpoint file (default <out>.checkpoint.npz)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m pipeline.fault --scene S --input packing.nc --out dem.nc``."""
+    parser = build_parser()
+
+    def run(args: argparse.Namespace) -> None:
+        run_fault(args.scene, args.input, args.out, device=args.device, resume=args.resume,
+                  checkpoint=args.checkpoint)
+
+    return stage_entry(run, parser, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

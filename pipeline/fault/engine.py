@@ -1,0 +1,562 @@
+"""The DEM engine: device state of a disc assembly and its time stepping (DESIGN.md §4.1).
+
+:class:`DEMEngine` owns every device array (positions, velocities, forces, neighbour slots
+with their contact history and bond states, boundary segments, flags) and advances them
+with velocity Verlet (eq. 5) through the kernels of :mod:`pipeline.fault.kernels`. It knows
+nothing of files or scenes: the driver builds it from a packing and a scene.
+
+One step is: kick-drift (and the boundary clock), a neighbour rebuild when any particle or
+segment moved more than half the skin since the last one (the rebuild kernels run every
+step and return at once when no rebuild is due, so a batch of steps is a fixed sequence of
+launches, captured once into a CUDA graph on a GPU), then the force gather. Host checks
+(overflow, non-finite or runaway particles) happen between batches; a failure raises
+:class:`DEMError` and leaves nothing behind.
+
+Material pairs use the smaller static and dynamic friction coefficients of the two
+materials and the harmonic mean 2 K_a K_b / (K_a + K_b) of each stiffness (two springs in
+series, normalised so that equal materials keep K). Disc-segment contacts use the disc's
+own stiffnesses and the boundary friction.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from pipeline.fault import kernels as K
+from pipeline.fault.boundaries import Boundaries
+
+wp.config.quiet = True
+
+
+class DEMError(RuntimeError):
+    """A DEM run that cannot go on (unstable step, overflow, blow-up)."""
+
+
+@dataclass(frozen=True)
+class ContactMaterial:
+    """Micro-mechanical properties of one particle material.
+
+    Parameters
+    ----------
+    stiffness_repulsion, stiffness_attraction, stiffness_tangential : float
+        K_r^-, K_r^+, K_t [Pa = N/m per metre of thickness].
+    friction_static, friction_dynamic : float
+        mu_s >= mu_d.
+    """
+
+    stiffness_repulsion: float
+    stiffness_attraction: float
+    stiffness_tangential: float
+    friction_static: float
+    friction_dynamic: float
+
+
+def pair_tables(materials: Sequence[ContactMaterial]) -> dict[str, np.ndarray]:
+    """Pair property tables (row-major ``a * n + b``), symmetric by construction.
+
+    Stiffnesses: harmonic mean; friction coefficients: the smaller of the two.
+    """
+    n = len(materials)
+    out = {k: np.zeros(n * n) for k in ("k_rep", "k_att", "k_tan", "mu_s", "mu_d")}
+    for a in range(n):
+        for b in range(a, n):
+            ma, mb = materials[a], materials[b]
+            vals = {
+                "k_rep": _harmonic(ma.stiffness_repulsion, mb.stiffness_repulsion),
+                "k_att": _harmonic(ma.stiffness_attraction, mb.stiffness_attraction),
+                "k_tan": _harmonic(ma.stiffness_tangential, mb.stiffness_tangential),
+                "mu_s": min(ma.friction_static, mb.friction_static),
+                "mu_d": min(ma.friction_dynamic, mb.friction_dynamic),
+            }
+            for key, val in vals.items():
+                out[key][a * n + b] = val
+                out[key][b * n + a] = val
+    return out
+
+
+def _harmonic(a: float, b: float) -> float:
+    return 0.0 if a + b == 0.0 else 2.0 * a * b / (a + b)
+
+
+def max_contacts(r_min: float, r_max: float, r0: float) -> int:
+    """The paper's bound on the number of neighbours of a disc (section 'Integration').
+
+    dim J <= 2 pi / arctan(2 R_m / (R_M + R_m + r0)).
+    """
+    return int(math.floor(2.0 * math.pi / math.atan(2.0 * r_min / (r_max + r_min + r0))))
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Time step and its stability bound.
+
+    ``tau = C * min_i sqrt(M_i / K_max)``; the bound is the Gershgorin estimate of the
+    largest angular frequency of the linearised contact network, omega^2 <= 2 n_c K_max /
+    M_min with n_c the paper's neighbour bound plus two boundary contacts, and velocity
+    Verlet's limit tau omega < 2, i.e. ``tau_max = sqrt(2 / n_c) * min sqrt(M / K_max)``.
+    """
+
+    tau: float
+    tau_max: float
+    base: float
+    n_contacts: int
+
+
+class DEMEngine:
+    """Device state and time stepping of a 2D bonded-disc assembly.
+
+    Parameters
+    ----------
+    x, z : array_like
+        Disc centres [m] (z up).
+    radius, mass : array_like
+        Radii [m] and physical masses [kg per metre of thickness].
+    material : array_like of int
+        Material index of each disc into ``materials``.
+    materials : sequence of ContactMaterial
+    boundaries : Boundaries, optional
+        Rigid segments (none: free discs).
+    gravity : float
+        g [m/s^2]; 0 compiles gravity out.
+    damping : float
+        nu [kg/s per metre]; 0 compiles damping out.
+    bond_range : float
+        r0 [m].
+    bonds, friction : bool
+        Physics switches (compiled out when False).
+    dt_safety : float
+        C in tau = C min sqrt(M/K_max).
+    dt : float, optional
+        Explicit time step (overrides ``dt_safety``; still checked against the bound).
+    mass_scaling : float
+        Factor on the inertial masses (gravity uses the physical mass).
+    precision : {'float64', 'float32'}
+    skin : float
+        Neighbour skin [m].
+    neighbour_capacity : int
+        Contact slots per particle.
+    max_slip : float
+        Largest boundary slip [m] (sizes the cell grid).
+    device : str
+        Warp device (``cpu``, ``cuda``, ``cuda:N``).
+    batch : int
+        Steps between host checks (one CUDA graph per batch length).
+    """
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        z: np.ndarray,
+        radius: np.ndarray,
+        mass: np.ndarray,
+        material: np.ndarray,
+        materials: Sequence[ContactMaterial],
+        boundaries: Boundaries | None = None,
+        *,
+        gravity: float = 9.81,
+        damping: float = 100.0,
+        bond_range: float = 0.0,
+        bonds: bool = True,
+        friction: bool = True,
+        dt_safety: float = 0.1,
+        dt: float | None = None,
+        mass_scaling: float = 1.0,
+        precision: str = "float64",
+        skin: float = 0.1,
+        neighbour_capacity: int = 16,
+        max_slip: float = 0.0,
+        device: str = "cpu",
+        batch: int = 200,
+    ) -> None:
+        wp.init()
+        self.device = wp.get_device(device)
+        self.n = n = int(np.size(x))
+        if n < 1:
+            raise DEMError("the packing holds no particles")
+        radius = np.asarray(radius, dtype=np.float64)
+        mass = np.asarray(mass, dtype=np.float64)
+        material = np.asarray(material, dtype=np.int32)
+        if np.any(radius <= 0) or np.any(mass <= 0):
+            raise DEMError("radii and masses must be positive")
+        if material.min() < 0 or material.max() >= len(materials):
+            raise DEMError(f"material index outside 0..{len(materials) - 1}")
+        if mass_scaling <= 0:
+            raise DEMError(f"mass_scaling must be positive, got {mass_scaling}")
+        self.precision = precision
+        self.bonds_on = bool(bonds) and bond_range > 0
+        self.friction_on = bool(friction)
+        self.gravity = float(gravity)
+        self.damping = float(damping)
+        self.kern = K.make_kernels(precision, gravity != 0.0, self.bonds_on, self.friction_on, damping != 0.0)
+        self.np_real = np.float64 if precision == "float64" else np.float32
+        self.radius_np = radius
+        self.mass_np = mass
+        self.inertial_mass = mass * mass_scaling
+        self.material_np = material
+        self.boundaries = boundaries if boundaries is not None else Boundaries(())
+        self.r0 = float(bond_range)
+        self.skin = float(skin)
+        self.cap = int(neighbour_capacity)
+        self.batch = int(batch)
+        if self.cap < 1:
+            raise DEMError(f"neighbour_capacity must be >= 1, got {self.cap}")
+
+        tables = pair_tables(materials)
+        k_max = max(float(tables[k].max()) for k in ("k_rep", "k_att", "k_tan"))
+        if k_max <= 0:
+            raise DEMError("all stiffnesses are zero")
+        self.step_info = self._step_info(dt_safety, dt, k_max)
+        self.tau = self.step_info.tau
+
+        dev = self.device
+        real, vec = self.kern.real, self.kern.vec
+        pos = np.stack([np.asarray(x, np.float64), np.asarray(z, np.float64)], axis=1)
+        self._a = {}
+
+        def arr(name: str, data: np.ndarray, dtype: type) -> wp.array:
+            self._a[name] = wp.array(data, dtype=dtype, device=dev)
+            return self._a[name]
+
+        cap = self.cap
+        arr("x", pos.astype(self.np_real), vec)
+        arr("v", np.zeros((n, 2), self.np_real), vec)
+        arr("f", np.zeros((n, 2), self.np_real), vec)
+        arr("x_ref", pos.astype(self.np_real), vec)
+        arr("radius", radius.astype(self.np_real), real)
+        arr("inv_mass", (1.0 / self.inertial_mass).astype(self.np_real), real)
+        arr("weight", (mass * self.gravity).astype(self.np_real), real)
+        arr("material", material, wp.int32)
+        arr("nbr", np.zeros(cap * n, np.int32), wp.int32)
+        arr("nbr_count", np.zeros(n, np.int32), wp.int32)
+        arr("hist", np.zeros(cap * n, np.float32), wp.float32)
+        arr("bond", np.zeros(cap * n, np.int8), wp.int8)
+        arr("broken", np.zeros(n, np.int32), wp.int32)
+        for key in ("s_nbr", "s_hist", "s_bond"):
+            src = self._a[key[2:]]
+            self._a[key] = wp.zeros_like(src)
+        for key, val in tables.items():
+            arr(key, val.astype(self.np_real), real)
+        self.n_mat = len(materials)
+
+        segs = self.boundaries.segments
+        nw = max(len(segs), 1)
+        self.n_wall = len(segs)
+
+        def seg_field(name: str) -> np.ndarray:
+            out = np.zeros((nw, 2))
+            for k, seg in enumerate(segs):
+                out[k] = getattr(seg, name)
+            return out.astype(self.np_real)
+
+        for name in ("a0", "b0", "a1", "b1", "w"):
+            arr("wall_" + name, seg_field(name), vec)
+        arr("wall_p0", seg_field("a0"), vec)
+        arr("wall_p1", seg_field("a1"), vec)
+        arr("wall_u", np.zeros((nw, 2), self.np_real), vec)
+        wflag = np.zeros(nw, np.int32)
+        for k, seg in enumerate(segs):
+            wflag[k] = (K.WALL_SKIP_START if seg.skip_start else 0) | (K.WALL_SKIP_END if seg.skip_end else 0)
+        arr("wall_flag", wflag, wp.int32)
+        arr("wall_mask", np.zeros(n, np.int32), wp.int32)
+        arr("wall_hist", np.zeros(nw * n, np.float32), wp.float32)
+        arr("clock", np.zeros(1, np.int64), wp.int64)
+        arr("slip", np.zeros(2, self.np_real), real)
+        arr("flags", np.zeros(K.N_FLAGS, np.int32), wp.int32)
+        arr("energy", np.zeros(n, self.np_real), real)
+
+        self._setup_cells(pos, max_slip)
+        self._launches: dict[str, wp.Launch] | None = None
+        self._graphs: dict[tuple[int, bool], object] = {}
+        self.steps_done = 0
+        # first rebuild and force evaluation: F^0 at rest
+        self._set_flag(K.FLAG_REBUILD, 1)
+        self._rebuild_and_forces()
+        self._check_flags()
+
+    # ------------------------------------------------------------------ setup
+    def _step_info(self, dt_safety: float, dt: float | None, k_max: float) -> StepInfo:
+        base = float(np.sqrt(self.inertial_mass / k_max).min())
+        r_min, r_max = float(self.radius_np.min()), float(self.radius_np.max())
+        n_c = max_contacts(r_min, r_max, self.r0) + 2
+        tau_max = math.sqrt(2.0 / n_c) * base
+        tau = float(dt) if dt is not None else float(dt_safety) * base
+        if not tau > 0:
+            raise DEMError(f"time step must be positive, got {tau}")
+        if tau > tau_max:
+            raise DEMError(
+                f"time step tau = {tau:.6g} s exceeds the stability bound {tau_max:.6g} s "
+                f"(safety factor C = {tau / base:.4g} > C_max = {tau_max / base:.4g}; "
+                f"min sqrt(M/K_max) = {base:.6g} s, {n_c} contacts per disc)"
+            )
+        return StepInfo(tau=tau, tau_max=tau_max, base=base, n_contacts=n_c)
+
+    def _setup_cells(self, pos: np.ndarray, max_slip: float) -> None:
+        r_max, r_min = float(self.radius_np.max()), float(self.radius_np.min())
+        self.reach = self.r0 + self.skin
+        cell = 2.0 * r_max + self.reach
+        pts = [pos]
+        for seg in self.boundaries.segments:
+            for s in (0.0, max_slip):
+                p0, p1 = seg.endpoints(s)
+                pts.append(np.array([p0, p1]))
+        allp = np.concatenate(pts)
+        lo = allp.min(axis=0) - 2.0 * cell
+        hi = allp.max(axis=0) + 2.0 * cell
+        ncx = max(int(np.ceil((hi[0] - lo[0]) / cell)), 1)
+        ncz = max(int(np.ceil((hi[1] - lo[1]) / cell)), 1)
+        # densest count of centres in a cell: hexagonal packing at spacing 1.8 R_min
+        d = 1.8 * r_min
+        self.cell_cap = int(np.ceil((cell + d) ** 2 / (0.5 * math.sqrt(3.0) * d * d))) + 2
+        self.cell_size = cell
+        self.origin = lo
+        self.ncx, self.ncz = ncx, ncz
+        self._a["cell_count"] = wp.zeros(ncx * ncz, dtype=wp.int32, device=self.device)
+        self._a["cell_items"] = wp.zeros(ncx * ncz * self.cell_cap, dtype=wp.int32, device=self.device)
+
+    # ---------------------------------------------------------------- launches
+    def _make_launches(self, moving: bool) -> list[tuple[str, wp.Kernel, int, list]]:
+        a, k, real = self._a, self.kern, self.kern.real
+        n, tau = self.n, real(self.tau)
+        bnd = self.boundaries
+        step_limit = real(0.1 * float(self.radius_np.min()))
+        integrate = [
+            a["x"], a["v"], a["f"], a["inv_mass"], a["x_ref"], tau, real(0.5 * self.skin), step_limit,
+            int(moving), real(bnd.rate * self.tau), real(bnd.rate),
+            a["wall_a0"], a["wall_b0"], a["wall_a1"], a["wall_b1"], a["wall_w"],
+            a["wall_p0"], a["wall_p1"], a["wall_u"], real(bnd.speed_per_slip), self.n_wall,
+            a["clock"], a["slip"], a["flags"], n,
+        ]
+        return [("integrate", k.integrate, n + 1, integrate)] + self._rebuild_force_launches()
+
+    def _rebuild_force_launches(self) -> list[tuple[str, wp.Kernel, int, list]]:
+        a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
+        n = self.n
+        bnd = self.boundaries
+        origin = vec(float(self.origin[0]), float(self.origin[1]))
+        inv_cell = real(1.0 / self.cell_size)
+        cells = [origin, inv_cell, self.ncx, self.ncz, self.cell_cap, a["cell_count"], a["cell_items"]]
+        build = [a["flags"], a["x"], a["radius"], real(self.reach), *cells,
+                 a["nbr"], a["nbr_count"], a["hist"], a["bond"], a["s_nbr"], a["s_hist"], a["s_bond"],
+                 a["x_ref"], a["wall_p0"], a["wall_p1"], a["wall_mask"], a["wall_hist"], real(self.skin),
+                 self.n_wall, a["slip"], self.cap, n]
+        forces = [a["x"], a["v"], a["radius"], a["material"], a["weight"], a["nbr"], a["nbr_count"],
+                  a["hist"], a["bond"], a["broken"], a["k_rep"], a["k_att"], a["k_tan"], a["mu_s"],
+                  a["mu_d"], self.n_mat, a["wall_mask"], a["wall_p0"], a["wall_p1"], a["wall_u"],
+                  a["wall_flag"], a["wall_hist"], real(bnd.friction_static), real(bnd.friction_dynamic),
+                  real(self.r0), real(self.damping), real(self.tau), a["flags"], a["f"], n]
+        return [
+            ("clear", k.clear_cells, self.ncx * self.ncz, [a["flags"], a["cell_count"]]),
+            ("bin", k.bin_particles, n, [a["flags"], a["x"], *cells[:5], a["cell_count"], a["cell_items"]]),
+            ("build", k.build_lists, n, build),
+            ("forces", k.forces, n, forces),
+        ]
+
+    def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
+        for _name, kernel, dim, args in items:
+            wp.launch(kernel, dim=dim, inputs=args, device=self.device)
+
+    def _rebuild_and_forces(self) -> None:
+        self._launch(self._rebuild_force_launches())
+
+    # ------------------------------------------------------------------ flags
+    def _flags(self) -> np.ndarray:
+        return self._a["flags"].numpy()
+
+    def _set_flag(self, index: int, value: int) -> None:
+        flags = self._flags()
+        flags[index] = value
+        self._a["flags"].assign(flags)
+
+    def _check_flags(self) -> None:
+        flags = self._flags()
+        if flags[K.FLAG_NBR_OVERFLOW] > 0:
+            raise DEMError(
+                f"neighbour capacity exceeded: a particle has {int(flags[K.FLAG_NBR_OVERFLOW])} neighbours "
+                f"within reach but numerics.neighbour_capacity = {self.cap}; raise it"
+            )
+        if flags[K.FLAG_CELL_OVERFLOW] > 0:
+            raise DEMError(
+                f"cell list overflow: {int(flags[K.FLAG_CELL_OVERFLOW])} particles in one cell "
+                f"(capacity {self.cell_cap}); particles have piled up or left the domain"
+            )
+        if flags[K.FLAG_BAD] > 0:
+            i = int(flags[K.FLAG_BAD]) - 1
+            xv = self._a["x"].numpy()[i]
+            vv = self._a["v"].numpy()[i]
+            raise DEMError(
+                f"numerical blow-up at step {self.steps_done}: particle {i} at ({xv[0]:.6g}, {xv[1]:.6g}) m "
+                f"has velocity ({vv[0]:.6g}, {vv[1]:.6g}) m/s (non-finite or moving more than "
+                f"0.1 R_min per step); reduce numerics.dt_safety"
+            )
+
+    # ------------------------------------------------------------------ stepping
+    def run(self, steps: int, moving: bool = False) -> None:
+        """Advance ``steps`` time steps (boundaries move when ``moving``).
+
+        Raises
+        ------
+        DEMError
+            On neighbour or cell overflow, or a non-finite/runaway particle.
+        """
+        left = int(steps)
+        while left > 0:
+            m = min(left, self.batch)
+            self._run_batch(m, moving)
+            self.steps_done += m
+            left -= m
+            self._check_flags()
+
+    def _run_batch(self, m: int, moving: bool) -> None:
+        items = self._make_launches(moving)
+        if self.device.is_cuda:
+            key = (m, bool(moving))
+            graph = self._graphs.get(key)
+            if graph is None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    for _ in range(m):
+                        self._launch(items)
+                graph = capture.graph
+                self._graphs[key] = graph
+            wp.capture_launch(graph)
+            return
+        # CPU: the flag array is host memory; skip the rebuild launches when none is due
+        flags = self._a["flags"].numpy()
+        integ, rebuild, forces = items[0], items[1:4], items[4]
+        for _ in range(m):
+            self._launch([integ])
+            if flags[K.FLAG_REBUILD] != 0:
+                self._launch(rebuild)
+            self._launch([forces])
+
+    def force_rebuild(self) -> None:
+        """Request a neighbour rebuild at the next step (tests; history must survive)."""
+        self._set_flag(K.FLAG_REBUILD, 1)
+
+    def form_bonds(self) -> int:
+        """Bond every listed pair with gap < r0; returns the number of bonds (pairs)."""
+        if not self.bonds_on:
+            return 0
+        a = self._a
+        wp.launch(self.kern.form_bonds, dim=self.n,
+                  inputs=[a["x"], a["radius"], a["nbr"], a["nbr_count"], a["bond"], self.kern.real(self.r0),
+                          self.n], device=self.device)
+        return self.bond_count()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def slip(self) -> float:
+        """Current boundary slip [m]."""
+        return float(self._a["slip"].numpy()[0])
+
+    @property
+    def fault_steps(self) -> int:
+        """Steps taken with moving boundaries."""
+        return int(self._a["clock"].numpy()[0])
+
+    def positions(self) -> np.ndarray:
+        """Disc centres (n, 2) [m], float64."""
+        return self._a["x"].numpy().astype(np.float64)
+
+    def forces(self) -> np.ndarray:
+        """Forces (n, 2) at the current positions [N/m]."""
+        return self._a["f"].numpy().astype(np.float64)
+
+    def velocities(self) -> np.ndarray:
+        """Full-step velocities v^n = v^{n-1/2} + tau/2 F^n / M, (n, 2) [m/s]."""
+        v = self._a["v"].numpy().astype(np.float64)
+        f = self.forces()
+        return v + 0.5 * self.tau * f / self.inertial_mass[:, None]
+
+    def set_velocities(self, vel: np.ndarray) -> None:
+        """Set the full-step velocities (stored as the half step behind the current forces)."""
+        vel = np.asarray(vel, np.float64).reshape(self.n, 2)
+        half = vel - 0.5 * self.tau * self.forces() / self.inertial_mass[:, None]
+        self._a["v"].assign(half.astype(self.np_real))
+
+    def set_positions(self, pos: np.ndarray) -> None:
+        """Move the discs (tests); forces are re-evaluated with a rebuild."""
+        pos = np.asarray(pos, np.float64).reshape(self.n, 2)
+        self._a["x"].assign(pos.astype(self.np_real))
+        self.force_rebuild()
+        self._rebuild_and_forces()
+        self._check_flags()
+
+    def evaluate(self) -> np.ndarray:
+        """Re-evaluate the forces at the current state (rebuild if due); returns them."""
+        self._rebuild_and_forces()
+        self._check_flags()
+        return self.forces()
+
+    def broken_bonds(self) -> np.ndarray:
+        """Bonds of each particle broken so far (int)."""
+        return self._a["broken"].numpy().astype(np.int64)
+
+    def bond_count(self) -> int:
+        """Intact bonds (pairs)."""
+        return int(np.count_nonzero(self._bond_states() == 1)) // 2
+
+    def _bond_states(self) -> np.ndarray:
+        cnt = self._a["nbr_count"].numpy()
+        bond = self._a["bond"].numpy().reshape(self.cap, self.n)
+        mask = np.arange(self.cap)[:, None] < cnt[None, :]
+        return bond[mask]
+
+    def neighbour_rows(self) -> list[np.ndarray]:
+        """Each particle's neighbour indices (sorted), for diagnostics and tests."""
+        cnt = self._a["nbr_count"].numpy()
+        nbr = self._a["nbr"].numpy().reshape(self.cap, self.n)
+        return [nbr[: cnt[i], i].copy() for i in range(self.n)]
+
+    def contact_history(self) -> dict[tuple[int, int], float]:
+        """Tangential history delta [m] of each listed pair (i, j) from i's side."""
+        cnt = self._a["nbr_count"].numpy()
+        nbr = self._a["nbr"].numpy().reshape(self.cap, self.n)
+        hist = self._a["hist"].numpy().reshape(self.cap, self.n)
+        out = {}
+        for i in range(self.n):
+            for k in range(cnt[i]):
+                out[(i, int(nbr[k, i]))] = float(hist[k, i])
+        return out
+
+    def kinetic_energy(self) -> float:
+        """Kinetic energy 0.5 sum M v^2 with the inertial masses [J/m]."""
+        v = self.velocities()
+        return float(0.5 * np.sum(self.inertial_mass * np.sum(v * v, axis=1)))
+
+    def elastic_energy(self) -> float:
+        """Energy stored in the contact springs (normal and tangential) [J/m]."""
+        a = self._a
+        wp.launch(self.kern.potential_energy, dim=self.n,
+                  inputs=[a["x"], a["radius"], a["material"], a["nbr"], a["nbr_count"], a["hist"], a["bond"],
+                          a["k_rep"], a["k_att"], a["k_tan"], self.n_mat, a["wall_mask"], a["wall_p0"],
+                          a["wall_p1"], a["wall_flag"], a["wall_hist"], self.kern.real(self.r0), a["energy"],
+                          self.n], device=self.device)
+        return float(np.sum(a["energy"].numpy().astype(np.float64)))
+
+    def gravitational_energy(self) -> float:
+        """Potential energy sum m g z (physical masses, z above the base) [J/m]."""
+        return float(np.sum(self.mass_np * self.gravity * self.positions()[:, 1]))
+
+    _STATE = ("x", "v", "f", "x_ref", "nbr", "nbr_count", "hist", "bond", "broken", "wall_mask",
+              "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock", "slip", "flags")
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue bit-identically (for checkpoints)."""
+        state = {key: self._a[key].numpy().copy() for key in self._STATE}
+        state["steps_done"] = np.array(self.steps_done, np.int64)
+        return state
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a state from :meth:`get_state`."""
+        for key in self._STATE:
+            src = np.asarray(state[key])
+            dst = self._a[key]
+            if src.shape != dst.numpy().shape:
+                raise DEMError(f"checkpoint array '{key}' has shape {src.shape}, expected {dst.shape}")
+            dst.assign(src)
+        self.steps_done = int(state["steps_done"])
