@@ -141,6 +141,10 @@ class Window:
 class Grid:
     spacing: float
     window: Window
+    marker_bands: int
+    neighbour_factor: float
+    min_neighbours: int
+    min_isotropy: float
 
 
 @dataclass(frozen=True)
@@ -150,6 +154,7 @@ class RockPhys:
     gardner_a: float
     gardner_b: float
     fill_above_surface: str
+    min_volume_ratio: float
 
 
 @dataclass(frozen=True)
@@ -423,9 +428,9 @@ def _build(raw: dict[str, Any]) -> Scene:
         snapshots=Snapshots(tuple(float(t) for t in raw["snapshots"]["throws"])),
         dem=Dem(**raw["dem"]),
         numerics=Numerics(**raw["numerics"]),
-        grid=Grid(raw["grid"]["spacing"], Window(**raw["grid"]["window"])),
+        grid=Grid(**{**raw["grid"], "window": Window(**raw["grid"]["window"])}),
         rockphys=RockPhys(rp["vp_law"], rp["density_law"], rp["gardner"]["a"], rp["gardner"]["b"],
-                          rp["fill_above_surface"]),
+                          rp["fill_above_surface"], rp["min_volume_ratio"]),
         acquisition=acquisition,
         realizations=Realizations(tuple(raw["realizations"]["seeds"])),
         ensemble=Ensemble(tuple(ens["quantiles"]), ens["fault_zone_threshold"]["max_shear_strain"],

@@ -636,11 +636,12 @@ def run(args: argparse.Namespace) -> Path:
     """
     scene = load_scene(args.scene)
     dem = read_dem(args.input)
-    opt = StrainOptions(
-        neighbour_factor=args.neighbour_factor,
-        min_neighbours=args.min_neighbours,
-        min_isotropy=args.min_isotropy,
-        marker_bands=args.marker_bands,
+    g = scene.grid
+    opt = StrainOptions(  # the command line overrides the scene
+        neighbour_factor=g.neighbour_factor if args.neighbour_factor is None else args.neighbour_factor,
+        min_neighbours=g.min_neighbours if args.min_neighbours is None else args.min_neighbours,
+        min_isotropy=g.min_isotropy if args.min_isotropy is None else args.min_isotropy,
+        marker_bands=g.marker_bands if args.marker_bands is None else args.marker_bands,
     )
     t0 = time.perf_counter()
     ds = compute_strain(dem, scene, opt, source=str(args.input))
@@ -669,14 +670,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--input", required=True, help="dem.nc from the fault stage")
     parser.add_argument("--plot", default=None, metavar="DIR",
                         help="also render strain panels (PNG) into DIR")
-    parser.add_argument("--marker-bands", type=int, default=DEFAULT_MARKER_BANDS,
-                        help="number of initial-height marker bands (default %(default)s)")
-    parser.add_argument("--neighbour-factor", type=float, default=sk.DEFAULT_NEIGHBOUR_FACTOR,
-                        help="neighbours within factor*(Ri+Rj) of the reference (default %(default)s)")
-    parser.add_argument("--min-neighbours", type=int, default=sk.DEFAULT_MIN_NEIGHBOURS,
-                        help="fewer neighbours flag a particle (default %(default)s)")
-    parser.add_argument("--min-isotropy", type=float, default=sk.DEFAULT_MIN_ISOTROPY,
-                        help="neighbourhood eigenvalue ratio below this flags it (default %(default)s)")
+    parser.add_argument("--marker-bands", type=int, default=None,
+                        help="number of initial-height marker bands (default: scene grid.marker_bands)")
+    parser.add_argument("--neighbour-factor", type=float, default=None,
+                        help="neighbours within factor*(Ri+Rj) of the reference (default: scene grid.neighbour_factor)")
+    parser.add_argument("--min-neighbours", type=int, default=None,
+                        help="fewer neighbours flag a particle (default: scene grid.min_neighbours)")
+    parser.add_argument("--min-isotropy", type=float, default=None,
+                        help="neighbourhood eigenvalue ratio below this flags it (default: scene grid.min_isotropy)")
     return parser
 
 

@@ -247,7 +247,7 @@ def rock_properties(
     vp = vp_paper_quadratic(e_c, vp0)
     vs = vs_from_vp(vp)
     if rp.density_law == "mass_conservation":
-        rho, capped = density_mass_conservation(e_c, rho0)
+        rho, capped = density_mass_conservation(e_c, rho0, rp.min_volume_ratio)
     elif rp.density_law == "gardner":
         rho, capped = density_gardner(vp, rp.gardner_a, rp.gardner_b), np.zeros(e.shape, bool)
     else:
@@ -364,7 +364,7 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
             }),
             "density_capped_count": (("throw",), count["capped"], {
                 "units": "count",
-                "long_name": f"rock cells with 1 + eps_v below {MIN_VOLUME_RATIO}, density capped",
+                "long_name": f"rock cells with 1 + eps_v below {rp.min_volume_ratio}, density capped",
             }),
             "extended_below_count": (("throw",), count["below"], {
                 "units": "count",
@@ -383,7 +383,7 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
             "clamped_cells_low": int(count["low"].sum()),
             "clamped_cells_high": int(count["high"].sum()),
             "density_capped_cells": int(count["capped"].sum()),
-            "min_volume_ratio": MIN_VOLUME_RATIO,
+            "min_volume_ratio": rp.min_volume_ratio,
         },
     )
     if rp.density_law == "gardner":

@@ -118,6 +118,10 @@ properties:
           x_max: {type: number}
           z_min: {type: number}
           z_max: {type: number}
+      marker_bands: {type: integer, minimum: 1, default: 10, description: "initial-height marker bands (the paper's artificial layering)"}
+      neighbour_factor: {type: number, exclusiveMinimum: 1, maximum: 3, default: 1.2, description: "strain neighbourhood: reference neighbours within factor*(Ri+Rj)"}
+      min_neighbours: {type: integer, minimum: 2, default: 3, description: "fewer neighbours flag a particle's strain as NaN"}
+      min_isotropy: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.05, description: "neighbourhood eigenvalue ratio below this flags it (collinear)"}
   rockphys:
     type: object
     additionalProperties: false
@@ -133,6 +137,7 @@ properties:
           a: {$ref: "#/$defs/positive", default: 0.31}
           b: {$ref: "#/$defs/positive", default: 0.25}
       fill_above_surface: {enum: [air, water, rock], default: air}
+      min_volume_ratio: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.5, description: "mass-conservation density uses max(1 + eps_v, this): rho <= rho0 / this; capped cells are counted"}
   acquisition:
     type: object
     additionalProperties: false
