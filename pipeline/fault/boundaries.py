@@ -154,15 +154,19 @@ def fault_boundaries(
     u = (sense * cos, -sense * math.sin(rad))  # hanging-wall motion per unit slip
     zero = (0.0, 0.0)
     normal = direction == "normal"
+    # Vertex ownership: normal fault, the footwall corner (x0, 0) is convex and belongs to
+    # the footwall base; the hanging-wall corner is concave. Reverse: the hanging-wall
+    # corner at the top of its face is convex and belongs to the hanging-wall base; the
+    # wedge at (x0, 0) is concave. At zero slip the two bases meet in a line at (x0, 0)
+    # and exactly one of them owns the shared vertex.
     segs = [
         Segment("left_wall", (0.0, top), zero, (0.0, 0.0), zero),
-        Segment("footwall_base", (0.0, 0.0), zero, (x0, 0.0), zero),
-        # from (x0, 0) to the hanging-wall base corner; its length grows with the slip.
-        # Normal: the footwall corner at (x0, 0) is convex (vertex kept by the base);
-        # reverse: the hanging-wall corner at the far end is convex (kept by the HW base).
+        Segment("footwall_base", (0.0, 0.0), zero, (x0, 0.0), zero, skip_end=not normal),
+        # from (x0, 0) to the hanging-wall base corner; its length grows with the slip:
+        # normal, the exposed footwall face (fixed); reverse, the hanging-wall face (moving)
         Segment("fault_plane", (x0, 0.0), zero, (x0, 0.0), u, zero if normal else u,
                 skip_start=normal, skip_end=not normal),
-        Segment("hangingwall_base", (x0, 0.0), u, (width, 0.0), u, u),
+        Segment("hangingwall_base", (x0, 0.0), u, (width, 0.0), u, u, skip_start=normal),
         Segment("right_wall", (width, 0.0), u, (width, top), u, u),
     ]
     if dip_direction == "left":

@@ -35,6 +35,9 @@ from dataclasses import dataclass
 
 import warp as wp
 
+# forward kernels only: no adjoint code (halves the compile time on CPU)
+wp.set_module_options({"enable_backward": False})
+
 FLAG_REBUILD = 0
 FLAG_NBR_OVERFLOW = 1
 FLAG_CELL_OVERFLOW = 2
