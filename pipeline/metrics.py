@@ -6,15 +6,16 @@ Pure numpy functions of one snapshot (one realization, one throw) on a regular g
 Conventions: ``x`` to the right, ``z`` upward; fields are 2D arrays ``(z, x)`` on cell
 centres ``z`` (ascending) and ``x`` (ascending), NaN outside rock. ``dip_direction`` is the
 side of the hanging wall (``"right"`` or ``"left"``), as in the scene's ``fault`` block: a
-fault dipping towards the right rises to the right, ``x`` growing with ``z``.
+fault dipping towards the right (hanging wall on the right, above the plane) rises to the
+left from the basement fault tip, ``x`` decreasing with ``z``.
 
 Main fault band and its dip (:func:`fit_fault_band`)
 ----------------------------------------------------
 1. Candidate cells: rock cells whose maximum shear strain exceeds the threshold.
 2. Detection (Hough): for every trial dip from ``dip_min`` to ``dip_max`` (0.5 degree steps)
-   of a line rising towards the hanging wall, the candidate cells are counted in strips of
+   of a line dipping towards the hanging wall, the candidate cells are counted in strips of
    width ``strip`` (default three cells) perpendicular to the line; the strip with the most
-   cells is the main fault. Antithetic bands (rising the other way) are never candidates,
+   cells is the main fault. Antithetic bands (dipping the other way) are never candidates,
    shorter synthetic splays and diffuse near-surface damage collect fewer cells.
 3. Line fit: in every grid row the band's centre is the shear-weighted mean ``x`` of the
    candidate cells within ``D`` (perpendicular) of the current line; the centres are fitted
@@ -24,10 +25,10 @@ Main fault band and its dip (:func:`fit_fault_band`)
    window height). Fitting row centres rather than a 2D principal axis keeps the estimate
    free of the bias the horizontal base and free surface would give a principal-axis fit
    of a truncated band.
-4. Dip = ``atan2(1, s b)`` in degrees, ``s = +1`` for a hanging wall on the right, ``-1`` on
-   the left: the angle from the horizontal measured towards the hanging wall, in (0, 180);
-   above 90 means the band leans over the footwall. The lower and upper halves of the
-   band (split at its median height) are fitted separately too (``dip_lower``,
+4. Dip = ``atan2(1, -s b)`` in degrees, ``s = +1`` for a hanging wall on the right, ``-1`` on
+   the left: the dip from the horizontal, down towards the hanging wall, in (0, 180); above
+   90 means the band is overturned (dips towards the footwall). The lower and upper halves
+   of the band (split at its median height) are fitted separately too (``dip_lower``,
    ``dip_upper``): a flattening or steepening fault shows there.
 
 Zone width (:func:`band_width`)
@@ -77,7 +78,7 @@ class BandFit:
     Attributes
     ----------
     dip : float
-        Dip [degrees] from the horizontal towards the hanging wall (NaN: no band found).
+        Dip [degrees] from the horizontal, down towards the hanging wall (NaN: no band found).
     dip_lower, dip_upper : float
         Dips of the lower and upper halves of the band [degrees].
     x_c, z_c : float
@@ -130,12 +131,15 @@ def _spacing(coord: FloatArray) -> float:
     return float(np.median(d)) if d.size else 1.0
 
 
-def _hough(px: FloatArray, pz: FloatArray, side: float, strip: float, angles: FloatArray
+def _hough(px: FloatArray, pz: FloatArray, rise: float, strip: float, angles: FloatArray
            ) -> tuple[float, float]:
-    """Dip [deg] and offset of the strip of width ``strip`` holding the most points."""
+    """Dip [deg] and offset of the strip of width ``strip`` holding the most points.
+
+    ``rise``: +1 for lines rising to the right (x growing with z), -1 to the left.
+    """
     theta = np.deg2rad(angles)[:, None]
-    # Line direction (side cos t, sin t); unit normal n = (-sin t, side cos t); offset = n . p.
-    rho = -np.sin(theta) * px[None, :] + side * np.cos(theta) * pz[None, :]
+    # Line direction (rise cos t, sin t); unit normal n = (-sin t, rise cos t); offset = n . p.
+    rho = -np.sin(theta) * px[None, :] + rise * np.cos(theta) * pz[None, :]
     b = strip / 6.0
     lo = rho.min()
     idx = np.floor((rho - lo) / b).astype(np.int64)
@@ -161,8 +165,8 @@ def _row_fit(zr: FloatArray, xr_: FloatArray, wr: FloatArray) -> tuple[float, fl
     return xm - b * zm, b
 
 
-def _dip_of_slope(b: float, side: float) -> float:
-    return math.degrees(math.atan2(1.0, side * b)) if np.isfinite(b) else math.nan
+def _dip_of_slope(b: float, rise: float) -> float:
+    return math.degrees(math.atan2(1.0, rise * b)) if np.isfinite(b) else math.nan
 
 
 def fit_fault_band(
@@ -199,7 +203,7 @@ def fit_fault_band(
         :data:`NO_FIT` (dip NaN) when fewer than :data:`MIN_CELLS` cells exceed the
         threshold or fewer than :data:`MIN_ROWS` rows can be fitted.
     """
-    side = _side(dip_direction)
+    rise = -_side(dip_direction)  # a fault dipping right rises to the left
     x = np.asarray(x, float)
     z = np.asarray(z, float)
     g = np.asarray(shear, float)
@@ -212,11 +216,11 @@ def fit_fault_band(
     px, pz, pw = x[ix], z[iz], g[iz, ix]
     pw = np.minimum(pw, np.quantile(pw, 0.99))  # a few extreme cells must not steer the fit
     angles = np.arange(dip_min, dip_max + 1e-9, DIP_STEP)
-    dip0, offset = _hough(px, pz, side, strip, angles)
+    dip0, offset = _hough(px, pz, rise, strip, angles)
     t = math.radians(dip0)
-    # Point on the Hough line: offset * n, n = (-sin t, side cos t); slope dx/dz = side / tan t.
-    x_c, z_c = -offset * math.sin(t), offset * side * math.cos(t)
-    slope = side * math.cos(t) / math.sin(t)
+    # Point on the Hough line: offset * n, n = (-sin t, rise cos t); slope dx/dz = rise / tan t.
+    x_c, z_c = -offset * math.sin(t), offset * rise * math.cos(t)
+    slope = rise * math.cos(t) / math.sin(t)
     half = max(0.1 * (z[-1] - z[0] + h), 5.0 * h)
     rms = math.nan
     sel = np.zeros(px.shape, bool)
@@ -246,10 +250,10 @@ def fit_fault_band(
     halves = []
     for part in (rows <= zmid, rows >= zmid):
         if part.sum() >= MIN_ROWS:
-            halves.append(_dip_of_slope(_row_fit(rows[part], cols[part], wts[part])[1], side))
+            halves.append(_dip_of_slope(_row_fit(rows[part], cols[part], wts[part])[1], rise))
         else:
             halves.append(math.nan)
-    return BandFit(dip=_dip_of_slope(slope, side), dip_lower=halves[0], dip_upper=halves[1],
+    return BandFit(dip=_dip_of_slope(slope, rise), dip_lower=halves[0], dip_upper=halves[1],
                    x_c=x_c, z_c=z_c, slope=slope, half_width=half, rms=rms,
                    n_cells=int(sel.sum()), z_bottom=float(rows.min()), z_top=float(rows.max()))
 

@@ -148,10 +148,10 @@ def _fault_line(ax: plt.Axes, ens: xr.Dataset, r_i: int, t_i: int, **kw: object)
         return
     xc = float(ens["fault_centre_x"].values[r_i, t_i])
     zc = float(ens["fault_centre_z"].values[r_i, t_i])
-    side = 1.0 if ens.attrs.get("fault_dip_direction", "right") == "right" else -1.0
+    rise = -1.0 if ens.attrs.get("fault_dip_direction", "right") == "right" else 1.0
     z = ens["z"].values
     zz = np.array([z[0], z[-1]])
-    ax.plot(xc + side * (zz - zc) / math.tan(math.radians(dip)), zz, **kw)
+    ax.plot(xc + rise * (zz - zc) / math.tan(math.radians(dip)), zz, **kw)
 
 
 def fig_vp_realizations(models: dict[int, xr.Dataset], path: Path, limit: int = 4) -> Path | None:

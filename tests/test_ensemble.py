@@ -28,9 +28,13 @@ def _a(units: str, long_name: str) -> dict[str, str]:
 
 
 def gaussian_band(xx, zz, x0, dip, side, sigma, amplitude):
-    """Gaussian band along the line through (x0, 0) rising towards ``side`` at ``dip``."""
+    """Gaussian band along the fault through (x0, 0) dipping ``dip`` towards ``side`` (+1: right).
+
+    A fault dipping right (hanging wall right) rises to the left. Returns the band and the
+    signed distance from the fault plane (negative in the hanging wall for side = +1).
+    """
     t = math.radians(dip)
-    dist = -(xx - x0) * math.sin(t) + side * zz * math.cos(t)
+    dist = -(xx - x0) * math.sin(t) - side * zz * math.cos(t)
     return amplitude * np.exp(-(dist**2) / (2 * sigma**2)), dist
 
 
@@ -53,7 +57,7 @@ def synthetic_fields(scene, dip: float, rng: np.random.Generator, holes: float =
     for i, t in enumerate(throws):
         band, dist = gaussian_band(xx, zz, x0, dip, side, BAND_SIGMA, 0.1 + 0.03 * t)
         hanging = side * dist < 0
-        surface_col = np.where(side * (x - (x0 + side * height / math.tan(math.radians(dip)))) > 0,
+        surface_col = np.where(side * (x - (x0 - side * height / math.tan(math.radians(dip)))) > 0,
                                height - t, height)
         rock = zz < surface_col[None, :]
         rock &= rng.random(zz.shape) > holes
@@ -329,13 +333,13 @@ def _band_field(dip, side, *, h=2.0, width=600.0, height=150.0, sigma=4.0, ampli
     x = np.arange(h / 2, width, h)
     z = np.arange(h / 2, height, h)
     zz, xx = np.meshgrid(z, x, indexing="ij")
-    x0 = width / 2 - side * 0.5 * height / math.tan(math.radians(dip))
+    x0 = width / 2 + side * 0.5 * height / math.tan(math.radians(dip))
     g, _ = gaussian_band(xx, zz, x0, dip, side, sigma, amplitude)
     if distractors:
         g = g + rng.uniform(0, 0.02, zz.shape)
-        # an antithetic band (rising the other way) in the upper part and random blobs
+        # an antithetic band (dipping the other way) in the upper part and random blobs
         t2 = math.radians(65)
-        d2 = -(xx - (x0 + side * 150)) * math.sin(t2) - side * zz * math.cos(t2)
+        d2 = -(xx - (x0 + side * 50)) * math.sin(t2) + side * zz * math.cos(t2)
         g += 0.15 * np.exp(-(d2**2) / (2 * 3.0**2)) * (zz > 0.5 * height)
         for _ in range(6):
             cx, cz = rng.uniform(0, width), rng.uniform(0, height)
@@ -362,8 +366,8 @@ def test_dip_sees_a_flatter_fault():
     x = np.arange(h / 2, 600, h)
     z = np.arange(h / 2, 150, h)
     zz, xx = np.meshgrid(z, x, indexing="ij")
-    lower, _ = gaussian_band(xx, zz, 200.0, 70.0, 1.0, 3.0, 0.3)
-    x_knee = 200.0 + 75.0 / math.tan(math.radians(70.0))
+    lower, _ = gaussian_band(xx, zz, 300.0, 70.0, 1.0, 3.0, 0.3)
+    x_knee = 300.0 - 75.0 / math.tan(math.radians(70.0))
     upper, _ = gaussian_band(xx, zz - 75.0, x_knee, 50.0, 1.0, 3.0, 0.3)
     g = np.where(zz < 75.0, lower, upper)
     fit = metrics.fit_fault_band(x, z, g, 0.05, "right")
@@ -490,3 +494,44 @@ def test_cli_refuses_other_scene(tmp_path, ensemble_files, capsys, scene4):
     path.write_text(scene4.replace(name="someother").to_yaml())
     rc = ensemble.main(["--scene", str(path), "--out", str(tmp_path / "e.nc"), *map(str, ensemble_files)])
     assert rc == 2 and "someother" in capsys.readouterr().err
+
+
+def test_real_grid_and_rockphys_outputs(tmp_path, scene):
+    """Through the real grid and rockphys stages: a kinematic fault of known dip and throw.
+
+    The hanging wall of a jittered hexagonal packing slides rigidly down a plane of dip 56 or
+    64 degrees through the basement fault tip (pipeline.strain.fault_displacement); the fitted
+    dip is within 1 degree, the marker and surface throws within one cell of the imposed one.
+    """
+    from pipeline import grid as gm
+    from pipeline import rockphys
+    from pipeline import strain as sk
+
+    scene_path = tmp_path / "scene.yaml"
+    scene_path.write_text(scene.to_yaml())
+    throws = np.array([0.0, *scene.snapshots.throws])
+    files = []
+    for k, dip in enumerate((56.0, 64.0)):
+        x, z, r = sk.hexagonal_packing(scene.domain.width, scene.domain.height, 2.0, 0.8, 1.0, seed=k)
+        moves = [sk.fault_displacement(x, z, scene.fault.x0, dip, t) for t in throws[1:]]
+        xs, zs = np.array([x, *[m[0] for m in moves]]), np.array([z, *[m[1] for m in moves]])
+        dem = gm.dem_dataset(throws, xs, zs, r, np.zeros(x.size, np.int32))
+        d = tmp_path / f"r{k}"
+        write_dataset(dem, d / "dem.nc", stage="fault", scene=scene, realization=k)
+        assert gm.main(["--scene", str(scene_path), "--input", str(d / "dem.nc"),
+                        "--out", str(d / "strain.nc")]) == 0
+        assert rockphys.main(["--scene", str(scene_path), "--input", str(d / "strain.nc"),
+                              "--out", str(d / "model.nc")]) == 0
+        files += [d / "strain.nc", d / "model.nc"]
+    out = tmp_path / "ensemble.nc"
+    assert ensemble.main(["--scene", str(scene_path), "--out", str(out), *map(str, files)]) == 0
+    ds = xr.open_dataset(out)
+    moved = ds["throw"].values > 0
+    assert np.isnan(ds["fault_dip"].values[:, ~moved]).all()  # throw 0: no band
+    np.testing.assert_allclose(ds["fault_dip"].values[:, moved], np.array([[56.0] * 4, [64.0] * 4]), atol=1.0)
+    h = scene.grid.spacing
+    np.testing.assert_allclose(ds["fault_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)),
+                               atol=h)
+    np.testing.assert_allclose(ds["surface_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)),
+                               atol=h / 2)
+    assert np.nanmin(ds["vp_mean"].values) > 1000.0  # no air fill in the rock statistics
