@@ -326,16 +326,21 @@ def elastic_equations(
         "d33": _coef(grid, "d33", None),
         "c2": _coef(grid, "c2", None),
         "muxz": _coef(grid, "muxz", (x, z)),
+        "fsmask": _coef(grid, "fsmask", None),
         "bx": _coef(grid, "bx", x),
         "bz": _coef(grid, "bz", z),
         **_pml_coefficients(grid),
     }
     c = fs.coeffs
     mem_specs = {
-        "psi_xx_x": x, "psi_xz_z": x,       # at vx nodes
-        "psi_xz_x": z, "psi_zz_z": z,       # at vz nodes
-        "psi_vx_x": None, "psi_vz_z": None,  # at normal-stress nodes
-        "psi_vx_z": (x, z), "psi_vz_x": (x, z),  # at shear-stress nodes
+        "psi_xx_x": x,
+        "psi_xz_z": x,  # at vx nodes
+        "psi_xz_x": z,
+        "psi_zz_z": z,  # at vz nodes
+        "psi_vx_x": None,
+        "psi_vz_z": None,  # at normal-stress nodes
+        "psi_vx_z": (x, z),
+        "psi_vz_x": (x, z),  # at shear-stress nodes
     }
     fs.memory = {k: _mem(grid, k, s, so) for k, s in mem_specs.items()}
     m = fs.memory
@@ -356,6 +361,11 @@ def elastic_equations(
         eqs += fs.src.inject(field=vz.forward, expr=fs.src * dt * c["bz"] / (hx * hz))
     elif source == "fx":
         eqs += fs.src.inject(field=vx.forward, expr=fs.src * dt * c["bx"] / (hx * hz))
+    if free_surface_row is not None:
+        # fluid columns at the surface (fsmask = 1): v_z even about the surface, as in the
+        # acoustic image method; solid columns: no velocity above the surface (SOFI2D)
+        j0 = free_surface_row
+        eqs += [Eq(vz[t + 1, x, j0 - 1 - k], c["fsmask"][x, j0] * vz[t + 1, x, j0 + k]) for k in range(so // 2 + 1)]
     d_vx_x = vx.forward.dx(x0=x)
     d_vz_z = vz.forward.dz(x0=z)
     d_vx_z = vx.forward.dz(x0=z + hz / 2)

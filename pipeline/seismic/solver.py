@@ -114,9 +114,7 @@ class DispersionError(ValueError):
     """The grid is too coarse for the wavelet: fewer points per wavelength than required."""
 
 
-def check_dispersion(
-    dx: float, vmin: float, f0: float, min_ppw: float, allow_coarse: bool = False
-) -> float:
+def check_dispersion(dx: float, vmin: float, f0: float, min_ppw: float, allow_coarse: bool = False) -> float:
     """Refuse a grid spacing below ``min_ppw`` points per minimum wavelength.
 
     Parameters
@@ -182,13 +180,20 @@ class GridLayout:
 
     @classmethod
     def build(
-        cls, nx_roi: int, nz_roi: int, dx: float, x0: float, depth0: float,
-        absorbing_width: float, top: str, space_order: int,
+        cls,
+        nx_roi: int,
+        nz_roi: int,
+        dx: float,
+        x0: float,
+        depth0: float,
+        absorbing_width: float,
+        top: str,
+        space_order: int,
     ) -> GridLayout:
         """Layout for a region of interest; the layer width is rounded up to whole nodes."""
         if top not in ("free_surface", "absorbing"):
             raise ValueError(f"top must be 'free_surface' or 'absorbing', not {top!r}")
-        npml = max(int(math.ceil(absorbing_width / dx - 1e-9)), 1)
+        npml = max(int(math.ceil(absorbing_width / dx - 1e-9)), 0)
         n_top = space_order if top == "free_surface" else npml
         return cls(nx_roi, nz_roi, dx, x0, depth0, npml, n_top, top)
 
@@ -344,8 +349,13 @@ class Solver:
             )
         else:
             self.fields, self._eqs = elastic_equations(
-                self.grid, space_order, self.nt, self.nrec, self.components,
-                layout.free_surface_row, source=source,
+                self.grid,
+                space_order,
+                self.nt,
+                self.nrec,
+                self.components,
+                layout.free_surface_row,
+                source=source,
             )
         self._operator: Operator | None = None
         self.build_seconds: float | None = None
@@ -411,10 +421,11 @@ class Solver:
         c2 = np.where(air, 0.0, vp**2)
         j0 = self.layout.free_surface_row
         c = self.fields.coeffs
-        c["bx"].data[:] = _mean_x(b)
-        c["bz"].data[:] = _mean_z(b)
+        bx_arr, bz_arr = _mean_x(b), _mean_z(b)
         c["c2"].data[:] = c2
         if self.physics == "acoustic":
+            c["bx"].data[:] = bx_arr
+            c["bz"].data[:] = bz_arr
             kappa = rho_s * c2
             if j0 is not None:
                 kappa[:, : j0 + 1] = 0.0
@@ -433,6 +444,13 @@ class Solver:
             for arr in (c11, c13, d13, d33):
                 arr[:, :j0] = 0.0
             muxz[:, :j0] = 0.0
+            # SOFI2D-style: no velocity update above the surface (ghost velocities stay 0)
+            bx_arr[:, :j0] = 0.0
+            bz_arr[:, :j0] = 0.0
+            fluid_top = np.repeat((mu[:, j0] <= 0)[:, None].astype(float), shape[1], axis=1)
+            c["fsmask"].data[:] = fluid_top
+        c["bx"].data[:] = bx_arr
+        c["bz"].data[:] = bz_arr
         c["c11"].data[:] = c11
         c["c13"].data[:] = c13
         c["d13"].data[:] = d13
@@ -450,9 +468,7 @@ class Solver:
             return self.dt * np.cumsum(wavelet)
         return wavelet
 
-    def shot(
-        self, source_xz: Sequence[float], receivers_xz: np.ndarray, wavelet: np.ndarray
-    ) -> dict[str, np.ndarray]:
+    def shot(self, source_xz: Sequence[float], receivers_xz: np.ndarray, wavelet: np.ndarray) -> dict[str, np.ndarray]:
         """Run one shot on the current model.
 
         Parameters

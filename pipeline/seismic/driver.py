@@ -1,0 +1,342 @@
+"""Seismic stage: ``model.nc`` + scene -> ``shots.nc`` (and SEG-Y on request).
+
+Recipe: read vp/vs/rho at one throw (default: the largest), resample onto the FD grid of the
+scene's ``acquisition.dx`` over the region of interest (the model window), check dispersion
+(points per minimum wavelength at 2.5 x the Ricker peak frequency) and fix dt from the
+largest velocity, build one solver, run every shot with it, write ``shots.nc``.
+
+Sources and receivers sit ``source_depth`` / ``receivers.depth`` below the *local* free
+surface (the first non-air node of their column), so a survey follows the fault scarp; where
+nothing has subsided that is the nominal depth below the initial surface.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from pipeline.seismic.analytic import ricker, ricker_upper_frequency
+from pipeline.seismic.model import FDModel, resample_model
+from pipeline.seismic.solver import (
+    DispersionError,
+    GridLayout,
+    Solver,
+    check_dispersion,
+    choose_dt,
+    critical_dt,
+)
+
+log = logging.getLogger("pipeline.seismic")
+
+__all__ = ["main", "run", "select_model", "simulate", "shots_dataset"]
+
+MODEL_SPEC = {"vp": ("m s-1",), "vs": ("m s-1",), "rho": ("kg m-3",)}
+
+
+def select_model(path: str | Path, throw: float | None = None) -> tuple[xr.Dataset, float]:
+    """Read ``model.nc`` and pick one throw.
+
+    Parameters
+    ----------
+    path : str or Path
+        The rockphys stage's file.
+    throw : float, optional
+        Throw to use [m]; default the largest in the file.
+
+    Returns
+    -------
+    ds : xarray.Dataset
+        ``vp``, ``vs``, ``rho`` as ``(z, x)`` at that throw.
+    throw : float
+        The throw used.
+
+    Raises
+    ------
+    InputError
+        Missing variables, wrong units/dims, NaN, or a throw the file does not hold.
+    """
+    from pipeline.io import InputError, VarSpec, read_dataset
+
+    dims = ("throw", "z", "x")
+    spec = {name: VarSpec(units, dims) for name, (units,) in MODEL_SPEC.items()}
+    spec.update({"x": VarSpec("m"), "z": VarSpec("m"), "throw": VarSpec("m")})
+    ds = read_dataset(path, spec)
+    throws = np.asarray(ds["throw"].values, dtype=float)
+    if throws.size == 0:
+        raise InputError(f"{path}: variable 'throw' is empty")
+    if throw is None:
+        k = int(np.argmax(throws))
+    else:
+        k = int(np.argmin(np.abs(throws - throw)))
+        if abs(throws[k] - throw) > 1e-6 * max(1.0, abs(throw)):
+            raise InputError(f"{path}: variable 'throw' holds {throws.tolist()} m, not {throw:g} m")
+    sel = ds.isel(throw=k)
+    for name in MODEL_SPEC:
+        vals = sel[name].values
+        if (vals < 0).any():
+            raise InputError(f"{path}: variable '{name}' holds negative values")
+    return sel, float(throws[k])
+
+
+def simulate(
+    fdm: FDModel,
+    acq,
+    *,
+    nthreads: int = 1,
+    allow_coarse: bool = False,
+    shot_x: Sequence[float] | None = None,
+) -> dict:
+    """Run every shot of an acquisition on one FD model with one solver.
+
+    Parameters
+    ----------
+    fdm : FDModel
+        Model on the region-of-interest nodes.
+    acq : pipeline.config.Acquisition
+        Acquisition of the scene (duck-typed: the attributes of the dataclass).
+    nthreads : int
+        OpenMP threads of the Operator (1: plain C).
+    allow_coarse : bool
+        Run below ``min_points_per_wavelength`` (studies).
+    shot_x : sequence of float, optional
+        Override the shot positions.
+
+    Returns
+    -------
+    dict
+        ``traces`` (shot, component, receiver, time), geometry, ``wavelet``, ``time`` and
+        ``settings`` (solver parameters and timings).
+
+    Raises
+    ------
+    DispersionError
+        Grid too coarse for the wavelet.
+    ValueError
+        Sources or receivers outside the region of interest.
+    """
+    physics = acq.physics
+    so = int(acq.space_order)
+    f0 = float(acq.peak_frequency)
+    vmin = fdm.vmin(physics)
+    ppw = check_dispersion(fdm.dx, vmin, f0, acq.min_points_per_wavelength, allow_coarse)
+    vmax = fdm.vmax()
+    dt = choose_dt(fdm.dx, vmax, so)
+    nt = int(round(acq.record_length / dt)) + 1
+    layout = GridLayout.build(
+        fdm.vp.shape[0], fdm.vp.shape[1], fdm.dx, fdm.x0, fdm.depth0, acq.absorbing_width, acq.top, so
+    )
+    sx = np.asarray(acq.shot_x if shot_x is None else shot_x, dtype=float)
+    rx = np.asarray(acq.receiver_x, dtype=float)
+    s_depth = fdm.surface_depth(sx) + acq.source_depth
+    r_depth = fdm.surface_depth(rx) + acq.receiver_depth
+    comps = tuple(acq.components)
+    solver = Solver(physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads)
+    solver.set_model(layout.pad(fdm.vp), layout.pad(fdm.vs), layout.pad(fdm.rho))
+    time_axis = dt * np.arange(nt)
+    wavelet = ricker(time_axis, f0)
+    traces = np.zeros((sx.size, len(comps), rx.size, nt), dtype=np.float32)
+    rec_xz = np.column_stack([rx, r_depth])
+    t_start = time.perf_counter()
+    for k in range(sx.size):
+        t0 = time.perf_counter()
+        out = solver.shot((sx[k], s_depth[k]), rec_xz, wavelet)
+        for c, comp in enumerate(comps):
+            traces[k, c] = out[comp]
+        log.info("shot %d/%d at x = %.1f m: %.2f s", k + 1, sx.size, sx[k], time.perf_counter() - t0)
+    wall = time.perf_counter() - t_start
+    nx, nz = layout.shape
+    settings = {
+        "physics": physics,
+        "space_order": so,
+        "time_order": 2,
+        "dx": fdm.dx,
+        "dt": dt,
+        "nt": nt,
+        "courant": vmax * dt / fdm.dx,
+        "critical_dt": critical_dt(fdm.dx, vmax, so),
+        "vp_max": vmax,
+        "v_min": vmin,
+        "peak_frequency": f0,
+        "upper_frequency": ricker_upper_frequency(f0),
+        "points_per_wavelength": ppw,
+        "min_points_per_wavelength": float(acq.min_points_per_wavelength),
+        "allow_coarse": int(bool(allow_coarse)),
+        "absorbing": "C-PML (Komatitsch & Martin 2007), kappa = 1, quadratic profile",
+        "absorbing_width": layout.npml * fdm.dx,
+        "absorbing_nodes": layout.npml,
+        "pml_reflection": solver.pml_reflection,
+        "top": acq.top,
+        "free_surface_method": "image method (acoustic); stress imaging (elastic)"
+        if acq.top == "free_surface"
+        else "none",
+        "air_treatment": "vacuum: zero buoyancy and moduli in nodes with vp <= 0 or rho <= 0",
+        "source_type": solver.source,
+        "grid_shape": f"{nx} {nz}",
+        "region_of_interest": f"x {layout.x0:g} to {layout.x0 + (layout.nx_roi - 1) * fdm.dx:g} m, "
+        f"depth {layout.depth0:g} to {layout.depth0 + (layout.nz_roi - 1) * fdm.dx:g} m",
+        "model_spacing": f"{fdm.model_spacing[0]:g} {fdm.model_spacing[1]:g}",
+        "resampled": int(not np.allclose(fdm.model_spacing, fdm.dx)),
+        "nthreads": nthreads,
+        "operator_build_seconds": float(solver.build_seconds or 0.0),
+        "wall_seconds": wall,
+        "gridpoint_updates": float(nx * nz) * (nt - 1) * sx.size,
+        "source_depth_nominal": float(acq.source_depth),
+        "receiver_depth_nominal": float(acq.receiver_depth),
+    }
+    return {
+        "traces": traces,
+        "components": comps,
+        "source_x": sx,
+        "source_depth": s_depth,
+        "receiver_x": rx,
+        "receiver_depth": r_depth,
+        "time": time_axis,
+        "wavelet": wavelet,
+        "settings": settings,
+    }
+
+
+def shots_dataset(result: dict, throw: float | None = None) -> xr.Dataset:
+    """Package :func:`simulate`'s result as the ``shots.nc`` dataset (contract: docs/contracts.md)."""
+    comps = list(result["components"])
+    units = {"pressure": "1", "vx": "m s-1", "vz": "m s-1"}
+    depth_note = "depth below the initial free surface (domain.height - z), positive down"
+    traces_units = units[comps[0]] if len({units[c] for c in comps}) == 1 else "1"
+    ds = xr.Dataset(
+        {
+            "traces": (
+                ("shot", "component", "receiver", "time"),
+                result["traces"],
+                {
+                    "units": traces_units,
+                    "long_name": "recorded wavefield per unit source (pressure: acoustic pressure or "
+                    "-(sxx+szz)/2; vx, vz: particle velocity)",
+                },
+            ),
+            "component_units": (
+                ("component",),
+                [units[c] for c in comps],
+                {"units": "1", "long_name": "units of each component's traces per unit source"},
+            ),
+            "source_x": (("shot",), result["source_x"], {"units": "m", "long_name": "source x"}),
+            "source_depth": (
+                ("shot",),
+                result["source_depth"],
+                {"units": "m", "long_name": "source depth", "positive": "down", "comment": depth_note},
+            ),
+            "receiver_x": (("receiver",), result["receiver_x"], {"units": "m", "long_name": "receiver x"}),
+            "receiver_depth": (
+                ("receiver",),
+                result["receiver_depth"],
+                {"units": "m", "long_name": "receiver depth", "positive": "down", "comment": depth_note},
+            ),
+            "wavelet": (("time",), result["wavelet"], {"units": "1", "long_name": "Ricker source wavelet w(t)"}),
+        },
+        coords={
+            "shot": (
+                "shot",
+                np.arange(len(result["source_x"]), dtype=np.int32),
+                {"units": "1", "long_name": "shot index"},
+            ),
+            "component": ("component", comps, {"units": "1", "long_name": "recorded component"}),
+            "receiver": (
+                "receiver",
+                np.arange(len(result["receiver_x"]), dtype=np.int32),
+                {"units": "1", "long_name": "receiver index"},
+            ),
+            "time": ("time", result["time"], {"units": "s", "long_name": "time after source start"}),
+        },
+    )
+    attrs = dict(result["settings"])
+    if throw is not None:
+        attrs["throw"] = throw
+    attrs["depth_convention"] = depth_note
+    ds.attrs.update({k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in attrs.items()})
+    return ds
+
+
+def run(args: argparse.Namespace) -> Path:
+    """Do the stage's work for parsed arguments (see :func:`main`)."""
+    from devito import configuration
+
+    from pipeline.config import ConfigError, load_scene
+    from pipeline.io import InputError, write_dataset
+
+    configuration["log-level"] = "WARNING"
+    scene = load_scene(args.scene)
+    acq = scene.acquisition
+    if acq is None:
+        raise ConfigError(f"{args.scene}: acquisition: required by the seismic stage")
+    sel, throw = select_model(args.input, args.throw)
+    try:
+        fdm = resample_model(
+            sel["vp"].values,
+            sel["vs"].values,
+            sel["rho"].values,
+            sel["x"].values,
+            sel["z"].values,
+            scene.domain.height,
+            acq.dx,
+        )
+    except ValueError as exc:
+        raise InputError(f"{args.input}: {exc}") from None
+    nthreads = args.threads or int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
+    try:
+        result = simulate(fdm, acq, nthreads=nthreads, allow_coarse=args.allow_coarse)
+    except DispersionError as exc:
+        raise ConfigError(f"acquisition.dx: {exc}") from None
+    except ValueError as exc:
+        raise ConfigError(f"acquisition: {exc}") from None
+    ds = shots_dataset(result, throw)
+    realization = getattr(args, "realization", None)
+    out = write_dataset(ds, args.out, stage="seismic", scene=scene, realization=realization, inputs=[args.input])
+    if args.segy:
+        from pipeline.seismic.segy import write_segy
+
+        write_segy(ds, args.segy)
+    s = result["settings"]
+    log.info(
+        "%s so%d dx=%g m dt=%.3g s nt=%d, %d shots, %.1f s, %.3g Mpt/s -> %s",
+        s["physics"],
+        s["space_order"],
+        s["dx"],
+        s["dt"],
+        s["nt"],
+        len(result["source_x"]),
+        s["wall_seconds"],
+        s["gridpoint_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,
+        out,
+    )
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The stage's argument parser."""
+    from pipeline.cli import stage_parser
+
+    parser = stage_parser("seismic", "Forward seismic modelling (Devito) of a model.nc: shots.nc, SEG-Y.")
+    parser.add_argument("--input", required=True, help="model.nc of the rockphys stage")
+    parser.add_argument("--segy", metavar="DIR", help="also write one SEG-Y file per shot and component")
+    parser.add_argument("--throw", type=float, help="throw to model [m] (default: the largest)")
+    parser.add_argument("--allow-coarse", action="store_true", help="run below min_points_per_wavelength")
+    parser.add_argument("--threads", type=int, default=0, help="OpenMP threads (default OMP_NUM_THREADS or 1)")
+    parser.add_argument("--realization", type=int, help="realization index (provenance)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m pipeline.seismic --scene S --input model.nc --out shots.nc``."""
+    from pipeline.cli import stage_entry
+
+    return stage_entry(run, build_parser(), argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
