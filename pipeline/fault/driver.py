@@ -416,8 +416,8 @@ def run_fault(
         The written file.
     """
     scene = load_scene(scene_path)
-    device = _check_device(device)
     packing = read_packing(input_path, scene)
+    device = _check_device(device)
     out_path = Path(out_path)
     ckpt = Path(checkpoint) if checkpoint else out_path.with_name(out_path.name + ".checkpoint.npz")
     key = f"{scene.sha256}:{sha256_of(input_path)}"
