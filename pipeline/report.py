@@ -39,6 +39,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
@@ -72,14 +73,15 @@ FIGURES: dict[str, tuple[str, str]] = {
     "ensemble_maps": (
         "Ensemble mean and standard deviation",
         "Per-cell mean (left) and sample standard deviation (right) over the realizations at "
-        "the largest throw, of volumetric strain, maximum shear strain and Vp. Cells that are "
+        "the largest throw, of volumetric strain, maximum shear strain and Vp, around the fault "
+        "zone. Cells that are "
         "rock in only some realizations use those realizations only.",
     ),
     "fault_zone_probability": (
         "Fault-zone probability",
         "Fraction of realizations in which a cell is rock and exceeds the fault-zone threshold "
-        "(max shear strain or |eps_v|), at every saved throw; lines: the fault fitted to each "
-        "realization's shear band.",
+        "(max shear strain or |eps_v|), at every saved throw, around the fault zone; lines: the "
+        "fault fitted to each realization's shear band.",
     ),
     "metric_histograms": (
         "Fault metrics over the realizations",
@@ -173,10 +175,28 @@ def fig_vp_realizations(models: dict[int, xr.Dataset], path: Path, limit: int = 
     return _save(fig, path)
 
 
-def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
-    """Mean and standard-deviation maps at the largest throw."""
-    fields = [f for f in ("volumetric_strain", "max_shear_strain", "vp") if f"{f}_mean" in ens]
+def fault_region(ens: xr.Dataset, margin: float = 0.3) -> tuple[float, float]:
+    """x range [m] around the cells with a non-zero fault-zone probability at any throw.
+
+    The range is widened by ``margin`` times the window height on both sides and clipped
+    to the grid; the whole grid when no cell is ever in the fault zone.
+    """
     x, z = ens["x"].values, ens["z"].values
+    x0, x1, z0, z1 = _extent(x, z)
+    cols = np.nonzero((ens["fault_zone_probability"].values > 0).any(axis=(0, 1)))[0]
+    if cols.size == 0:
+        return x0, x1
+    pad = margin * (z1 - z0)
+    return max(x0, float(x[cols[0]]) - pad), min(x1, float(x[cols[-1]]) + pad)
+
+
+def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
+    """Mean and standard-deviation maps at the largest throw, around the fault zone."""
+    fields = [f for f in ("volumetric_strain", "max_shear_strain", "vp") if f"{f}_mean" in ens]
+    xlim = fault_region(ens)
+    x = ens["x"].values
+    x = x[(x >= xlim[0]) & (x <= xlim[1])]
+    z = ens["z"].values
     fig, axes = plt.subplots(len(fields), 2, squeeze=False, constrained_layout=True,
                              figsize=_map_figsize(x, z, len(fields), 2, width=13.0))
     for row, f in zip(axes, fields, strict=True):
@@ -190,6 +210,7 @@ def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
         plotting.field_map(ens, f"{f}_std", path, ax=row[1], cmap="cividis")
         for ax, what in ((row[0], "mean"), (row[1], "std")):
             ax.set_title(f"{f} {what}, throw {float(mean['throw']):g} m", fontsize=9, loc="left")
+            ax.set_xlim(*xlim)
     return _save(fig, path)
 
 
@@ -198,23 +219,30 @@ def fig_fault_zone_probability(ens: xr.Dataset, path: Path) -> Path:
     throws = ens["throw"].values
     idx = [i for i, t in enumerate(throws) if t > 0] or list(range(throws.size))
     x, z = ens["x"].values, ens["z"].values
-    fig, axes = plt.subplots(len(idx), 1, squeeze=False, constrained_layout=True,
-                             figsize=_map_figsize(x, z, len(idx), 1, width=10.0))
+    xlim = fault_region(ens)
+    shown = x[(x >= xlim[0]) & (x <= xlim[1])]
+    aspect = (z[-1] - z[0]) / max(shown[-1] - shown[0], 1e-9) if shown.size > 1 else 1.0
+    ncols = 1 if aspect < 0.4 else min(len(idx), 4 if aspect < 1.5 else 6)
+    nrows = -(-len(idx) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, squeeze=False, constrained_layout=True,
+                             figsize=_map_figsize(shown, z, nrows, ncols, width=12.0))
+    for ax in axes.ravel()[len(idx):]:
+        ax.set_visible(False)
     image = None
     cmap = plt.get_cmap("Reds").with_extremes(bad="0.85")
-    for ax, t_i in zip(axes[:, 0], idx, strict=True):
+    for ax, t_i in zip(axes.ravel(), idx, strict=False):
         p = ens["fault_zone_probability"].values[t_i]
         p = np.where(ens["rock_probability"].values[t_i] > 0, p, np.nan)
         image = ax.imshow(p, origin="lower", extent=_extent(x, z), cmap=cmap, vmin=0, vmax=1,
                           interpolation="nearest", aspect="equal")
         for r_i in range(ens.sizes["realization"]):
             _fault_line(ax, ens, r_i, t_i, color="k", lw=0.6, alpha=0.6)
-        ax.set_xlim(*_extent(x, z)[:2])
+        ax.set_xlim(*xlim)
         ax.set_ylim(*_extent(x, z)[2:])
         ax.set_title(f"throw {throws[t_i]:g} m", fontsize=9, loc="left")
         ax.set_ylabel("z [m]")
-    axes[-1, 0].set_xlabel("x [m]")
-    fig.colorbar(image, ax=axes[:, 0], shrink=0.5, label="fault-zone probability")
+        ax.set_xlabel("x [m]")
+    fig.colorbar(image, ax=axes, shrink=0.6, label="fault-zone probability")
     return _save(fig, path)
 
 
@@ -289,6 +317,10 @@ def fig_sem_decay(ens: xr.Dataset, path: Path) -> Path:
         ax.loglog(n[1:], np.sqrt(2.0 / n[1:]), "k--", lw=0.8, label=r"$\sqrt{2/n}$")
     ax.set_xlabel("realizations n")
     ax.set_ylabel("domain-mean SEM / SEM(n=2)")
+    plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(plain)
+        axis.set_minor_formatter(plain if n.size <= 10 else matplotlib.ticker.NullFormatter())
     ax.legend(fontsize=7)
     ax = axes[1]
     if "fault_dip_sem_decay" in ens:

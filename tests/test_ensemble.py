@@ -122,7 +122,7 @@ def write_realization(folder: Path, scene, k: int, dip: float, *, shots: bool = 
         throws = np.concatenate([[0.0], f["throws"]])
         d = xr.Dataset(
             {
-                "broken_bonds_total": (("throw",), (np.array([0, 10, 25, 40, 60]) + k).astype(np.int64),
+                "broken_bonds_total": (("throw",), (5 * throws + k).astype(np.int64),
                                        _a("1", "broken bonds so far")),
                 "n_bonds_initial": ((), 1000, _a("1", "bonds in the settled packing")),
             },
@@ -293,7 +293,7 @@ def test_ensemble_fields_match_numpy_on_files(ensemble_ds, ensemble_files, scene
     np.testing.assert_allclose(ds["fault_dip_mean"].values, dips.mean(0))
     np.testing.assert_allclose(ds["fault_dip_std"].values, dips.std(0, ddof=1))
     np.testing.assert_allclose(ds["broken_bonds"].values[:, -1], 60 + np.arange(4))
-    np.testing.assert_allclose(ds["broken_bond_fraction"].values[:, 0], (10 + np.arange(4)) / 1000)
+    np.testing.assert_allclose(ds["broken_bond_fraction"].values[:, 0], (15 + np.arange(4)) / 1000)
 
 
 def test_ensemble_metrics_recover_synthetic_truth(ensemble_ds, scene4):
