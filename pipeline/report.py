@@ -511,8 +511,10 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     rows = [[str(k), str(s)] for k, s in zip(ens["realization"].values, ens["seed"].values, strict=True)]
     out += "<h3>Realizations and seeds</h3>" + _table(["realization", "seed"], rows)
     rows = [[ens_path.name, sha256_of(ens_path)]]
-    rows += [[item.split(" sha256:")[0], item.split(" sha256:")[-1]]
-             for item in str(ens.attrs.get("inputs", "")).split("; ") if " sha256:" in item]
+    recorded = [item for item in str(ens.attrs.get("inputs", "")).split("; ") if " sha256:" in item]
+    paths = [p for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
+    names = paths if len(paths) == len(recorded) else [item.split(" sha256:")[0] for item in recorded]
+    rows += [[name, item.split(" sha256:")[-1]] for name, item in zip(names, recorded, strict=True)]
     out += "<h3>Inputs (sha256)</h3>" + _table(["file", "sha256"], rows, left=2)
     if files:
         rows = [[str(p), sha256_of(p)] for p in files]

@@ -104,16 +104,21 @@ def test_report_without_files_uses_recorded_paths_and_compare(tmp_path, small_en
     assert "dip_vs_friction.png" in local and "strain_panels.png" in local
 
 
-def test_report_without_shots(tmp_path, scene):
+def test_strain_only_ensemble_and_report(tmp_path, scene):
+    """A scene that stops at strain.nc: no model fields, no Vp figure, the rest as usual."""
     scene2 = scene.replace(**{"realizations.seeds": [1, 2]})
     path = tmp_path / "s.yaml"
     path.write_text(scene2.to_yaml())
-    files = [p for k in range(2) for p in write_realization(tmp_path, scene2, k, 60.0, shots=False, dem=False)]
+    files = [p for k in range(2) for p in write_realization(tmp_path, scene2, k, 60.0, shots=False, dem=False)
+             if p.name == "strain.nc"]
     ens_path = tmp_path / "ensemble.nc"
     assert ensemble.main(["--scene", str(path), "--out", str(ens_path), *map(str, files)]) == 0
+    e = xr.open_dataset(ens_path)
+    assert "vp_mean" not in e and "volumetric_strain_quantile" in e and "broken_bonds" not in e
     out = tmp_path / "report"
     assert report.main(["--scene", str(path), "--input", str(ens_path), "--out", str(out), *map(str, files)]) == 0
     local = _check_self_contained(out / "index.html")
+    assert "vp_realizations.png" not in local and "ensemble_maps.png" in local
     assert "shot_gathers.png" not in local and "metric_histograms.png" in local
     assert "Not available" in (out / "index.html").read_text()
 
