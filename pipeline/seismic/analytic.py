@@ -22,6 +22,7 @@ from scipy.special import hankel2
 __all__ = [
     "ricker",
     "ricker_upper_frequency",
+    "zero_dc",
     "acoustic_green_2d",
     "elastic_force_velocity_2d",
     "elastic_explosive_pressure_2d",
@@ -52,6 +53,36 @@ def ricker(t: np.ndarray, f0: float, t0: float | None = None) -> np.ndarray:
     t0 = 1.0 / f0 if t0 is None else t0
     a = (np.pi * f0 * (np.asarray(t, dtype=float) - t0)) ** 2
     return (1.0 - 2.0 * a) * np.exp(-a)
+
+
+def zero_dc(wavelet: np.ndarray, dt: float, f0: float) -> np.ndarray:
+    """Remove the net area of a sampled wavelet (truncated at ``t = 0``) over its first ``2/f0``.
+
+    A Ricker starting at ``t = 0`` keeps a small net area (3.7e-4 of its positive lobe's
+    for ``t0 = 1/f0``); injected into a rate equation it would drive a static field that
+    grows linearly for the whole record. A Hann-weighted correction over the wavelet's
+    support makes ``sum(w) = 0`` exactly.
+
+    Parameters
+    ----------
+    wavelet : ndarray
+        Samples at ``n * dt``.
+    dt : float
+        Sample interval [s].
+    f0 : float
+        Peak frequency [Hz].
+
+    Returns
+    -------
+    ndarray
+        Corrected copy.
+    """
+    w = np.asarray(wavelet, dtype=float).copy()
+    n = max(int(round(2.0 / (f0 * dt))), 2)
+    n = min(n, w.size)
+    h = np.hanning(n + 2)[1:-1]
+    w[:n] -= w.sum() / h.sum() * h
+    return w
 
 
 def ricker_upper_frequency(f0: float) -> float:

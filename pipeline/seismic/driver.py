@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from pipeline.seismic.analytic import ricker, ricker_upper_frequency
+from pipeline.seismic.analytic import ricker, ricker_upper_frequency, zero_dc
 from pipeline.seismic.model import FDModel, resample_model
 from pipeline.seismic.solver import (
     DispersionError,
@@ -140,7 +140,7 @@ def simulate(
     solver = Solver(physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads)
     solver.set_model(layout.pad(fdm.vp), layout.pad(fdm.vs), layout.pad(fdm.rho))
     time_axis = dt * np.arange(nt)
-    wavelet = ricker(time_axis, f0)
+    wavelet = zero_dc(ricker(time_axis, f0), dt, f0)
     traces = np.zeros((sx.size, len(comps), rx.size, nt), dtype=np.float32)
     rec_xz = np.column_stack([rx, r_depth])
     t_start = time.perf_counter()
@@ -237,7 +237,7 @@ def shots_dataset(result: dict, throw: float | None = None) -> xr.Dataset:
                 result["receiver_depth"],
                 {"units": "m", "long_name": "receiver depth", "positive": "down", "comment": depth_note},
             ),
-            "wavelet": (("time",), result["wavelet"], {"units": "1", "long_name": "Ricker source wavelet w(t)"}),
+            "wavelet": (("time",), result["wavelet"], {"units": "1", "long_name": "Ricker source wavelet w(t), peak at 1/f0, zero net area"}),
         },
         coords={
             "shot": (
