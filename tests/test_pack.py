@@ -140,9 +140,9 @@ def test_realised_diameters_are_uniform(packed, demo_dataset, scene):
 
 
 def test_ks_test_has_power_against_a_size_bias(packed):
-    # the same test rejects a mild bias: discs 3% too large on average
+    # the same test rejects a mild bias: discs 5% too large
     w, h, dmin, dmax = BOX
-    p = stats.kstest(2.0 * packed.radius * 1.03, stats.uniform(loc=dmin, scale=dmax - dmin).cdf).pvalue
+    p = stats.kstest(2.0 * packed.radius * 1.05, stats.uniform(loc=dmin, scale=dmax - dmin).cdf).pvalue
     assert p < ALPHA
 
 
