@@ -309,8 +309,10 @@ class FaultRun:
                 wall_throw = eng.slip * math.sin(math.radians(self.scene.fault.dip))
                 bar.update(m, throw=f"{wall_throw:.2f} m")
             self.snapshots.append(self._snapshot(throw))
-            log.info("throw %.3g m reached at step %d (%d broken bonds)", throw, eng.steps_done,
-                     int(self.snapshots[-1]["broken"].sum()) // 2)
+            wall = self.wall["fault"]
+            log.info("throw %.3g m reached at step %d (%d broken bonds; %.1f s, %.3g particle-steps/s)",
+                     throw, eng.steps_done, int(self.snapshots[-1]["broken"].sum()) // 2, wall,
+                     eng.n * eng.fault_steps / wall if wall > 0 else 0.0)
         bar.close()
         self.phase = "done"
 

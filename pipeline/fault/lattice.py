@@ -82,3 +82,38 @@ def lattice_packing(
         },
         attrs={"material_names": " ".join(material_names), "n_particles": n},
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pipeline.fault.lattice --scene S --radius R --out packing.nc``.
+
+    A stand-in packing (hexagonal lattice filling the scene's domain and layers) for
+    benchmarks and tests of the faulting stage; the real packing comes from the pack stage.
+    """
+    import argparse
+
+    from pipeline.config import load_scene
+    from pipeline.io import write_dataset
+
+    parser = argparse.ArgumentParser(prog="pipeline.fault.lattice", description=main.__doc__.splitlines()[0])
+    parser.add_argument("--scene", required=True)
+    parser.add_argument("--radius", type=float, default=None, help="disc radius [m] (default R_min)")
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args(argv)
+    scene = load_scene(args.scene)
+    radius = args.radius or scene.particles.radius_min
+    tops = tuple(layer.top for layer in scene.layers)
+    names = scene.material_names
+    ds = lattice_packing(scene.domain.width, scene.domain.height, radius,
+                         scene.materials[names[0]].particle_density, tops, names)
+    mat_of_layer = np.array([layer.material_index for layer in scene.layers], np.int32)
+    ds["material"].values[:] = mat_of_layer[ds["layer"].values]
+    dens = np.array([scene.materials[n].particle_density for n in names])
+    ds["mass"].values[:] = dens[ds["material"].values] * math.pi * ds["radius"].values ** 2
+    write_dataset(ds, args.out, stage="pack", scene=scene, realization=0)
+    print(f"{ds.sizes['particle']} discs of radius {radius} m -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

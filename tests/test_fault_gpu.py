@@ -1,0 +1,69 @@
+"""The same kernels on CUDA (with CUDA graphs): physics, determinism, agreement with CPU.
+
+Run with ``pytest -m gpu`` on a machine with a CUDA device.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+import xarray as xr
+
+from pipeline.config import scene_from_dict
+from pipeline.fault import driver
+from pipeline.fault.engine import ContactMaterial, DEMEngine
+from pipeline.fault.lattice import lattice_packing
+from pipeline.io import write_dataset
+from tests.test_fault_run import DATA_VARS, THROWS, X0, H, W, small_scene
+
+pytestmark = pytest.mark.gpu
+
+
+@pytest.fixture(scope="module", autouse=True)
+def need_cuda():
+    wp.init()
+    if not wp.is_cuda_available():
+        pytest.skip("no CUDA device")
+
+
+def test_head_on_collision_on_cuda():
+    k, rho, r = 7.8e9, 2500.0, 1.0
+    m = rho * math.pi * r * r
+    eng = DEMEngine(np.array([0.0, 2.002]), np.zeros(2), np.full(2, r), np.full(2, m), np.zeros(2, np.int32),
+                    [ContactMaterial(k, k, k, 0.8, 0.3)], gravity=0.0, damping=0.0, bonds=False,
+                    dt_safety=0.02, skin=0.2, device="cuda", batch=1)
+    eng.set_velocities(np.array([[1.0, 0.0], [-1.0, 0.0]]))
+    ke0 = eng.kinetic_energy()
+    contact = 0
+    for _ in range(400):
+        eng.run(1)
+        x = eng.positions()
+        contact += int(x[1, 0] - x[0, 0] < 2 * r)
+    duration = math.pi * math.sqrt(m / 2 / k)
+    assert abs(contact * eng.tau - duration) <= 2 * eng.tau
+    assert abs(eng.kinetic_energy() / ke0 - 1) < 1e-3
+
+
+def test_cuda_run_is_deterministic_and_agrees_with_cpu(tmp_path, scene_dict):
+    scene = scene_from_dict(small_scene(scene_dict))
+    scene_path = tmp_path / "scene.yaml"
+    scene_path.write_text(scene.to_yaml())
+    packing = tmp_path / "packing.nc"
+    write_dataset(lattice_packing(W, H, 1.0), packing, stage="pack", scene=scene)
+    a = driver.run_fault(scene_path, packing, tmp_path / "a.nc", device="cuda")
+    b = driver.run_fault(scene_path, packing, tmp_path / "b.nc", device="cuda")
+    c = driver.run_fault(scene_path, packing, tmp_path / "c.nc", device="cpu")
+    da, db, dc = (xr.open_dataset(p) for p in (a, b, c))
+    assert all(np.array_equal(da[v].values, db[v].values) for v in DATA_VARS)
+    assert da.attrs["device"].startswith("cuda")
+    dip = math.radians(scene.fault.dip)
+    for ds in (da, dc):
+        x0, z0 = ds["x"].values[0], ds["z"].values[0]
+        hanging = x0 > X0 + z0 / math.tan(dip) + 15.0
+        dz = ds["z"].values[-1] - z0
+        assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.05)
+    # the settled references agree closely (chaos only grows once faulting starts)
+    assert np.max(np.abs(da["z"].values[0] - dc["z"].values[0])) < 1e-3
