@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 from scipy.spatial import cKDTree
 
 __all__ = [
@@ -204,6 +205,24 @@ def _pair_list(
     return i[keep], j[keep], rij[keep]
 
 
+def _incidence(i: np.ndarray, j: np.ndarray, n: int) -> sparse.csr_matrix:
+    """Pair-disc incidence matrix ``B`` (m x n, CSR): row k is ``e_i - e_j`` of pair k.
+
+    ``B @ x`` gives the pairs' coordinate differences and ``B.T @ f`` sums pair forces onto
+    the discs (Newton's third law built in); both are single sparse passes, cheaper than
+    separate gathers and scatters.
+    """
+    m = i.size
+    indices = np.empty(2 * m, dtype=np.int64)
+    indices[0::2] = i
+    indices[1::2] = j
+    data = np.empty(2 * m)
+    data[0::2] = 1.0
+    data[1::2] = -1.0
+    indptr = np.arange(0, 2 * m + 1, 2, dtype=np.int64)
+    return sparse.csr_matrix((data, indices, indptr), shape=(m, n))
+
+
 def relax_overlaps(
     x: np.ndarray,
     z: np.ndarray,
@@ -310,24 +329,30 @@ def relax_overlaps(
                 x_in, z_in = xs.copy(), zs.copy()
                 bound_in = 0.0
                 m = i.size
-                dx, dz, d, ov = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+                incidence = _incidence(i, j, n)
+                gather = incidence  # pair differences: B @ x
+                scatter = incidence.T  # pair forces onto discs: B^T @ f (CSC view, no copy)
+                d, ov = np.empty(m), np.empty(m)
 
         # pair forces: f = max(0, R_i + R_j - d) along the centre line
-        np.subtract(np.take(xs, i), np.take(xs, j), out=dx)
-        np.subtract(np.take(zs, i), np.take(zs, j), out=dz)
-        np.multiply(dx, dx, out=d)
-        d += dz * dz
-        np.sqrt(d, out=d)
-        np.subtract(rij, d, out=ov)
-        worst = float(ov.max()) if m else -math.inf
-        np.maximum(ov, 0.0, out=ov)
-        np.divide(ov, d, out=ov)
-        np.multiply(ov, dx, out=dx)
-        np.multiply(ov, dz, out=dz)
-        fx[:] = np.bincount(i, dx, n)
-        fx -= np.bincount(j, dx, n)
-        fz[:] = np.bincount(i, dz, n)
-        fz -= np.bincount(j, dz, n)
+        if m:
+            dx = gather @ xs
+            dz = gather @ zs
+            np.multiply(dx, dx, out=d)
+            d += dz * dz
+            np.sqrt(d, out=d)
+            np.subtract(rij, d, out=ov)
+            worst = float(ov.max())
+            np.maximum(ov, 0.0, out=ov)
+            np.divide(ov, d, out=ov)
+            dx *= ov
+            dz *= ov
+            fx = scatter @ dx
+            fz = scatter @ dz
+        else:
+            worst = -math.inf
+            fx[:] = 0.0
+            fz[:] = 0.0
         # walls
         if near.size:
             xn, zn, rn = xs[near], zs[near], r[near]
