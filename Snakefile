@@ -27,6 +27,12 @@ shell.prefix(f"export PATH={os.path.dirname(sys.executable)}:$PATH; ")
 include: "workflow/rules/common.smk"
 include: "workflow/rules/scene.smk"
 include: "workflow/rules/pack.smk"
+include: "workflow/rules/fault.smk"
+include: "workflow/rules/grid.smk"
+include: "workflow/rules/rockphys.smk"
+include: "workflow/rules/seismic.smk"
+include: "workflow/rules/ensemble.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:

@@ -41,3 +41,9 @@ def final_targets():
     if SCENE.wants("report"):
         targets.append(f"{RESULTS}/report/index.html")
     return targets
+
+
+def ensemble_inputs(wildcards):
+    """Per-realization files the ensemble and report read: dem, strain, model, and shots if asked."""
+    products = ["dem", "strain", "model"] + (["shots"] if SCENE.wants("shots") else [])
+    return {product: realization_files(product) for product in products}

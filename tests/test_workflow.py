@@ -1,0 +1,87 @@
+"""The Snakemake chain: planned jobs follow the scene's `outputs`, lint is clean."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .conftest import ROOT
+
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
+
+
+def planned_jobs(tmp_path: Path, scene_dict: dict) -> dict[str, int]:
+    """Rule name -> job count from a dry run of `scene_dict` in a scratch directory."""
+    scene_file = tmp_path / "scene.yaml"
+    scene_file.write_text(yaml.safe_dump(scene_dict))
+    proc = subprocess.run(
+        [*SNAKEMAKE, "-n", "--cores", "2", "-s", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
+         "--configfile", str(scene_file)],
+        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    table = proc.stdout.split("Job stats:")[1].split("\n\n")[0] if "Job stats:" in proc.stdout else ""
+    counts = {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
+    counts.pop("total", None)
+    return counts
+
+
+@pytest.mark.parametrize(
+    ("outputs", "rules"),
+    [
+        (["packing"], ["pack"]),
+        (["strain"], ["pack", "fault", "grid"]),
+        (["dem", "model"], ["pack", "fault", "grid", "rockphys"]),
+        (["shots"], ["pack", "fault", "grid", "rockphys", "seismic"]),
+        (["report"], ["pack", "fault", "grid", "rockphys", "ensemble", "report"]),  # no seismic: not asked
+        (["shots", "report"], ["pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"]),
+    ],
+)
+def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):
+    n = len(scene_dict["realizations"]["seeds"])
+    scene_dict["outputs"] = outputs
+    expected = {"all": 1, "scene": 1}
+    for rule in rules:
+        expected[rule] = 1 if rule in ("ensemble", "report") else n
+    assert planned_jobs(tmp_path, scene_dict) == expected
+
+
+def test_realizations_each_get_a_chain(tmp_path, scene_dict):
+    scene_dict["realizations"]["seeds"] = [5, 6, 7, 8, 9]
+    scene_dict["outputs"] = ["dem"]
+    assert planned_jobs(tmp_path, scene_dict) == {"all": 1, "scene": 1, "pack": 5, "fault": 5}
+
+
+def test_dry_run_default_scene_plans_chain():
+    proc = subprocess.run([*SNAKEMAKE, "-n", "--cores", "2"], capture_output=True, text=True, cwd=ROOT,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for rule in ("scene", "pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
+        assert re.search(rf"^{rule}\s+\d+$", proc.stdout, re.M), rule
+
+
+def test_bad_scene_refused_with_key(tmp_path, scene_dict):
+    scene_dict["fault"]["dip"] = 0.0
+    scene_file = tmp_path / "scene.yaml"
+    scene_file.write_text(yaml.safe_dump(scene_dict))
+    proc = subprocess.run(
+        [*SNAKEMAKE, "-n", "-s", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
+         "--configfile", str(scene_file)],
+        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    )
+    assert proc.returncode != 0
+    assert "dip" in proc.stdout + proc.stderr
+
+
+@pytest.mark.slow
+def test_lint_only_asks_for_environments():
+    proc = subprocess.run([*SNAKEMAKE, "--lint"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    advice = [line for line in (proc.stdout + proc.stderr).splitlines() if line.strip().startswith("*")]
+    unexpected = [a for a in advice if "conda" not in a.lower() and "container" not in a.lower()
+                  and "environment" not in a.lower()]
+    assert unexpected == [], "\n".join(advice)
