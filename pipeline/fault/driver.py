@@ -457,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The stage's argument parser."""
     parser = stage_parser("fault", "DEM faulting: settle, bond and fault a disc packing (dem.nc).")
     parser.add_argument("--input", required=True, help="packing.nc of the pack stage")
-    parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N | auto (a free GPU of its own, else the CPU) | cuda:auto (default cpu)")
+    parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N | auto (own GPU, else CPU) | cuda:auto")
     parser.add_argument("--resume", action="store_true", help="continue from a matching checkpoint")
     parser.add_argument("--checkpoint", default=None, help="checkpoint file (default <out>.checkpoint.npz)")
     return parser
