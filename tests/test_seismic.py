@@ -98,9 +98,12 @@ def test_convergence_order_cheap(so, dxs, lo, hi):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("so", "dxs", "lo"), [(4, (10.0, 8.0, 5.0, 4.0, 2.0), 3.6), (8, (10.0, 8.0, 5.0), 6.0)])
+@pytest.mark.parametrize(("so", "dxs", "lo"), [(4, (10.0, 8.0, 5.0, 4.0, 2.0), 3.6), (8, (10.0, 8.0, 5.0), 5.5)])
 def test_convergence_order_sweep(so, dxs, lo):
-    """Every successive pair of grids converges at least at order ``lo`` (so4 ~4, so8 ~6.5-7.4)."""
+    """Every successive pair of grids converges at least at order ``lo``.
+
+    Measured: so4 4.1, 4.0, 4.0, 4.1; so8 7.4, 6.2 (the last pair nears the 8e-5 floor of the
+    float32 fields and the 1e-4 C-PML)."""
     e = [_conv_misfit(so, dx) for dx in dxs]
     orders = np.log(np.array(e[:-1]) / np.array(e[1:])) / np.log(np.array(dxs[:-1]) / np.array(dxs[1:]))
     assert (orders > lo).all(), (e, orders)

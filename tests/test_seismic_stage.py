@@ -80,7 +80,9 @@ def test_stage_writes_shots_and_segy_round_trip(tmp_path, scene_dict, model_path
     for name in ("traces", "source_x", "source_depth", "receiver_x", "receiver_depth", "wavelet", "time"):
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
     assert ds.attrs["physics"] == "acoustic" and ds.attrs["throw"] == 12.0 and ds.attrs["stage"] == "seismic"
-    assert ds.attrs["dt"] == pytest.approx(140e-6) and ds.attrs["space_order"] == 4
+    # dt from the scene bound 1.25 vp0 = 3750 m/s (same for every realization), not the model max
+    assert ds.attrs["dt"] == pytest.approx(112e-6) and ds.attrs["dt_vmax"] == 3750.0 and ds.attrs["vp_max"] == 3000.0
+    assert ds.attrs["space_order"] == 4
     assert ds.attrs["resampled"] == 1  # 2 m model cells onto the 1 m FD grid
     np.testing.assert_allclose(ds["source_x"], [60.0, 180.0])
     # footwall shot 2 m below the initial surface, hanging-wall shot 2 m below the dropped one

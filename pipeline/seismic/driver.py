@@ -35,7 +35,27 @@ from pipeline.seismic.solver import (
 
 log = logging.getLogger("pipeline.seismic")
 
-__all__ = ["main", "run", "select_model", "simulate", "shots_dataset"]
+__all__ = ["main", "run", "select_model", "scene_vmax", "simulate", "shots_dataset"]
+
+#: Largest factor of the paper's quadratic law: Vp(e = -1) = 1.25 Vp0.
+VP_LAW_MAX_FACTOR = 1.25
+
+_SOLVERS: dict[tuple, Solver] = {}
+
+
+def scene_vmax(scene) -> float:
+    """Upper bound of Vp over every realization of a scene [m/s].
+
+    ``1.25 * max(vp0)`` (the quadratic law's maximum, at eps_v = -1), and the fill above the
+    surface (water 1500 m/s; rock: the top layer's vp0). dt is fixed from this bound, so all
+    realizations of a scene share dt, the time axis and one compiled Operator.
+    """
+    v = VP_LAW_MAX_FACTOR * max(m.vp0 for m in scene.materials.values())
+    fill = scene.rockphys.fill_above_surface
+    if fill == "water":
+        v = max(v, 1500.0)
+    return float(v)
+
 
 MODEL_SPEC = {"vp": ("m s-1",), "vs": ("m s-1",), "rho": ("kg m-3",)}
 
@@ -92,6 +112,7 @@ def simulate(
     nthreads: int = 1,
     allow_coarse: bool = False,
     shot_x: Sequence[float] | None = None,
+    vmax: float | None = None,
 ) -> dict:
     """Run every shot of an acquisition on one FD model with one solver.
 
@@ -107,6 +128,10 @@ def simulate(
         Run below ``min_points_per_wavelength`` (studies).
     shot_x : sequence of float, optional
         Override the shot positions.
+    vmax : float, optional
+        Velocity that fixes dt and the C-PML (default: the model's largest Vp); the driver
+        passes :func:`scene_vmax` so that every realization uses the same dt. A model faster
+        than it raises ValueError.
 
     Returns
     -------
@@ -126,7 +151,10 @@ def simulate(
     f0 = float(acq.peak_frequency)
     vmin = fdm.vmin(physics)
     ppw = check_dispersion(fdm.dx, vmin, f0, acq.min_points_per_wavelength, allow_coarse)
-    vmax = fdm.vmax()
+    model_vmax = fdm.vmax()
+    vmax = model_vmax if vmax is None else float(vmax)
+    if model_vmax > vmax * (1 + 1e-9):
+        raise ValueError(f"model vp max {model_vmax:g} m/s exceeds the bound {vmax:g} m/s that fixes dt")
     dt = choose_dt(fdm.dx, vmax, so)
     nt = int(round(acq.record_length / dt)) + 1
     layout = GridLayout.build(
@@ -137,7 +165,10 @@ def simulate(
     s_depth = fdm.surface_depth(sx) + acq.source_depth
     r_depth = fdm.surface_depth(rx) + acq.receiver_depth
     comps = tuple(acq.components)
-    solver = Solver(physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads)
+    key = (physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads)
+    solver = _SOLVERS.get(key)
+    if solver is None:  # one solver (one Operator) per configuration and process
+        solver = _SOLVERS[key] = Solver(physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads)
     solver.set_model(layout.pad(fdm.vp), layout.pad(fdm.vs), layout.pad(fdm.rho))
     time_axis = dt * np.arange(nt)
     wavelet = zero_dc(ricker(time_axis, f0), dt, f0)
@@ -161,7 +192,8 @@ def simulate(
         "nt": nt,
         "courant": vmax * dt / fdm.dx,
         "critical_dt": critical_dt(fdm.dx, vmax, so),
-        "vp_max": vmax,
+        "vp_max": model_vmax,
+        "dt_vmax": vmax,
         "v_min": vmin,
         "peak_frequency": f0,
         "upper_frequency": ricker_upper_frequency(f0),
@@ -237,7 +269,11 @@ def shots_dataset(result: dict, throw: float | None = None) -> xr.Dataset:
                 result["receiver_depth"],
                 {"units": "m", "long_name": "receiver depth", "positive": "down", "comment": depth_note},
             ),
-            "wavelet": (("time",), result["wavelet"], {"units": "1", "long_name": "Ricker source wavelet w(t), peak at 1/f0, zero net area"}),
+            "wavelet": (
+                ("time",),
+                result["wavelet"],
+                {"units": "1", "long_name": "Ricker source wavelet w(t), peak at 1/f0, zero net area"},
+            ),
         },
         coords={
             "shot": (
@@ -289,7 +325,7 @@ def run(args: argparse.Namespace) -> Path:
         raise InputError(f"{args.input}: {exc}") from None
     nthreads = args.threads or int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
     try:
-        result = simulate(fdm, acq, nthreads=nthreads, allow_coarse=args.allow_coarse)
+        result = simulate(fdm, acq, nthreads=nthreads, allow_coarse=args.allow_coarse, vmax=scene_vmax(scene))
     except DispersionError as exc:
         raise ConfigError(f"acquisition.dx: {exc}") from None
     except ValueError as exc:
