@@ -192,15 +192,27 @@ class DEMEngine:
         self.friction_on = bool(friction)
         self.gravity = float(gravity)
         self.damping = float(damping)
-        self.kern = K.make_kernels(precision, gravity != 0.0, self.bonds_on, self.friction_on, damping != 0.0)
+        self.slot_major = self.device.is_cuda
+        self.kern = K.make_kernels(precision, gravity != 0.0, self.bonds_on, self.friction_on, damping != 0.0,
+                                   self.slot_major)
         self.np_real = np.float64 if precision == "float64" else np.float32
-        self.radius_np = radius
+        self.r0 = float(bond_range)
+        self.skin = float(skin)
+        pos = np.stack([np.asarray(x, np.float64).ravel(), np.asarray(z, np.float64).ravel()], axis=1)
+        # particles are stored in cell order (row-major cells of the neighbour grid): spatial
+        # neighbours are near in memory (cache on CPU, coalescing on GPU) whatever the input
+        # order; every public method speaks the caller's order (``perm``: internal -> input)
+        cell = 2.0 * float(radius.max()) + self.r0 + self.skin
+        ij = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
+        self.perm = np.lexsort((ij[:, 0], ij[:, 1]))
         self.mass_np = mass
+        pos = pos[self.perm]
+        radius, mass, material = radius[self.perm], mass[self.perm], material[self.perm]
+        self.radius_np = radius
+        self._mass = mass
         self.inertial_mass = mass * mass_scaling
         self.material_np = material
         self.boundaries = boundaries if boundaries is not None else Boundaries(())
-        self.r0 = float(bond_range)
-        self.skin = float(skin)
         self.cap = int(neighbour_capacity)
         self.batch = int(batch)
         if self.cap < 1:
@@ -215,7 +227,6 @@ class DEMEngine:
 
         dev = self.device
         real, vec = self.kern.real, self.kern.vec
-        pos = np.stack([np.asarray(x, np.float64), np.asarray(z, np.float64)], axis=1)
         self._a = {}
 
         def arr(name: str, data: np.ndarray, dtype: type) -> wp.array:
@@ -223,7 +234,7 @@ class DEMEngine:
             return self._a[name]
 
         cap = self.cap
-        arr("x", pos.astype(self.np_real), vec)
+        arr("x", pos.astype(self.np_real), vec)  # internal (cell) order from here on
         arr("v", np.zeros((n, 2), self.np_real), vec)
         arr("f", np.zeros((n, 2), self.np_real), vec)
         arr("x_ref", pos.astype(self.np_real), vec)
@@ -348,7 +359,7 @@ class DEMEngine:
                   a["hist"], a["bond"], a["broken"], a["k_rep"], a["k_att"], a["k_tan"], a["mu_s"],
                   a["mu_d"], self.n_mat, a["wall_mask"], a["wall_p0"], a["wall_p1"], a["wall_u"],
                   a["wall_flag"], a["wall_hist"], real(bnd.friction_static), real(bnd.friction_dynamic),
-                  real(self.r0), real(self.damping), real(self.tau), a["flags"], a["f"], n]
+                  real(self.r0), real(self.damping), real(self.tau), a["flags"], a["f"], self.cap, n]
         return [
             ("clear", k.clear_cells, self.ncx * self.ncz, [a["flags"], a["cell_count"]]),
             ("bin", k.bin_particles, n, [a["flags"], a["x"], *cells[:5], a["cell_count"], a["cell_items"]]),
@@ -389,7 +400,8 @@ class DEMEngine:
             xv = self._a["x"].numpy()[i]
             vv = self._a["v"].numpy()[i]
             raise DEMError(
-                f"numerical blow-up at step {self.steps_done}: particle {i} at ({xv[0]:.6g}, {xv[1]:.6g}) m "
+                f"numerical blow-up at step {self.steps_done}: particle {int(self.perm[i])} "
+                f"at ({xv[0]:.6g}, {xv[1]:.6g}) m "
                 f"has velocity ({vv[0]:.6g}, {vv[1]:.6g}) m/s (non-finite or moving more than "
                 f"0.1 R_min per step); reduce numerics.dt_safety"
             )
@@ -444,7 +456,7 @@ class DEMEngine:
         a = self._a
         wp.launch(self.kern.form_bonds, dim=self.n,
                   inputs=[a["x"], a["radius"], a["nbr"], a["nbr_count"], a["bond"], self.kern.real(self.r0),
-                          self.n], device=self.device)
+                          self.cap, self.n], device=self.device)
         return self.bond_count()
 
     # ------------------------------------------------------------------ state
@@ -458,29 +470,38 @@ class DEMEngine:
         """Steps taken with moving boundaries."""
         return int(self._a["clock"].numpy()[0])
 
+    def _external(self, data: np.ndarray) -> np.ndarray:
+        out = np.empty_like(data)
+        out[self.perm] = data
+        return out
+
+    def _velocities_internal(self) -> np.ndarray:
+        v = self._a["v"].numpy().astype(np.float64)
+        f = self._a["f"].numpy().astype(np.float64)
+        return v + 0.5 * self.tau * f / self.inertial_mass[:, None]
+
     def positions(self) -> np.ndarray:
         """Disc centres (n, 2) [m], float64."""
-        return self._a["x"].numpy().astype(np.float64)
+        return self._external(self._a["x"].numpy().astype(np.float64))
 
     def forces(self) -> np.ndarray:
         """Forces (n, 2) at the current positions [N/m]."""
-        return self._a["f"].numpy().astype(np.float64)
+        return self._external(self._a["f"].numpy().astype(np.float64))
 
     def velocities(self) -> np.ndarray:
         """Full-step velocities v^n = v^{n-1/2} + tau/2 F^n / M, (n, 2) [m/s]."""
-        v = self._a["v"].numpy().astype(np.float64)
-        f = self.forces()
-        return v + 0.5 * self.tau * f / self.inertial_mass[:, None]
+        return self._external(self._velocities_internal())
 
     def set_velocities(self, vel: np.ndarray) -> None:
         """Set the full-step velocities (stored as the half step behind the current forces)."""
-        vel = np.asarray(vel, np.float64).reshape(self.n, 2)
-        half = vel - 0.5 * self.tau * self.forces() / self.inertial_mass[:, None]
+        vel = np.asarray(vel, np.float64).reshape(self.n, 2)[self.perm]
+        f = self._a["f"].numpy().astype(np.float64)
+        half = vel - 0.5 * self.tau * f / self.inertial_mass[:, None]
         self._a["v"].assign(half.astype(self.np_real))
 
     def set_positions(self, pos: np.ndarray) -> None:
         """Move the discs (tests); forces are re-evaluated with a rebuild."""
-        pos = np.asarray(pos, np.float64).reshape(self.n, 2)
+        pos = np.asarray(pos, np.float64).reshape(self.n, 2)[self.perm]
         self._a["x"].assign(pos.astype(self.np_real))
         self.force_rebuild()
         self._rebuild_and_forces()
@@ -494,38 +515,45 @@ class DEMEngine:
 
     def broken_bonds(self) -> np.ndarray:
         """Bonds of each particle broken so far (int)."""
-        return self._a["broken"].numpy().astype(np.int64)
+        return self._external(self._a["broken"].numpy().astype(np.int64))
 
     def bond_count(self) -> int:
         """Intact bonds (pairs)."""
         return int(np.count_nonzero(self._bond_states() == 1)) // 2
 
+    def _slots(self, name: str) -> np.ndarray:
+        """A slot array as (cap, n) whatever the device layout."""
+        data = self._a[name].numpy()
+        return data.reshape(self.cap, self.n) if self.slot_major else data.reshape(self.n, self.cap).T
+
     def _bond_states(self) -> np.ndarray:
         cnt = self._a["nbr_count"].numpy()
-        bond = self._a["bond"].numpy().reshape(self.cap, self.n)
+        bond = self._slots("bond")
         mask = np.arange(self.cap)[:, None] < cnt[None, :]
         return bond[mask]
 
     def neighbour_rows(self) -> list[np.ndarray]:
         """Each particle's neighbour indices (sorted), for diagnostics and tests."""
         cnt = self._a["nbr_count"].numpy()
-        nbr = self._a["nbr"].numpy().reshape(self.cap, self.n)
-        return [nbr[: cnt[i], i].copy() for i in range(self.n)]
+        nbr = self._slots("nbr")
+        inv = np.argsort(self.perm)
+        return [np.sort(self.perm[nbr[: cnt[k], k]]) for k in inv]
 
     def contact_history(self) -> dict[tuple[int, int], float]:
         """Tangential history delta [m] of each listed pair (i, j) from i's side."""
         cnt = self._a["nbr_count"].numpy()
-        nbr = self._a["nbr"].numpy().reshape(self.cap, self.n)
-        hist = self._a["hist"].numpy().reshape(self.cap, self.n)
+        nbr = self._slots("nbr")
+        hist = self._slots("hist")
         out = {}
+        perm = self.perm
         for i in range(self.n):
             for k in range(cnt[i]):
-                out[(i, int(nbr[k, i]))] = float(hist[k, i])
+                out[(int(perm[i]), int(perm[nbr[k, i]]))] = float(hist[k, i])
         return out
 
     def kinetic_energy(self) -> float:
         """Kinetic energy 0.5 sum M v^2 with the inertial masses [J/m]."""
-        v = self.velocities()
+        v = self._velocities_internal()
         return float(0.5 * np.sum(self.inertial_mass * np.sum(v * v, axis=1)))
 
     def elastic_energy(self) -> float:
@@ -535,26 +563,35 @@ class DEMEngine:
                   inputs=[a["x"], a["radius"], a["material"], a["nbr"], a["nbr_count"], a["hist"], a["bond"],
                           a["k_rep"], a["k_att"], a["k_tan"], self.n_mat, a["wall_mask"], a["wall_p0"],
                           a["wall_p1"], a["wall_flag"], a["wall_hist"], self.kern.real(self.r0), a["energy"],
-                          self.n], device=self.device)
+                          self.cap, self.n], device=self.device)
         return float(np.sum(a["energy"].numpy().astype(np.float64)))
 
     def gravitational_energy(self) -> float:
         """Potential energy sum m g z (physical masses, z above the base) [J/m]."""
-        return float(np.sum(self.mass_np * self.gravity * self.positions()[:, 1]))
+        z = self._a["x"].numpy().astype(np.float64)[:, 1]
+        return float(np.sum(self._mass * self.gravity * z))
 
+    _SLOT_ARRAYS = ("nbr", "hist", "bond")
     _STATE = ("x", "v", "f", "x_ref", "nbr", "nbr_count", "hist", "bond", "broken", "wall_mask",
               "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock", "slip", "flags")
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue bit-identically (for checkpoints)."""
         state = {key: self._a[key].numpy().copy() for key in self._STATE}
+        for key in self._SLOT_ARRAYS:  # canonical (cap, n) layout: portable across devices
+            state[key] = np.ascontiguousarray(self._slots(key)).ravel()
         state["steps_done"] = np.array(self.steps_done, np.int64)
+        state["perm"] = self.perm.copy()
         return state
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Restore a state from :meth:`get_state`."""
+        if "perm" in state and not np.array_equal(np.asarray(state["perm"]), self.perm):
+            raise DEMError("checkpoint belongs to another particle set (particle order differs)")
         for key in self._STATE:
             src = np.asarray(state[key])
+            if key in self._SLOT_ARRAYS and not self.slot_major:
+                src = np.ascontiguousarray(src.reshape(self.cap, self.n).T).ravel()
             dst = self._a[key]
             if src.shape != dst.numpy().shape:
                 raise DEMError(f"checkpoint array '{key}' has shape {src.shape}, expected {dst.shape}")

@@ -12,9 +12,10 @@ Layout and conventions
   (eq. 5): one step is ``v += tau F/M; x += tau v`` followed by the force evaluation; the
   full-step velocity is ``v + tau/2 F/M``. Velocity-dependent forces (damping, friction)
   use the half-step velocity.
-* Neighbour slots are slot-major: slot ``k`` of particle ``i`` is index ``k * n + i``
-  (coalesced on the GPU). Each particle's slots are sorted by neighbour index, so the
-  force sum order is fixed: results are deterministic (no float atomics anywhere).
+* Neighbour slots are slot-major on a GPU (slot ``k`` of particle ``i`` at ``k * n + i``,
+  coalesced) and particle-major on a CPU (``i * cap + k``, one cache line per particle).
+  Each particle's slots are sorted by neighbour index, so the force sum order is fixed:
+  results are deterministic (no float atomics anywhere).
 * Each particle gathers its own contact forces (each pair is evaluated twice, once from
   each side, with bit-exactly antisymmetric arithmetic, so Newton's third law holds to the
   last bit).
@@ -72,6 +73,7 @@ def make_kernels(
     bonds: bool = True,
     friction: bool = True,
     damping: bool = True,
+    slot_major: bool = True,
 ) -> KernelSet:
     """Generate the DEM kernels for one precision and set of switched-on physics.
 
@@ -81,6 +83,9 @@ def make_kernels(
         Scalar type of positions, velocities, forces and parameters.
     gravity, bonds, friction, damping : bool
         Physics compiled in; a term switched off is absent from the kernels.
+    slot_major : bool
+        Neighbour-slot layout: ``k * n + i`` (coalesced loads on a GPU) or ``i * cap + k``
+        (one cache line per particle on a CPU).
 
     Returns
     -------
@@ -97,6 +102,14 @@ def make_kernels(
     BONDS = bool(bonds)
     FRICTION = bool(friction)
     DAMPING = bool(damping)
+    SLOT_MAJOR = bool(slot_major)
+
+    @wp.func
+    def slot(i: int, k: int, n: int, cap: int) -> int:
+        """Index of neighbour slot k of particle i (slot-major on GPUs, row-major on CPUs)."""
+        if SLOT_MAJOR:
+            return k * n + i
+        return i * cap + k
 
     @wp.func
     def perp(h: vec) -> vec:
@@ -307,7 +320,7 @@ def make_kernels(
         # keep the old row (contact history and bond states travel with the pair)
         old = nbr_count[i]
         for k in range(old):
-            idx = k * n + i
+            idx = slot(i, k, n, cap)
             s_nbr[idx] = nbr[idx]
             if FRICTION:
                 s_hist[idx] = hist[idx]
@@ -331,12 +344,12 @@ def make_kernels(
                                 # insertion into the row, sorted by neighbour index
                                 pos = m
                                 while pos > 0:
-                                    prev = nbr[(pos - 1) * n + i]
+                                    prev = nbr[slot(i, pos - 1, n, cap)]
                                     if prev < j:
                                         break
-                                    nbr[pos * n + i] = prev
+                                    nbr[slot(i, pos, n, cap)] = prev
                                     pos = pos - 1
-                                nbr[pos * n + i] = j
+                                nbr[slot(i, pos, n, cap)] = j
                             m = m + 1
         if m > cap:
             wp.atomic_max(flags, FLAG_NBR_OVERFLOW, m)
@@ -345,23 +358,23 @@ def make_kernels(
         # carry history/bond state over by merging the two sorted rows
         p = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         for k in range(cnt_new):
-            idx = k * n + i
+            idx = slot(i, k, n, cap)
             j = nbr[idx]
-            while p < old and s_nbr[p * n + i] < j:
+            while p < old and s_nbr[slot(i, p, n, cap)] < j:
                 p = p + 1
             found = False
             if p < old:
-                if s_nbr[p * n + i] == j:
+                if s_nbr[slot(i, p, n, cap)] == j:
                     found = True
             if FRICTION:
                 h = wp.float32(0.0)
                 if found:
-                    h = s_hist[p * n + i]
+                    h = s_hist[slot(i, p, n, cap)]
                 hist[idx] = h
             if BONDS:
                 b = wp.int8(0)
                 if found:
-                    b = s_bond[p * n + i]
+                    b = s_bond[slot(i, p, n, cap)]
                 bond[idx] = b
         x_ref[i] = xi
         # boundary segments within reach
@@ -413,6 +426,7 @@ def make_kernels(
         tau: real,
         flags: wp.array(dtype=wp.int32),
         f: wp.array(dtype=vec),
+        cap: int,
         n: int,
     ):
         i = wp.tid()
@@ -424,7 +438,7 @@ def make_kernels(
         nbroken = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         cnt = nbr_count[i]
         for k in range(cnt):
-            idx = k * n + i
+            idx = slot(i, k, n, cap)
             j = nbr[idx]
             d = xi - x[j]
             dist2 = wp.dot(d, d)
@@ -520,12 +534,13 @@ def make_kernels(
         nbr_count: wp.array(dtype=wp.int32),
         bond: wp.array(dtype=wp.int8),
         r0: real,
+        cap: int,
         n: int,
     ):
         i = wp.tid()
         xi = x[i]
         for k in range(nbr_count[i]):
-            idx = k * n + i
+            idx = slot(i, k, n, cap)
             j = nbr[idx]
             d = xi - x[j]
             reach = radius[i] + radius[j] + r0
@@ -552,6 +567,7 @@ def make_kernels(
         wall_hist: wp.array(dtype=wp.float32),
         r0: real,
         out: wp.array(dtype=real),
+        cap: int,
         n: int,
     ):
         # elastic energy of each particle's contacts (pairs halved, walls whole)
@@ -561,7 +577,7 @@ def make_kernels(
         mi = material[i]
         e = real(0.0)
         for k in range(nbr_count[i]):
-            idx = k * n + i
+            idx = slot(i, k, n, cap)
             j = nbr[idx]
             d = xi - x[j]
             dist2 = wp.dot(d, d)
