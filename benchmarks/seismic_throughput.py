@@ -5,7 +5,10 @@ Prints JSON: for acoustic and elastic at space orders 4 and 8 with 1 and 2 OpenM
 absorbing layers included; one elastic update = all five fields), the Operator's lowering
 time (symbolic -> C, paid by every new process), and the JIT compile+load time cold (fresh
 Devito cache directory) and cached (second process, same cache). Each configuration runs
-in its own subprocess so that caches and thread pools do not leak between measurements.
+in its own subprocess so that caches and thread pools do not leak between measurements; the
+throughput is the best of 3 shots in each of the two processes. The 1-minute load average
+before each measurement is reported: other processes on the cores distort the figures,
+OpenMP ones above all (a descheduled thread stalls its team at every barrier).
 
     python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2]
 """
@@ -51,7 +54,7 @@ def worker(physics: str, so: int, threads: int, size: int, steps: int) -> dict:
     w = ricker(np.arange(steps + 1) * dt, f0)
     recs = np.column_stack([np.linspace(10.0, (size - 10) * dx, 100), np.full(100, 4.0)])
     runs = []
-    for _ in range(2):
+    for _ in range(3):
         t0 = time.perf_counter()
         solver.shot((size * dx / 2, 10.0), recs, w)
         runs.append(time.perf_counter() - t0)
@@ -108,7 +111,12 @@ def main(argv: list[str] | None = None) -> int:
                 with tempfile.TemporaryDirectory(prefix="devito-bench-") as cache:
                     cold = spawn(wargs, cache, args.timeout)
                     cached = spawn(wargs, cache, args.timeout)
-                entry = {"physics": physics, "space_order": so, "threads": threads}
+                entry = {
+                    "physics": physics,
+                    "space_order": so,
+                    "threads": threads,
+                    "load_average_before": round(os.getloadavg()[0], 2),
+                }
                 if "error" in cold or "error" in cached:
                     entry["error"] = cold.get("error") or cached.get("error")
                 else:

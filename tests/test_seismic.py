@@ -261,6 +261,25 @@ def test_elastic_solid_free_surface_stable():
         assert np.abs(tr[:, -200:]).max() < 1e-2 * np.abs(tr).max()
 
 
+def test_elastic_free_surface_rayleigh_wave_speed():
+    """Solid half-space (vp/vs = sqrt 3, Poisson 0.25), explosive source 2 m deep, so4, dx 2 m:
+    the surface wave between receivers at x = 100 and 200 m on the surface travels at the
+    Rayleigh speed 0.919402 vs within 1.5 % (measured -0.3 % on vz, -0.1 % on vx; dx 1 m: -0.5 %,
+    -0.3 %): the stress-imaging free surface is traction-free."""
+    dx, so, vs = 2.0, 4, C / np.sqrt(3.0)
+    nx, nz = int(300 / dx) + 1, int(80 / dx) + 1
+    lay = GridLayout.build(nx, nz, dx, 0.0, 0.0, 40.0, "free_surface", so)
+    dt = choose_dt(dx, C, so)
+    nt = int(0.3 / dt) + 1
+    solver = Solver("elastic", lay, so, dt, nt, C, F0, 2, ("vz", "vx"))
+    solver.set_model(np.full(lay.shape, C), np.full(lay.shape, vs), np.full(lay.shape, 2000.0))
+    out = solver.shot((20.0, 2.0), np.array([[100.0, 0.0], [200.0, 0.0]]), ricker(np.arange(nt) * dt, F0))
+    c_rayleigh = 0.919402 * vs
+    for comp in ("vz", "vx"):
+        lag = _pick(out[comp][1], out[comp][0], dt, (0.05, 0.15))
+        assert abs(100.0 / lag / c_rayleigh - 1) < 1.5e-2, (comp, 100.0 / lag)
+
+
 # --- guards ------------------------------------------------------------------------------
 def test_dispersion_guard_refuses_with_numbers():
     """Below min_points_per_wavelength the message carries dx, ppw, v_min, f_max and the limit."""
