@@ -63,6 +63,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import re
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -173,9 +174,7 @@ def collect_inputs(paths: Iterable[str | Path]) -> list[Realization]:
         if stage not in KIND_OF_STAGE:
             raise InputError(f"{path}: global attribute 'stage' is {stage!r}, expected one of "
                              f"{', '.join(KIND_OF_STAGE)} (strain/model/shots/dem files)")
-        if "realization" not in attrs:
-            raise InputError(f"{path}: global attribute 'realization' is missing")
-        k = int(attrs["realization"])
+        k = _realization_of(path, attrs)
         kind = KIND_OF_STAGE[stage]
         entry = groups.setdefault(k, Realization(k))
         if kind in entry.files:
@@ -200,6 +199,25 @@ def collect_inputs(paths: Iterable[str | Path]) -> list[Realization]:
             raise InputError(f"realization {r.index}: no {', '.join(sorted(missing))} file "
                              f"(other realizations have one; e.g. beside {some})")
     return realizations
+
+
+_REALIZATION_DIR = re.compile(r"^r(\d+)$")
+
+
+def _realization_of(path: Path, attrs: dict) -> int:
+    """Realization index of a file: its ``realization`` attribute, else its ``r<k>`` folder.
+
+    The folder fallback (the results layout ``results/<scene>/r<k>/``) is for files of a
+    stage that did not record the attribute; it is logged as a warning.
+    """
+    if "realization" in attrs:
+        return int(attrs["realization"])
+    match = _REALIZATION_DIR.match(path.resolve().parent.name)
+    if match is None:
+        raise InputError(f"{path}: global attribute 'realization' is missing (and the folder is not r<k>)")
+    LOG.warning("%s: no 'realization' attribute; realization %s taken from the folder name",
+                path, match.group(1))
+    return int(match.group(1))
 
 
 def _check_same(path: Path, name: str, ref: FloatArray, got: FloatArray) -> None:
@@ -415,6 +433,9 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         acquisition differ from the first realization's.
     """
     n_real = len(realizations)
+    for r in realizations:
+        if r.seed is None and 0 <= r.index < len(scene.realizations.seeds):
+            r.seed = scene.seed_of(r.index)  # a file that did not record its seed
     q = tuple(float(v) for v in scene.ensemble.quantiles)
     thr_s = scene.ensemble.threshold_max_shear_strain
     thr_v = scene.ensemble.threshold_volumetric_strain
@@ -431,8 +452,9 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     metric = {m: np.full((n_real, throws.size), np.nan) for m in METRICS}
     width_profile = np.full((n_real, throws.size, z.size), np.nan)
     centre = {c: np.full((n_real, throws.size), np.nan) for c in ("fault_centre_x", "fault_centre_z")}
+    fit_flag = np.zeros((n_real, throws.size), np.int8)
     shots_ref: xr.Dataset | None = None
-    traces: FloatArray | None = None
+    gathers: list[tuple[Path, FloatArray, FloatArray]] = []
 
     for r_i, real in enumerate(realizations):
         s_path = real.files["strain"]
@@ -465,6 +487,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             metric["fault_zone_width"][r_i, t_i] = width
             metric["fault_throw"][r_i, t_i] = throw_m
             width_profile[r_i, t_i] = profile
+            fit_flag[r_i, t_i] = fit.flag
             centre["fault_centre_x"][r_i, t_i] = fit.x_c
             centre["fault_centre_z"][r_i, t_i] = fit.z_c
             if surface is not None:
@@ -487,13 +510,12 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             p = read_dataset(p_path, SHOTS_SPEC)
             if shots_ref is None:
                 shots_ref = p
-                traces = np.empty((n_real, *p["traces"].shape))
             else:
-                for c in ("receiver_x", "source_x", "time"):
+                for c in ("receiver_x", "source_x"):
                     _check_same(p_path, c, shots_ref[c].values.astype(float), p[c].values.astype(float))
                 if list(p["component"].values) != list(shots_ref["component"].values):
                     raise InputError(f"{p_path}: components differ from the first realization's")
-            traces[r_i] = p["traces"].values
+            gathers.append((p_path, p["time"].values.astype(float), p["traces"].values.astype(float)))
         LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
 
     coords = {
@@ -573,12 +595,16 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             f"{over}: standard_deviation"))
     data["fault_zone_width_profile"] = (("realization", "throw", "z"), width_profile, _attrs(
         "m", "fault-zone width perpendicular to the band, per height along dip"))
+    data["fault_fit_flag"] = (("realization", "throw"), fit_flag, _attrs(
+        "1", "quality flag of the fault-band fit", flag_values=np.arange(4, dtype=np.int8),
+        flag_meanings=metrics.FLAG_MEANINGS))
     data["fault_centre_x"] = (("realization", "throw"), centre["fault_centre_x"],
                               _attrs("m", "x of the weighted centre of the fitted fault line"))
     data["fault_centre_z"] = (("realization", "throw"), centre["fault_centre_z"],
                               _attrs("m", "height of the weighted centre of the fitted fault line"))
-    if traces is not None and shots_ref is not None:
-        _add_seismic(data, coords, traces, shots_ref)
+    if gathers and shots_ref is not None:
+        time, traces, resampled = common_time_axis(gathers)
+        _add_seismic(data, coords, traces, shots_ref, time, resampled)
     ds = xr.Dataset(data, coords=coords)
     ds.attrs.update(_global_attrs(scene, realizations, thr_s, thr_v, near, far))
     return ds
@@ -593,7 +619,59 @@ def _initial_bonds(d: xr.Dataset) -> float:
     return 0.0
 
 
-def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset) -> None:
+def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]
+                     ) -> tuple[FloatArray, FloatArray, bool]:
+    """Stack gathers of all realizations on one time axis.
+
+    Parameters
+    ----------
+    gathers : sequence of (path, time, traces)
+        ``time`` (nt,) [s] and ``traces`` (shot, component, receiver, nt) per realization.
+
+    Returns
+    -------
+    time : ndarray
+        The common axis: the realizations' own when they all agree; otherwise the axis of
+        the coarsest sampling interval, cut to the shortest record.
+    traces : ndarray, shape (N, shot, component, receiver, nt)
+        Traces on ``time``; resampled by cubic-spline interpolation where their axis differs
+        (a band-limited trace sampled far above its Nyquist rate, as the FD time steps are,
+        is interpolated to well below 1e-3 of its amplitude).
+    resampled : bool
+        Whether any realization was resampled.
+
+    Raises
+    ------
+    InputError
+        Gathers of different shapes (other than their length in time) or records that
+        do not start at the same time.
+    """
+    from scipy.interpolate import make_interp_spline
+
+    first_path, t_ref, tr_ref = gathers[0]
+    for path, t, tr in gathers[1:]:
+        if tr.shape[:-1] != tr_ref.shape[:-1]:
+            raise InputError(f"{path}: traces of shape {tr.shape} do not match {tr_ref.shape} of {first_path}")
+        if not math.isclose(t[0], t_ref[0], rel_tol=0, abs_tol=1e-9 + 1e-6 * abs(t_ref[0])):
+            raise InputError(f"{path}: record starts at {t[0]} s, {first_path} at {t_ref[0]} s")
+    same = all(t.shape == t_ref.shape and np.allclose(t, t_ref, rtol=1e-9, atol=1e-12) for _, t, _ in gathers)
+    if same:
+        return t_ref, np.stack([tr for _, _, tr in gathers]), False
+    dts = [float(np.median(np.diff(t))) for _, t, _ in gathers]
+    coarse = int(np.argmax(dts))
+    end = min(float(t[-1]) for _, t, _ in gathers)
+    t_common = gathers[coarse][1]
+    t_common = t_common[t_common <= end + 1e-12]
+    out = np.empty((len(gathers), *tr_ref.shape[:-1], t_common.size))
+    for i, (_, t, tr) in enumerate(gathers):
+        out[i] = make_interp_spline(t, tr, k=3, axis=-1)(t_common)
+    LOG.warning("shot gathers sampled differently (dt %s s): resampled onto dt = %.4g s, %d samples",
+                ", ".join(f"{d:.4g}" for d in dts), dts[coarse], t_common.size)
+    return t_common, out, True
+
+
+def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset, time: FloatArray,
+                 resampled: bool) -> None:
     st = trace_statistics(traces)
     units = str(ref["traces"].attrs.get("units", "1"))
     comp = [str(c) for c in ref["component"].values] if "component" in ref.coords else [
@@ -602,7 +680,10 @@ def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset) 
     for c in ("shot", "receiver"):
         vals = ref[c].values if c in ref.coords else np.arange(ref.sizes[c])
         coords[c] = (c, vals, _attrs("1", f"{c} index"))
-    coords["time"] = ("time", ref["time"].values, _attrs("s", "time after source ignition"))
+    coords["time"] = ("time", time, _attrs(
+        "s", "time after source ignition",
+        comment=("traces of differently sampled realizations resampled here (cubic spline)" if resampled
+                 else "the realizations' common sampling")))
     coords["receiver_x"] = ("receiver", ref["receiver_x"].values, _attrs("m", "receiver position x"))
     coords["source_x"] = ("shot", ref["source_x"].values, _attrs("m", "source position x"))
     coords["realization_other"] = ("realization_other", coords["realization"][1],

@@ -24,7 +24,10 @@ Main fault band and its dip (:func:`fit_fault_band`)
    the selection and fit are repeated (five passes; the first with ``D`` a tenth of the
    window height). Fitting row centres rather than a 2D principal axis keeps the estimate
    free of the bias the horizontal base and free surface would give a principal-axis fit
-   of a truncated band.
+   of a truncated band. Quality gates: the fitted rows must span at least ``MIN_EXTENT``
+   (0.3) of the rock's height and at least ``MIN_COVERAGE`` (0.6) of the ``2 h`` long bins
+   along the band between its ends must hold band cells; otherwise no fault is reported
+   (dip NaN, ``flag`` says why), so scattered high-strain cells never give a spurious dip.
 4. Dip = ``atan2(1, -s b)`` in degrees, ``s = +1`` for a hanging wall on the right, ``-1`` on
    the left: the dip from the horizontal, down towards the hanging wall, in (0, 180); above
    90 means the band is overturned (dips towards the footwall). The lower and upper halves
@@ -52,6 +55,7 @@ spacing ``h``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -69,6 +73,15 @@ FIT_PASSES = 5
 #: Fewest candidate cells (and fitted rows) for a fit.
 MIN_CELLS = 10
 MIN_ROWS = 3
+#: Quality gates of a fitted band: vertical extent (fraction of the rock's height) and the
+#: fraction of 2 h long bins along the band, between its ends, that hold band cells.
+MIN_EXTENT = 0.3
+MIN_COVERAGE = 0.6
+#: A band is at least this many times longer than its rms width sqrt(12) rms.
+MIN_SLENDERNESS = 4.0
+#: Fit flags (``BandFit.flag``) and their meanings (CF flag_meanings).
+FLAG_OK, FLAG_TOO_FEW, FLAG_SHORT, FLAG_GAPPY = 0, 1, 2, 3
+FLAG_MEANINGS = "ok too_few_band_cells band_too_short band_discontinuous"
 
 
 @dataclass(frozen=True)
@@ -93,6 +106,8 @@ class BandFit:
         Candidate cells selected in the last pass.
     z_bottom, z_top : float
         Height range of the fitted rows [m].
+    flag : int
+        :data:`FLAG_OK`, or why no band was accepted (:data:`FLAG_MEANINGS`).
     """
 
     dip: float
@@ -106,6 +121,7 @@ class BandFit:
     n_cells: int
     z_bottom: float
     z_top: float
+    flag: int = FLAG_OK
 
     @property
     def ok(self) -> bool:
@@ -117,7 +133,11 @@ class BandFit:
         return self.x_c + self.slope * (np.asarray(z) - self.z_c)
 
 
-NO_FIT = BandFit(*(math.nan,) * 8, 0, math.nan, math.nan)
+NO_FIT = BandFit(*(math.nan,) * 8, 0, math.nan, math.nan, FLAG_TOO_FEW)
+
+
+def _no_fit(flag: int) -> BandFit:
+    return dataclasses.replace(NO_FIT, flag=flag)
 
 
 def _side(dip_direction: str) -> float:
@@ -200,8 +220,11 @@ def fit_fault_band(
     Returns
     -------
     BandFit
-        :data:`NO_FIT` (dip NaN) when fewer than :data:`MIN_CELLS` cells exceed the
-        threshold or fewer than :data:`MIN_ROWS` rows can be fitted.
+        With dip NaN and a non-zero ``flag`` when fewer than :data:`MIN_CELLS` cells exceed
+        the threshold or fewer than :data:`MIN_ROWS` rows can be fitted (``FLAG_TOO_FEW``),
+        when the band spans less than :data:`MIN_EXTENT` of the rock's height
+        (``FLAG_SHORT``), or when fewer than :data:`MIN_COVERAGE` of the bins along the band
+        hold band cells (``FLAG_GAPPY``): scattered strain is no fault.
     """
     rise = -_side(dip_direction)  # a fault dipping right rises to the left
     x = np.asarray(x, float)
@@ -221,7 +244,7 @@ def fit_fault_band(
     # Point on the Hough line: offset * n, n = (-sin t, rise cos t); slope dx/dz = rise / tan t.
     x_c, z_c = -offset * math.sin(t), offset * rise * math.cos(t)
     slope = rise * math.cos(t) / math.sin(t)
-    half = max(0.1 * (z[-1] - z[0] + h), 5.0 * h)
+    half0 = half = max(0.1 * (z[-1] - z[0] + h), 5.0 * h)
     rms = math.nan
     sel = np.zeros(px.shape, bool)
     rows = cols = wts = np.empty(0)
@@ -245,7 +268,19 @@ def fit_fault_band(
         norm = math.hypot(1.0, slope)
         dist = ((xs - x_c) - slope * (zs - z_c)) / norm
         rms = float(np.sqrt(np.sum(ws * dist**2) / ws.sum()))
-        half = max(3.0 * rms, 2.0 * h)
+        half = min(max(3.0 * rms, 2.0 * h), half0)
+    rock_height = float(np.isfinite(g).any(axis=1).sum()) * _spacing(z)
+    extent = float(rows.max() - rows.min()) + _spacing(z)
+    if extent < MIN_EXTENT * rock_height:
+        return _no_fit(FLAG_SHORT)
+    # continuity along the band: occupied bins of length 2 h along the fitted line
+    norm = math.hypot(1.0, slope)
+    u = ((xs - x_c) * slope + (zs - z_c)) / norm
+    bins = np.floor((u - u.min()) / (2.0 * h)).astype(np.int64)
+    if np.unique(bins).size < MIN_COVERAGE * (bins.max() + 1):
+        return _no_fit(FLAG_GAPPY)
+    if float(u.max() - u.min()) + h < MIN_SLENDERNESS * math.sqrt(12.0) * rms:
+        return _no_fit(FLAG_GAPPY)
     zmid = float(np.median(rows))
     halves = []
     for part in (rows <= zmid, rows >= zmid):

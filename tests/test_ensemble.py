@@ -254,6 +254,28 @@ def test_trace_statistics_match_numpy():
         np.testing.assert_allclose(st["gather_correlation"][:, :, s, 0], g, rtol=1e-12, atol=1e-14)
 
 
+def test_gathers_with_different_time_steps_are_resampled():
+    """Realizations modelled with different dt (max velocity differs) share one time axis."""
+    f0 = 25.0
+
+    def ricker(t, t0):
+        arg = (np.pi * f0 * (t - t0)) ** 2
+        return (1 - 2 * arg) * np.exp(-arg)
+
+    t1 = np.arange(0, 0.25 + 1e-12, 1.17e-4)
+    t2 = np.arange(0, 0.2501, 1.32e-4)
+    g1 = ricker(t1, 0.08)[None, None, None, :] * np.ones((2, 1, 3, 1))
+    g2 = ricker(t2, 0.09)[None, None, None, :] * np.ones((2, 1, 3, 1))
+    time, traces, resampled = ensemble.common_time_axis([(Path("a"), t1, g1), (Path("b"), t2, g2)])
+    assert resampled and np.allclose(np.diff(time), 1.32e-4) and time[-1] <= 0.25
+    np.testing.assert_allclose(traces[0, 0, 0, 0], ricker(time, 0.08), atol=1e-4)
+    np.testing.assert_allclose(traces[1, 1, 0, 2], ricker(time, 0.09), atol=1e-12)
+    same = ensemble.common_time_axis([(Path("a"), t1, g1), (Path("c"), t1, 2 * g1)])
+    assert not same[2] and same[1].shape == (2, *g1.shape)
+    with pytest.raises(ensemble.InputError, match="shape"):
+        ensemble.common_time_axis([(Path("a"), t1, g1), (Path("d"), t2, g2[:, :, :2])])
+
+
 def test_ensemble_fields_match_numpy_on_files(ensemble_ds, ensemble_files, scene4):
     ds = ensemble_ds
     assert list(ds["realization"].values) == [0, 1, 2, 3]
@@ -383,6 +405,34 @@ def test_no_band_gives_nan():
     assert not fit.ok and math.isnan(metrics.band_width(x, z, g, 0.05, fit)[0])
 
 
+def test_scattered_strain_or_a_short_band_is_no_fault():
+    """Blobs of high strain (no localised band) and a band in the lowest 20 % are refused.
+
+    Eight random blobs in a 240 x 60 m field: at most 2 of 20 fields give a "fault" (three or
+    more blobs that happen to line up pass the gates; 3 of 100 in a longer trial).
+    """
+    h = 2.0
+    x = np.arange(h / 2, 240, h)
+    z = np.arange(h / 2, 60, h)
+    zz, xx = np.meshgrid(z, x, indexing="ij")
+    accepted = 0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        g = rng.uniform(0, 0.02, zz.shape)
+        for _ in range(8):
+            cx, cz = rng.uniform(0, 240), rng.uniform(0, 60)
+            g += 0.2 * np.exp(-((xx - cx) ** 2 + (zz - cz) ** 2) / (2 * 2.5**2))
+        fit = metrics.fit_fault_band(x, z, g, 0.05, "right")
+        assert fit.ok or fit.flag in (metrics.FLAG_SHORT, metrics.FLAG_GAPPY)
+        accepted += fit.ok
+    assert accepted <= 2
+    band, _ = gaussian_band(xx, zz, 120.0, 60.0, 1.0, 2.0, 0.3)
+    fit = metrics.fit_fault_band(x, z, np.where(zz < 12, band, 0.0), 0.05, "right")
+    assert not fit.ok and fit.flag == metrics.FLAG_SHORT
+    fit = metrics.fit_fault_band(x, z, band, 0.05, "right")
+    assert fit.ok and fit.flag == metrics.FLAG_OK
+
+
 @pytest.mark.parametrize("dip", [45.0, 60.0])
 def test_width_of_synthetic_bands(dip):
     """Gaussian band: within 0.3 h of 2 sigma sqrt(2 ln(A/thr)); top-hat band: within h."""
@@ -444,6 +494,24 @@ def test_collect_groups_by_attributes_not_names(tmp_path, scene):
     assert [g.index for g in groups] == [0, 1]
     assert set(groups[0].files) == {"strain", "model", "dem"}
     assert groups[1].seed == scene.seed_of(1)
+
+
+def test_realization_from_folder_when_attribute_missing(tmp_path, scene, caplog):
+    """Files without a 'realization' attribute are grouped by their r<k> folder, with a warning."""
+    paths = write_realization(tmp_path, scene, 1, 60.0, shots=False, dem=False)
+    for p in paths:
+        with xr.open_dataset(p) as handle:
+            ds = handle.load()
+        del ds.attrs["realization"], ds.attrs["seed"]
+        ds.to_netcdf(p.with_suffix(".tmp"))
+        p.with_suffix(".tmp").replace(p)
+    groups = ensemble.collect_inputs(paths)
+    assert [g.index for g in groups] == [1] and groups[0].seed is None
+    assert "folder name" in caplog.text
+    moved = tmp_path / "elsewhere.nc"
+    paths[0].rename(moved)
+    with pytest.raises(ensemble.InputError, match="'realization' is missing"):
+        ensemble.collect_inputs([moved])
 
 
 def test_cli_writes_ensemble(tmp_path, scene4_path, ensemble_files):
