@@ -321,3 +321,22 @@ def test_elastic_fluid_equals_acoustic():
     ac, _ = homogeneous("acoustic", so, dx, 120.0, nt, dt, [[100.0, 60.0]], (30.0, 50.0), width=20.0)
     el, _ = homogeneous("elastic", so, dx, 120.0, nt, dt, [[100.0, 60.0]], (30.0, 50.0), vs=0.0, width=20.0)
     assert misfit(el["pressure"][0], ac["pressure"][0]) < 1e-3
+
+
+def test_solver_reuses_one_operator_across_shots_and_models():
+    """One Operator serves every shot and model of a solver; fields are reset between shots
+    (a repeated shot is bit-identical) and a new model changes the traces."""
+    lay = GridLayout.build(41, 41, 2.0, 0.0, 0.0, 10.0, "free_surface", 4)
+    dt = choose_dt(2.0, 2500.0, 4)
+    solver = Solver("acoustic", lay, 4, dt, 150, 2500.0, F0, 2)
+    w = ricker(np.arange(150) * dt, F0)
+    recs = np.array([[70.0, 4.0], [10.0, 40.0]])
+    solver.set_model(np.full(lay.shape, C), None, np.full(lay.shape, 2000.0))
+    first = solver.shot((40.0, 10.0), recs, w)["pressure"]
+    op = solver.operator
+    again = solver.shot((40.0, 10.0), recs, w)["pressure"]
+    np.testing.assert_array_equal(first, again)
+    solver.set_model(np.full(lay.shape, 2500.0), None, np.full(lay.shape, 2000.0))
+    faster = solver.shot((30.0, 10.0), recs, w)["pressure"]
+    assert solver.operator is op
+    assert not np.allclose(faster, first)
