@@ -80,7 +80,8 @@ FIGURES: dict[str, tuple[str, str]] = {
     "fault_zone_probability": (
         "Fault-zone probability",
         "Fraction of realizations in which a cell is rock and exceeds the fault-zone threshold "
-        "(max shear strain or |eps_v|), at every saved throw, around the fault zone; lines: the "
+        "(max shear strain or absolute volumetric strain), at every saved throw, around the fault "
+        "zone; lines: the "
         "fault fitted to each realization's shear band.",
     ),
     "metric_histograms": (
@@ -110,6 +111,12 @@ FIGURES: dict[str, tuple[str, str]] = {
         "Trace-wise standard deviation over realizations of the first shot; RMS amplitude along "
         "the receiver line (mean and one standard deviation); mean zero-lag correlation between "
         "realizations per receiver; correlation of whole gathers between realizations.",
+    ),
+    "friction_strain_panels": (
+        "Volumetric strain for each friction scene (paper figures 2 and 3 side by side)",
+        "Relative volumetric strain of the first realization of each compared scene (columns, "
+        "largest dynamic friction first) at every throw they share, with the marker-band "
+        "boundaries and the fitted fault (dashed); the paper: the smaller mu_d, the flatter the fault.",
     ),
     "dip_vs_friction": (
         "Fault dip against dynamic friction",
@@ -416,6 +423,62 @@ def friction_of(ens: xr.Dataset) -> float:
     return float(ens.attrs.get("friction_dynamic_min", np.nan))
 
 
+def _first_strain(ens: xr.Dataset) -> xr.Dataset | None:
+    """The strain.nc of the ensemble's first realization, from its recorded input paths."""
+    paths = [Path(p) for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
+    found = [p for p in paths if p.is_file()]
+    if not found:
+        return None
+    groups = collect_inputs(found)
+    return read_dataset(groups[0].files["strain"]) if groups else None
+
+
+def fig_friction_strain_panels(scenes: dict[str, tuple[xr.Dataset, xr.Dataset]], path: Path) -> Path | None:
+    """Volumetric strain of each scene's first realization at their common throws (figs 2/3).
+
+    Parameters
+    ----------
+    scenes : dict
+        Scene name -> (ensemble dataset, strain dataset of its first realization).
+    path : Path
+        PNG to write.
+    """
+    order = sorted(scenes, key=lambda name: -friction_of(scenes[name][0]))
+    common = None
+    for name in order:
+        t = {round(float(v), 6) for v in scenes[name][1]["throw"].values if v > 0}
+        common = t if common is None else common & t
+    throws = sorted(common or [])
+    if len(order) < 2 or not throws:
+        return None
+    vlim = max(plotting.symmetric_limit(scenes[n][1]["volumetric_strain"].values) for n in order)
+    lo = min(fault_region(scenes[n][0])[0] for n in order)
+    hi = max(fault_region(scenes[n][0])[1] for n in order)
+    ref = scenes[order[0]][1]
+    x, z = ref["x"].values, ref["z"].values
+    shown = x[(x >= lo) & (x <= hi)]
+    fig, axes = plt.subplots(len(throws), len(order), squeeze=False, constrained_layout=True,
+                             figsize=_map_figsize(shown, z, len(throws), len(order), width=12.0))
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.85")
+    image = None
+    for col, name in enumerate(order):
+        ens, strain = scenes[name]
+        for row, t in enumerate(throws):
+            ax = axes[row, col]
+            panel = strain.sel(throw=t, method="nearest")
+            sx, sz = panel["x"].values, panel["z"].values
+            image = ax.imshow(panel["volumetric_strain"].values, origin="lower", extent=_extent(sx, sz),
+                              cmap=cmap, vmin=-vlim, vmax=vlim, interpolation="nearest", aspect="equal")
+            plotting.draw_markers(ax, panel)
+            t_i = int(np.argmin(np.abs(ens["throw"].values - t)))
+            _fault_line(ax, ens, 0, t_i, color="k", lw=0.8, ls="--")
+            ax.set_xlim(lo, hi)
+            ax.set_ylim(*_extent(sx, sz)[2:])
+            ax.set_title(f"{name} (mu_d {friction_of(ens):g}), throw {t:g} m", fontsize=8, loc="left")
+    fig.colorbar(image, ax=axes, shrink=0.5, label=r"relative volumetric strain $\varepsilon_v$")
+    return _save(fig, path)
+
+
 def fig_dip_vs_friction(ensembles: dict[str, xr.Dataset], path: Path) -> Path:
     """Mean dip at the largest throw (± std) against the scene's smallest mu_d."""
     fig, ax = plt.subplots(figsize=(5.0, 3.6), constrained_layout=True)
@@ -605,6 +668,12 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
         put("shot_spread", fig_shot_spread(ens, png["shot_spread"]))
     if others:
         put("dip_vs_friction", fig_dip_vs_friction({scene.name: ens, **others}, png["dip_vs_friction"]))
+        panels = {}
+        for name, e in {scene.name: ens, **others}.items():
+            first = next(iter(strains.values())) if name == scene.name and strains else _first_strain(e)
+            if first is not None:
+                panels[name] = (e, first)
+        put("friction_strain_panels", fig_friction_strain_panels(panels, png["friction_strain_panels"]))
 
     n = ens.sizes["realization"]
     t_last = float(ens["throw"][-1])
@@ -637,6 +706,8 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
         _section("sem_decay", written),
         _section("shot_gathers", written, "no shots in this scene or no shots.nc given"),
         _section("shot_spread", written, "no shots in this scene"),
+        _section("friction_strain_panels", written, "no other scene given (--compare), or its strain.nc "
+                 "files are not where its ensemble.nc recorded them"),
         _section("dip_vs_friction", written, "no other scene given (--compare)"),
         '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "

@@ -72,7 +72,8 @@ def test_report_builds_and_references_only_existing_local_figures(tmp_path, smal
     assert rc == 0
     index = out / "index.html"
     local = _check_self_contained(index)
-    expected = {f"{stem}.png" for stem in report.FIGURES if stem != "dip_vs_friction"}
+    expected = {f"{stem}.png" for stem in report.FIGURES
+                if stem not in ("dip_vs_friction", "friction_strain_panels")}
     assert set(local) == expected  # every figure but the cross-scene one, each referenced
     assert {p.name for p in out.iterdir()} == expected | {"index.html"}
     page = index.read_text()
@@ -101,7 +102,7 @@ def test_report_without_files_uses_recorded_paths_and_compare(tmp_path, small_en
                       "--compare", str(flat_ens)])
     assert rc == 0
     local = _check_self_contained(out / "index.html")
-    assert "dip_vs_friction.png" in local and "strain_panels.png" in local
+    assert {"dip_vs_friction.png", "friction_strain_panels.png", "strain_panels.png"} <= set(local)
 
 
 def test_strain_only_ensemble_and_report(tmp_path, scene):
