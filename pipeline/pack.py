@@ -4,11 +4,13 @@ Recipe (kernels in :mod:`pipeline.packing_kernels`):
 
 1. seed a NumPy ``Generator`` with the realization's seed (``scene.seed_of(k)``);
 2. draw diameters uniformly in ``[diameter_min, diameter_max]`` until the discs cover
-   :data:`TARGET_FRACTION` of the box ``[0, width] x [0, height]`` (every drawn disc is kept,
-   so the realised size distribution is the drawn one);
+   :data:`TARGET_FRACTION` (0.82; less in boxes only a few discs high, see
+   :func:`target_fraction`) of the box ``[0, width] x [0, height]``; every drawn disc is kept,
+   so the realised size distribution is the drawn one;
 3. scatter them over a jittered grid and remove every overlap by FIRE minimisation of the
    harmonic overlap energy (collective rearrangement), until no disc-disc or disc-wall overlap
-   exceeds :data:`OVERLAP_TOLERANCE_FACTOR` ``* R_min``;
+   exceeds :data:`OVERLAP_TOLERANCE_FACTOR` ``* R_min`` (should a box jam, a few discs chosen
+   at random, independently of size, are removed and the relaxation resumes);
 4. give each disc the layer and material of its centre height (``z`` up, layer 0 at the
    bottom) and the mass ``rho_p * pi * R^2`` of its material (kg per metre of thickness);
 5. measure the packing (solid fraction, coordination, radius histogram, largest overlap)
@@ -48,10 +50,16 @@ from pipeline.packing_kernels import (
 
 log = logging.getLogger(__name__)
 
-#: Solid fraction of the box the drawn discs cover.  Well below the jamming fraction of the
-#: size ratio 2 polydisperse mixture in 2D (~0.84), so the overlap relaxation converges fast;
-#: well above the 0.80 the DEM stage needs.
+#: Solid fraction of the box the drawn discs cover, at most.  Well below the jamming fraction
+#: of the size ratio 2 polydisperse mixture in 2D (~0.84), so the overlap relaxation converges
+#: fast; above the 0.80 the DEM stage needs.
 TARGET_FRACTION = 0.82
+#: Largest solid fraction aimed at away from the walls.  Discs lined up against a flat wall
+#: leave a deficit equivalent to an empty strip ``WALL_DEFICIT_FACTOR * mean radius`` wide
+#: (measured on these packings); in small boxes the domain target is lowered so that the
+#: interior stays at this fraction and does not jam.
+BULK_FRACTION_MAX = 0.83
+WALL_DEFICIT_FACTOR = 0.2
 #: Largest accepted overlap (disc-disc and disc-wall) as a fraction of the smallest radius.
 #: For the paper scene (R_min = 0.625 m) that is 6.25e-4 m, a quarter of the gravitational
 #: overlap at 500 m depth (~2.5e-3 m, DESIGN.md 4.1) that settling produces anyway.
@@ -61,8 +69,36 @@ OVERLAP_TOLERANCE_FACTOR = 1.0e-3
 CONTACT_GAP_FACTOR = 0.05
 #: Number of bins of the radius histogram over [R_min, R_max].
 HISTOGRAM_BINS = 20
-#: FIRE iterations after which the packing is declared failed.
-MAX_ITERATIONS = 20000
+#: FIRE iterations of one relaxation attempt (the paper scene needs ~750, the demo ~1000-1500).
+ATTEMPT_ITERATIONS = 5000
+#: Attempts after the first: each removes THIN_FRACTION of the discs, chosen uniformly at random
+#: (independently of size, so the size distribution is unchanged), then relaxes again.
+MAX_THINNING = 10
+THIN_FRACTION = 0.01
+
+
+def target_fraction(width: float, height: float, diameter_min: float, diameter_max: float) -> float:
+    """Domain solid fraction to aim at: :data:`TARGET_FRACTION`, lowered in small boxes.
+
+    ``min(TARGET_FRACTION, BULK_FRACTION_MAX * (W - 2 l) (H - 2 l) / (W H))`` with the wall
+    deficit width ``l = WALL_DEFICIT_FACTOR * mean radius``: the interior of a small box is
+    then no denser than ``BULK_FRACTION_MAX``.
+
+    Parameters
+    ----------
+    width, height : float
+        Box [m].
+    diameter_min, diameter_max : float
+        Diameter bounds [m].
+
+    Returns
+    -------
+    float
+        Target solid fraction of the box.
+    """
+    strip = WALL_DEFICIT_FACTOR * 0.25 * (diameter_min + diameter_max)
+    inner = max(width - 2.0 * strip, 0.0) * max(height - 2.0 * strip, 0.0)
+    return min(TARGET_FRACTION, BULK_FRACTION_MAX * inner / (width * height))
 
 
 @dataclass(frozen=True)
@@ -80,9 +116,13 @@ class DiscPacking:
     tolerance : float
         Overlap tolerance the packing was relaxed to [m].
     relax : RelaxStats
-        Iterations, rebuilds and final overlap of the relaxation.
+        Iterations (all attempts), rebuilds and final overlap of the relaxation.
     seconds : float
         Wall time of the packing [s].
+    target_fraction : float
+        Solid fraction the drawn discs covered.
+    removed : int
+        Discs removed at random by thinning attempts (0 unless the first relaxation failed).
     """
 
     x: np.ndarray
@@ -93,6 +133,8 @@ class DiscPacking:
     tolerance: float
     relax: RelaxStats
     seconds: float
+    target_fraction: float
+    removed: int
 
 
 def pack_discs(
@@ -102,9 +144,10 @@ def pack_discs(
     diameter_max: float,
     seed: int,
     *,
-    fraction: float = TARGET_FRACTION,
+    fraction: float | None = None,
     tolerance: float | None = None,
-    max_iterations: int = MAX_ITERATIONS,
+    max_iterations: int = ATTEMPT_ITERATIONS,
+    max_thinning: int = MAX_THINNING,
 ) -> DiscPacking:
     """Pack discs with diameters uniform in ``[diameter_min, diameter_max]`` into a box.
 
@@ -117,11 +160,14 @@ def pack_discs(
     seed : int
         Seed of the NumPy generator; the same seed gives identical arrays.
     fraction : float, optional
-        Target solid fraction (area of the discs over the box area).
+        Target solid fraction (area of the drawn discs over the box area); default
+        :func:`target_fraction`.
     tolerance : float, optional
         Largest accepted overlap [m]; default ``OVERLAP_TOLERANCE_FACTOR * R_min``.
     max_iterations : int, optional
-        Relaxation iterations before giving up.
+        FIRE iterations of one attempt.
+    max_thinning : int, optional
+        Further attempts, each after removing ``THIN_FRACTION`` of the discs at random.
 
     Returns
     -------
@@ -131,7 +177,7 @@ def pack_discs(
     Raises
     ------
     StageError
-        The relaxation did not bring every overlap below the tolerance.
+        No attempt brought every overlap below the tolerance.
     ValueError
         Inconsistent sizes (the largest disc does not fit the box, ``d_min > d_max`` ...).
     """
@@ -140,16 +186,33 @@ def pack_discs(
         raise ValueError(f"discs of diameter {diameter_max} m do not fit a {width} x {height} m box")
     r_min = 0.5 * diameter_min
     tol = OVERLAP_TOLERANCE_FACTOR * r_min if tolerance is None else float(tolerance)
+    goal = target_fraction(width, height, diameter_min, diameter_max) if fraction is None else float(fraction)
     rng = np.random.default_rng(seed)
-    radius = draw_radii(rng, width * height, fraction, diameter_min, diameter_max)
+    radius = draw_radii(rng, width * height, goal, diameter_min, diameter_max)
     x, z = initial_positions(rng, radius, width, height)
     order = spatial_order(x, z, diameter_max)
     x, z, radius = x[order], z[order], radius[order]
-    x, z, stats = relax_overlaps(x, z, radius, width, height, tolerance=0.9 * tol, max_iterations=max_iterations)
-    if not stats.converged:
+    n_drawn = radius.size
+    iterations = rebuilds = 0
+    last_overlap = math.inf
+    for attempt in range(max_thinning + 1):
+        if attempt:
+            drop = rng.choice(radius.size, size=max(1, math.ceil(THIN_FRACTION * radius.size)), replace=False)
+            keep = np.ones(radius.size, dtype=bool)
+            keep[drop] = False
+            x, z, radius = x[keep], z[keep], radius[keep]
+            log.info("relaxation stalled (largest overlap %.3g m): removed %d discs at random", last_overlap, drop.size)
+        x, z, stats = relax_overlaps(x, z, radius, width, height, tolerance=0.9 * tol, max_iterations=max_iterations)
+        iterations += stats.iterations
+        rebuilds += stats.rebuilds
+        last_overlap = stats.max_overlap
+        if stats.converged:
+            break
+    else:
         raise StageError(
-            f"packing did not converge: largest overlap {stats.max_overlap:.3g} m after {stats.iterations} "
-            f"iterations exceeds the tolerance {tol:.3g} m (fraction {fraction} may be above jamming)"
+            f"packing did not converge: largest overlap {last_overlap:.3g} m after {iterations} "
+            f"iterations and {max_thinning} thinnings exceeds the tolerance {tol:.3g} m "
+            f"(fraction {goal:.3f} is above jamming for this box)"
         )
     order = spatial_order(x, z, diameter_max)
     return DiscPacking(
@@ -159,8 +222,10 @@ def pack_discs(
         width=float(width),
         height=float(height),
         tolerance=tol,
-        relax=stats,
+        relax=RelaxStats(iterations, rebuilds, last_overlap, True),
         seconds=time.perf_counter() - start,
+        target_fraction=goal,
+        removed=n_drawn - radius.size,
     )
 
 
@@ -329,7 +394,8 @@ def packing_dataset(scene: Scene, packing: DiscPacking) -> xr.Dataset:
             "contact_gap": gap,
             "max_overlap": metrics["max_overlap"],
             "overlap_tolerance": packing.tolerance,
-            "target_solid_fraction": TARGET_FRACTION,
+            "target_solid_fraction": packing.target_fraction,
+            "packing_discs_removed": packing.removed,
             "packing_algorithm": (
                 "jittered-grid start + FIRE relaxation of harmonic overlaps (collective rearrangement)"
             ),

@@ -116,7 +116,18 @@ def test_max_overlap_and_coordination_on_known_discs():
 def test_relaxation_refuses_to_claim_an_impossible_packing():
     # 0.95 is above any disc packing of this mixture: the stage must fail, not pass it off
     with pytest.raises(StageError, match="did not converge"):
-        pack.pack_discs(20.0, 20.0, 1.25, 2.5, seed=3, fraction=0.95, max_iterations=300)
+        pack.pack_discs(20.0, 20.0, 1.25, 2.5, seed=3, fraction=0.95, max_iterations=300, max_thinning=0)
+
+
+def test_small_box_target_and_random_thinning():
+    # boxes a few discs high get a lower target; paper-size boxes keep TARGET_FRACTION
+    assert pack.target_fraction(2000.0, 500.0, 1.25, 2.5) == pack.TARGET_FRACTION
+    assert pack.target_fraction(20.0, 10.0, 1.25, 2.5) < pack.TARGET_FRACTION
+    # a box 4 large discs high jams at first; thinning at random removes a few discs, then it packs
+    p = pack.pack_discs(20.0, 10.0, 1.25, 2.5, seed=3)
+    assert p.removed >= 1
+    assert _pair_overlaps(p).max() <= p.tolerance
+    assert max_overlap(p.x, p.z, p.radius, p.width, p.height) <= p.tolerance
 
 
 def test_relax_overlaps_removes_a_single_overlap():
