@@ -7,7 +7,8 @@ FILES are the per-realization products: ``strain.nc`` (required for every realiz
 global attributes, not its name: ``stage`` gives the kind (grid -> strain, rockphys -> model,
 seismic -> shots, fault -> dem) and ``realization`` the realization. A kind given for one
 realization must be given for all, at most once each; all files must come from the same
-scene (same ``scene_sha256``) and share the grid, throws and acquisition.
+scene (same ``scene_sha256``) and share the grid, throws and acquisition. packing.nc files
+(stage ``pack``) are skipped, so that ``r*/*.nc`` can be passed as it is.
 
 Per-cell statistics (dims ``throw, z, x``)
 ------------------------------------------
@@ -82,6 +83,8 @@ LOG = logging.getLogger("pipeline.ensemble")
 
 #: Kind of a per-realization file, from its ``stage`` global attribute.
 KIND_OF_STAGE = {"grid": "strain", "rockphys": "model", "seismic": "shots", "fault": "dem"}
+#: Per-realization files that may be among the inputs (a glob of r<k>/*.nc) but are not read.
+IGNORED_STAGES = {"pack"}
 #: Fields summarised per cell: name -> (kind of file, units, long name).
 FIELDS = {
     "volumetric_strain": ("strain", "1", "relative volumetric strain (det F - 1)"),
@@ -171,6 +174,9 @@ def collect_inputs(paths: Iterable[str | Path]) -> list[Realization]:
         except (OSError, ValueError) as exc:
             raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
         stage = attrs.get("stage")
+        if stage in IGNORED_STAGES:
+            LOG.info("%s: a %s file, not used by the ensemble", path, stage)
+            continue
         if stage not in KIND_OF_STAGE:
             raise InputError(f"{path}: global attribute 'stage' is {stage!r}, expected one of "
                              f"{', '.join(KIND_OF_STAGE)} (strain/model/shots/dem files)")
@@ -680,6 +686,10 @@ def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset, 
     for c in ("shot", "receiver"):
         vals = ref[c].values if c in ref.coords else np.arange(ref.sizes[c])
         coords[c] = (c, vals, _attrs("1", f"{c} index"))
+    if "component_units" in ref:
+        data["component_units"] = (("component",), np.array([str(u) for u in ref["component_units"].values],
+                                                            dtype=object),
+                                   _attrs("1", "units of each component's traces (as in shots.nc)"))
     coords["time"] = ("time", time, _attrs(
         "s", "time after source ignition",
         comment=("traces of differently sampled realizations resampled here (cubic spline)" if resampled

@@ -381,7 +381,9 @@ def fig_shot_gathers(shots: dict[int, xr.Dataset], ens: xr.Dataset, path: Path, 
     fig, axes = plt.subplots(1, len(keys) + 1, figsize=(3.4 * (len(keys) + 1), 4.0), squeeze=False,
                              constrained_layout=True)
     for ax, k in zip(axes[0], keys, strict=False):
-        plot_gather(ax, shots[k]["traces"].values[0, 0], rx, t, f"realization {k}", clip)
+        own = shots[k]  # its own time axis (realizations may be sampled differently)
+        plot_gather(ax, own["traces"].values[0, 0], own["receiver_x"].values, own["time"].values,
+                    f"realization {k}", clip)
     plot_gather(axes[0, -1], mean, rx, t, "ensemble mean", clip)
     comp = str(ens["component"].values[0])
     fig.suptitle(f"shot at x = {float(ens['source_x'][0]):g} m, component {comp}", fontsize=9)
@@ -393,8 +395,14 @@ def fig_shot_spread(ens: xr.Dataset, path: Path) -> Path:
     rx, t = ens["receiver_x"].values, ens["time"].values
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
     std = np.nan_to_num(ens["traces_std"].values[0, 0])
-    plot_gather(axes[0], std, rx, t, "trace std over realizations (shot 0)",
-                clip=plotting.symmetric_limit(ens["traces_mean"].values[0, 0], 0.98), cmap="RdGy_r")
+    dx = (rx[1] - rx[0]) / 2 if rx.size > 1 else 1.0
+    image = axes[0].imshow(std.T, aspect="auto", cmap="magma_r", vmin=0.0,
+                           vmax=plotting.symmetric_limit(std, 0.99), interpolation="bilinear",
+                           extent=(rx[0] - dx, rx[-1] + dx, t[-1], t[0]))
+    fig.colorbar(image, ax=axes[0], shrink=0.8)
+    axes[0].set_xlabel("receiver x [m]")
+    axes[0].set_ylabel("time [s]")
+    axes[0].set_title("trace std over realizations (shot 0)", fontsize=9, loc="left")
     for s in range(ens.sizes["shot"]):
         m, sd = ens["rms_amplitude_mean"].values[s, 0], np.nan_to_num(ens["rms_amplitude_std"].values[s, 0])
         axes[1].plot(rx, m, color=f"C{s}", label=f"shot x = {float(ens['source_x'][s]):g} m")

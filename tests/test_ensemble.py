@@ -490,7 +490,9 @@ def test_collect_groups_by_attributes_not_names(tmp_path, scene):
         q = tmp_path / f"file{i}.nc"
         p.rename(q)
         renamed.append(q)
-    groups = ensemble.collect_inputs(renamed)
+    packing = write_dataset(xr.Dataset({"x": ("particle", np.zeros(3), _a("m", "x"))}),
+                            tmp_path / "packing.nc", stage="pack", scene=scene, realization=0)
+    groups = ensemble.collect_inputs([*renamed, packing])  # packing.nc is skipped
     assert [g.index for g in groups] == [0, 1]
     assert set(groups[0].files) == {"strain", "model", "dem"}
     assert groups[1].seed == scene.seed_of(1)
@@ -532,7 +534,7 @@ def _bad_cases(tmp_path, scene, files):
     wrong_units["volumetric_strain"].attrs["units"] = "%"
     bad = write_dataset(wrong_units, tmp_path / "bad" / "strain.nc", stage="grid", scene=scene, realization=0)
     packing = write_dataset(xr.Dataset({"x": ("particle", np.zeros(3), _a("m", "x"))}),
-                            tmp_path / "packing.nc", stage="pack", scene=scene, realization=0)
+                            tmp_path / "study.nc", stage="study", scene=scene, realization=0)
     model_only = [p for p in files if p.name == "model.nc"][:1]
     return {
         "missing": [str(tmp_path / "nope.nc")],
