@@ -171,3 +171,42 @@ def test_blow_up_stops_with_a_clear_error_and_no_output(case, tmp_path):
     with pytest.raises(driver.StageError, match="blow-up"):
         driver.run_fault(scene_path, packing, tmp_path / "dem.nc")
     assert not (tmp_path / "dem.nc").exists()
+
+
+def test_reverse_fault_to_the_left_lifts_the_hanging_wall(tmp_path, scene_dict):
+    """dip_direction 'left', direction 'reverse': the hanging wall (left of x0) moves up-dip
+    by the requested throw while the footwall (right) stays."""
+    d = small_scene(scene_dict)
+    d["fault"].update({"x0": W - X0, "dip_direction": "left", "direction": "reverse"})
+    scene = scene_from_dict(d)
+    scene_path = tmp_path / "scene.yaml"
+    scene_path.write_text(scene.to_yaml())
+    packing = tmp_path / "packing.nc"
+    write_dataset(lattice_packing(W, H, 1.0), packing, stage="pack", scene=scene)
+    ds = xr.open_dataset(driver.run_fault(scene_path, packing, tmp_path / "dem.nc"))
+    x0, z0 = ds["x"].values[0], ds["z"].values[0]
+    dz = ds["z"].values[-1] - z0
+    trace = (W - X0) - z0 / math.tan(math.radians(scene.fault.dip))
+    hanging = x0 < trace - 15.0
+    footwall = x0 > W - X0 + 15.0
+    assert np.mean(dz[hanging]) == pytest.approx(THROWS[-1], rel=0.05)
+    assert np.abs(np.mean(dz[footwall])) < 0.05 * THROWS[-1]
+
+
+def test_settling_that_does_not_converge_fails_clearly(tmp_path, scene_dict):
+    scene = scene_from_dict(small_scene(scene_dict, settle_ke_tolerance=1e-30, settle_max_time=0.5))
+    scene_path = tmp_path / "scene.yaml"
+    scene_path.write_text(scene.to_yaml())
+    packing = tmp_path / "packing.nc"
+    write_dataset(lattice_packing(W, H, 1.0), packing, stage="pack", scene=scene)
+    with pytest.raises(driver.StageError, match="settling did not converge.*settle_max_time"):
+        driver.run_fault(scene_path, packing, tmp_path / "dem.nc")
+    assert not (tmp_path / "dem.nc").exists()
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch):
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    bar = driver._Progress(100, "fault")
+    assert bar.bar is None
+    bar.update(10, throw="1 m")
+    bar.close()
