@@ -24,6 +24,7 @@ from pipeline.cli import StageError
 from pipeline.config import scene_from_dict
 from pipeline.io import VarSpec, read_dataset
 from pipeline.packing_kernels import (
+    contact_pairs,
     coordination_numbers,
     draw_radii,
     max_overlap,
@@ -78,6 +79,27 @@ def test_coordination_is_that_of_a_dense_packing(demo_dataset):
     # Random dense disc packings have ~3-4 contacts per disc; a loose one far fewer.
     assert 3.0 <= demo_dataset.attrs["mean_coordination_interior"] <= 5.0
     assert demo_dataset.attrs["contact_gap"] == pytest.approx(0.05 * 1.0)
+
+
+def test_packing_is_homogeneous_and_isotropic(packed):
+    # no holes or clusters: every 10 x 10 m window of the interior is about as dense as the whole
+    windows = [
+        rectangle_solid_fraction(packed.x, packed.z, packed.radius, a, a + 10.0, b, b + 10.0)
+        for a in np.arange(5.0, 95.0, 10.0)
+        for b in np.arange(5.0, 45.0, 10.0)
+    ]
+    assert 0.75 <= min(windows) and max(windows) <= 0.90
+    # no preferred contact direction (no rows, no lattice): the contact fabric tensor's
+    # eigenvalues differ by less than 0.05 (sampling noise ~ 1/sqrt(contacts) ~ 0.02)
+    i, j, _ = contact_pairs(packed.x, packed.z, packed.radius, 0.05 * 0.625)
+    nx, nz = packed.x[j] - packed.x[i], packed.z[j] - packed.z[i]
+    norm = np.hypot(nx, nz)
+    nx, nz = nx / norm, nz / norm
+    fabric = np.array([[np.mean(nx * nx), np.mean(nx * nz)], [np.mean(nx * nz), np.mean(nz * nz)]])
+    low, high = np.linalg.eigvalsh(fabric)
+    assert high - low < 0.05
+    # and no hexagonal order: the global bond-orientational order |<exp(6 i theta)>| stays small
+    assert abs(np.mean(np.exp(6j * np.arctan2(nz, nx)))) < 0.1
 
 
 # --- overlaps and walls ----------------------------------------------------------------------
