@@ -312,3 +312,21 @@ def test_disc_on_the_base_feels_one_contact_at_segment_junctions(x_disc, directi
     f = eng.evaluate()[0]
     assert f[1] == pytest.approx(K * overlap, rel=1e-9)
     assert f[0] == pytest.approx(0.0, abs=1e-6 * K * overlap)
+
+
+def test_collision_between_two_materials_uses_the_harmonic_mean_stiffness():
+    """Discs of materials with K = 2 GPa and 6 GPa: the contact lasts pi sqrt(m_eff/K_ab),
+    K_ab = 2 K_a K_b / (K_a + K_b) = 3 GPa, to 2 %."""
+    ka, kb = 2e9, 6e9
+    mats = [rock(ka, ka, ka), rock(kb, kb, kb)]
+    eng = DEMEngine(np.array([0.0, 2 * R + 0.002]), np.zeros(2), np.full(2, R), np.full(2, M),
+                    np.array([0, 1], np.int32), mats, None, gravity=0.0, damping=0.0, bonds=False,
+                    friction=False, dt_safety=0.02, skin=0.2 * R)
+    eng.set_velocities(np.array([[1.0, 0.0], [-1.0, 0.0]]))
+    contact = 0
+    for _ in range(400):
+        eng.run(1)
+        x = eng.positions()
+        contact += int(x[1, 0] - x[0, 0] < 2 * R)
+    duration = math.pi * math.sqrt((M / 2) / (2 * ka * kb / (ka + kb)))
+    assert contact * eng.tau == pytest.approx(duration, rel=2e-2)

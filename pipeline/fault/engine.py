@@ -194,7 +194,7 @@ class DEMEngine:
         self.damping = float(damping)
         self.slot_major = self.device.is_cuda
         self.kern = K.make_kernels(precision, gravity != 0.0, self.bonds_on, self.friction_on, damping != 0.0,
-                                   self.slot_major)
+                                   self.slot_major, len(materials) == 1)
         self.np_real = np.float64 if precision == "float64" else np.float32
         self.r0 = float(bond_range)
         self.skin = float(skin)

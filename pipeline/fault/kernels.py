@@ -74,6 +74,7 @@ def make_kernels(
     friction: bool = True,
     damping: bool = True,
     slot_major: bool = True,
+    single_material: bool = False,
 ) -> KernelSet:
     """Generate the DEM kernels for one precision and set of switched-on physics.
 
@@ -86,6 +87,8 @@ def make_kernels(
     slot_major : bool
         Neighbour-slot layout: ``k * n + i`` (coalesced loads on a GPU) or ``i * cap + k``
         (one cache line per particle on a CPU).
+    single_material : bool
+        All particles of one material: the pair tables are not indexed per contact.
 
     Returns
     -------
@@ -103,6 +106,7 @@ def make_kernels(
     FRICTION = bool(friction)
     DAMPING = bool(damping)
     SLOT_MAJOR = bool(slot_major)
+    SINGLE_MATERIAL = bool(single_material)
 
     @wp.func
     def slot(i: int, k: int, n: int, cap: int) -> int:
@@ -454,7 +458,9 @@ def make_kernels(
                         nbroken = nbroken + 1
                         active = False
             if active:
-                pair = mi * n_mat + material[j]
+                pair = 0
+                if not SINGLE_MATERIAL:
+                    pair = mi * n_mat + material[j]
                 dist = wp.sqrt(dist2)
                 h = d / dist
                 overlap = rsum - dist
@@ -587,7 +593,9 @@ def make_kernels(
                 if bond[idx] == wp.int8(1):
                     active = dist2 < (rsum + r0) * (rsum + r0)
             if active:
-                pair = mi * n_mat + material[j]
+                pair = 0
+                if not SINGLE_MATERIAL:
+                    pair = mi * n_mat + material[j]
                 overlap = rsum - wp.sqrt(dist2)
                 kk = k_rep[pair]
                 if overlap < real(0.0):
