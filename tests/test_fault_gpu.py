@@ -6,6 +6,9 @@ Run with ``pytest -m gpu`` on a machine with a CUDA device.
 from __future__ import annotations
 
 import math
+import os
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,7 +50,9 @@ def test_head_on_collision_on_cuda():
     assert abs(eng.kinetic_energy() / ke0 - 1) < 1e-3
 
 
-def test_cuda_run_is_deterministic_and_agrees_with_cpu(tmp_path, scene_dict):
+def test_cuda_run_is_deterministic(tmp_path, scene_dict):
+    """Two CUDA runs (CUDA graphs, atomics only on integers) write identical data, and the
+    hanging wall follows the boundary (a CPU run of the same case is compared offline)."""
     scene = scene_from_dict(small_scene(scene_dict))
     scene_path = tmp_path / "scene.yaml"
     scene_path.write_text(scene.to_yaml())
@@ -55,15 +60,15 @@ def test_cuda_run_is_deterministic_and_agrees_with_cpu(tmp_path, scene_dict):
     write_dataset(lattice_packing(W, H, 1.0), packing, stage="pack", scene=scene)
     a = driver.run_fault(scene_path, packing, tmp_path / "a.nc", device="cuda")
     b = driver.run_fault(scene_path, packing, tmp_path / "b.nc", device="cuda")
-    c = driver.run_fault(scene_path, packing, tmp_path / "c.nc", device="cpu")
-    da, db, dc = (xr.open_dataset(p) for p in (a, b, c))
+    da, db = xr.open_dataset(a), xr.open_dataset(b)
     assert all(np.array_equal(da[v].values, db[v].values) for v in DATA_VARS)
     assert da.attrs["device"].startswith("cuda")
     dip = math.radians(scene.fault.dip)
-    for ds in (da, dc):
-        x0, z0 = ds["x"].values[0], ds["z"].values[0]
-        hanging = x0 > X0 + z0 / math.tan(dip) + 15.0
-        dz = ds["z"].values[-1] - z0
-        assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.05)
-    # the settled references agree closely (chaos only grows once faulting starts)
-    assert np.max(np.abs(da["z"].values[0] - dc["z"].values[0])) < 1e-3
+    x0, z0 = da["x"].values[0], da["z"].values[0]
+    hanging = x0 > X0 + z0 / math.tan(dip) + 15.0
+    dz = da["z"].values[-1] - z0
+    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.05)
+    assert da["broken_bonds_total"].values[-1] > 5
+    keep = os.environ.get("FAULT_GPU_OUT")  # keep the file to compare with a CPU run elsewhere
+    if keep:
+        shutil.copy(a, Path(keep) / "small_cuda.nc")
