@@ -210,3 +210,14 @@ def test_progress_bar_only_on_a_terminal(monkeypatch):
     assert bar.bar is None
     bar.update(10, throw="1 m")
     bar.close()
+
+
+def test_cli_device_auto_without_gpu_runs_on_cpu_and_bad_device_exits_2(case, tmp_path, monkeypatch):
+    scene, scene_path, packing = case
+    monkeypatch.setattr("pipeline.devices.cuda_device_count", lambda: 0)
+    assert driver._check_device("auto") == "cpu"
+    with pytest.raises(driver.ConfigError, match="cuda:7"):
+        driver._check_device("cuda:7")
+    res = run_cli("--scene", str(scene_path), "--input", str(packing), "--out", str(tmp_path / "d.nc"),
+                  "--device", "tpu")
+    assert res.returncode == 2 and "--device tpu" in res.stderr and not (tmp_path / "d.nc").exists()

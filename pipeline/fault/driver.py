@@ -406,7 +406,7 @@ def run_fault(
     scene_path, input_path, out_path : path
         Scene YAML, packing.nc, dem.nc.
     device : str
-        ``cpu``, ``cuda`` or ``cuda:N``.
+        ``cpu``, ``cuda``, ``cuda:N``, ``auto`` or ``cuda:auto`` (see :mod:`pipeline.devices`).
     resume : bool
         Continue from the checkpoint if one matching these inputs exists.
     checkpoint : path, optional
