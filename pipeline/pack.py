@@ -295,7 +295,9 @@ def packing_metrics(packing: DiscPacking, contact_gap: float) -> dict[str, float
     }
 
 
-def radius_histogram(radius: np.ndarray, r_min: float, r_max: float, bins: int = HISTOGRAM_BINS):
+def radius_histogram(
+    radius: np.ndarray, r_min: float, r_max: float, bins: int = HISTOGRAM_BINS
+) -> tuple[np.ndarray, np.ndarray]:
     """Counts of radii in ``bins`` equal bins over ``[r_min, r_max]``.
 
     Parameters

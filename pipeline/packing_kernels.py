@@ -12,15 +12,16 @@ The packing is built in three steps, all vectorised with NumPy and ``scipy.spati
 3. :func:`relax_overlaps` removes the overlaps by minimising the harmonic overlap energy
    ``E = 1/2 sum_pairs max(0, R_i + R_j - d_ij)^2 + 1/2 sum_walls max(0, R_i - d_wall)^2``
    with the FIRE algorithm (Bitzek et al. 2006, with the FIRE 2.0 half-step back-off of
-   Guenole et al. 2020) over a Verlet neighbour list.  Below the jamming fraction of the
-   polydisperse mixture (about 0.84 in 2D for a size ratio of 2) the minimum has zero energy,
-   so FIRE drives every overlap below the requested tolerance; the routine fails loudly if it
-   does not get there.
+   Guenole et al. 2020) over a two-level Verlet neighbour list.  Below the jamming fraction
+   of the polydisperse mixture (about 0.84 in 2D for a size ratio of 2) the minimum has zero
+   energy, so FIRE drives every overlap below the requested tolerance; the result says
+   (``converged``) whether it got there.
 
 This is a "collective rearrangement" (soft-disc energy minimisation) packing: its cost is one
 tree build per neighbour-list rebuild plus a fixed number of vectorised sweeps over the pair
-list per iteration, i.e. linear in the number of discs, with an iteration count that depends
-on the solid fraction but hardly on the domain size.
+list per iteration (pair differences and force sums are sparse products with the pair-disc
+incidence matrix), i.e. linear in the number of discs, with an iteration count that depends
+on the solid fraction but hardly on the domain size (~600-750 for 290k discs at 0.82).
 
 All lengths here are plain floats in metres; nothing in this module knows about scenes or files.
 """
