@@ -17,7 +17,8 @@ Figures (fixed names, so that Snakemake can register them with ``report()``; cap
 shots.nc, no dem.nc, no ``--compare``) is not written and its section says so.
 
 The output folder is built in a temporary folder beside ``--out`` and renamed into place
-once complete; on bad input (exit 2) nothing is written.
+once complete; on bad input (exit 2) nothing is written. An existing ``--out`` is replaced
+only if it holds nothing but ``index.html`` and PNG files (a previous report).
 """
 
 from __future__ import annotations
@@ -164,7 +165,22 @@ def _fault_line(ax: plt.Axes, ens: xr.Dataset, r_i: int, t_i: int, **kw: object)
 
 
 def fig_vp_realizations(models: dict[int, xr.Dataset], path: Path, limit: int = 4) -> Path | None:
-    """Vp at the largest throw of up to ``limit`` realizations (paper figure 4)."""
+    """Vp at the largest throw of up to ``limit`` realizations (paper figure 4).
+
+    Parameters
+    ----------
+    models : dict of int to xarray.Dataset
+        model.nc datasets by realization index.
+    path : Path
+        PNG to write.
+    limit : int
+        Most realizations shown.
+
+    Returns
+    -------
+    Path or None
+        The written PNG; None when no model is given.
+    """
     keys = sorted(models)[:limit]
     if not keys:
         return None
@@ -187,6 +203,18 @@ def fault_region(ens: xr.Dataset, margin: float = 0.3) -> tuple[float, float]:
 
     The range is widened by ``margin`` times the window height on both sides and clipped
     to the grid; the whole grid when no cell is ever in the fault zone.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    margin : float
+        Widening, as a fraction of the window height.
+
+    Returns
+    -------
+    tuple of float
+        ``(x_min, x_max)`` [m].
     """
     x, z = ens["x"].values, ens["z"].values
     x0, x1, z0, z1 = _extent(x, z)
@@ -198,7 +226,20 @@ def fault_region(ens: xr.Dataset, margin: float = 0.3) -> tuple[float, float]:
 
 
 def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
-    """Mean and standard-deviation maps at the largest throw, around the fault zone."""
+    """Mean and standard-deviation maps at the largest throw, around the fault zone.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     fields = [f for f in ("volumetric_strain", "max_shear_strain", "vp") if f"{f}_mean" in ens]
     xlim = fault_region(ens)
     x = ens["x"].values
@@ -222,7 +263,20 @@ def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
 
 
 def fig_fault_zone_probability(ens: xr.Dataset, path: Path) -> Path:
-    """Fault-zone probability at every non-zero throw, with each realization's fitted fault."""
+    """Fault-zone probability at every non-zero throw, with each realization's fitted fault.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     throws = ens["throw"].values
     idx = [i for i, t in enumerate(throws) if t > 0] or list(range(throws.size))
     x, z = ens["x"].values, ens["z"].values
@@ -262,7 +316,20 @@ METRIC_PANELS = (
 
 
 def fig_metric_histograms(ens: xr.Dataset, path: Path) -> Path:
-    """Histograms of the fault metrics at the largest throw."""
+    """Histograms of the fault metrics at the largest throw.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     panels = [(m, label) for m, label in METRIC_PANELS if m in ens]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False,
                              constrained_layout=True)
@@ -284,7 +351,20 @@ def fig_metric_histograms(ens: xr.Dataset, path: Path) -> Path:
 
 
 def fig_metrics_vs_throw(ens: xr.Dataset, path: Path) -> Path:
-    """Per-realization metrics against the imposed throw, with the ensemble mean and spread."""
+    """Per-realization metrics against the imposed throw, with the ensemble mean and spread.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     panels = [(m, label) for m, label in METRIC_PANELS if m in ens]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False,
                              constrained_layout=True)
@@ -309,7 +389,20 @@ def fig_metrics_vs_throw(ens: xr.Dataset, path: Path) -> Path:
 
 
 def fig_sem_decay(ens: xr.Dataset, path: Path) -> Path:
-    """Domain-mean SEM of the fields and SEM of the mean dip against the number of realizations."""
+    """Domain-mean SEM of the fields and SEM of the mean dip against the number of realizations.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     n = ens["n_realizations"].values
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     ax = axes[0]
@@ -360,6 +453,11 @@ def plot_gather(ax: plt.Axes, traces: np.ndarray, receiver_x: np.ndarray, time: 
         Symmetric colour limit (default: the 98 % quantile of |traces|).
     cmap : str
         Colour map.
+
+    Returns
+    -------
+    float
+        The colour clip.
     """
     if clip is None:
         clip = plotting.symmetric_limit(traces, 0.98)
@@ -373,7 +471,24 @@ def plot_gather(ax: plt.Axes, traces: np.ndarray, receiver_x: np.ndarray, time: 
 
 
 def fig_shot_gathers(shots: dict[int, xr.Dataset], ens: xr.Dataset, path: Path, limit: int = 3) -> Path:
-    """First shot's gather for a few realizations and the ensemble mean (first component)."""
+    """First shot's gather for a few realizations and the ensemble mean (first component).
+
+    Parameters
+    ----------
+    shots : dict of int to xarray.Dataset
+        shots.nc datasets by realization index (each drawn on its own time axis).
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+    limit : int
+        Most realizations shown.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     keys = sorted(shots)[:limit]
     rx, t = ens["receiver_x"].values, ens["time"].values
     mean = ens["traces_mean"].values[0, 0]
@@ -391,7 +506,20 @@ def fig_shot_gathers(shots: dict[int, xr.Dataset], ens: xr.Dataset, path: Path, 
 
 
 def fig_shot_spread(ens: xr.Dataset, path: Path) -> Path:
-    """Std gather, RMS along the line, trace correlation along the line, gather correlations."""
+    """Std gather, RMS along the line, trace correlation along the line, gather correlations.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     rx, t = ens["receiver_x"].values, ens["time"].values
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
     std = np.nan_to_num(ens["traces_std"].values[0, 0])
@@ -427,7 +555,18 @@ def fig_shot_spread(ens: xr.Dataset, path: Path) -> Path:
 
 
 def friction_of(ens: xr.Dataset) -> float:
-    """Smallest dynamic friction coefficient of the ensemble's scene."""
+    """Smallest dynamic friction coefficient of the ensemble's scene (NaN if not recorded).
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+
+    Returns
+    -------
+    float
+        ``friction_dynamic_min`` of ensemble.nc.
+    """
     return float(ens.attrs.get("friction_dynamic_min", np.nan))
 
 
@@ -450,6 +589,11 @@ def fig_friction_strain_panels(scenes: dict[str, tuple[xr.Dataset, xr.Dataset]],
         Scene name -> (ensemble dataset, strain dataset of its first realization).
     path : Path
         PNG to write.
+
+    Returns
+    -------
+    Path or None
+        The written PNG; None with fewer than two scenes or no common throw.
     """
     order = sorted(scenes, key=lambda name: -friction_of(scenes[name][0]))
     common = None
@@ -488,7 +632,20 @@ def fig_friction_strain_panels(scenes: dict[str, tuple[xr.Dataset, xr.Dataset]],
 
 
 def fig_dip_vs_friction(ensembles: dict[str, xr.Dataset], path: Path) -> Path:
-    """Mean dip at the largest throw (± std) against the scene's smallest mu_d."""
+    """Mean dip at the largest throw (± std) against the scene's smallest mu_d.
+
+    Parameters
+    ----------
+    ensembles : dict of str to xarray.Dataset
+        Ensembles by scene name.
+    path : Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     fig, ax = plt.subplots(figsize=(5.0, 3.6), constrained_layout=True)
     for i, (name, e) in enumerate(ensembles.items()):
         mu = friction_of(e)
@@ -532,7 +689,18 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 0) 
 
 
 def metrics_tables(ens: xr.Dataset) -> str:
-    """HTML tables: metric mean ± std per throw, and every realization's metrics at the last throw."""
+    """HTML tables: metric mean ± std per throw, and every realization's metrics at the last throw.
+
+    Parameters
+    ----------
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+
+    Returns
+    -------
+    str
+        HTML fragment.
+    """
     names = [m for m in ("fault_dip", "fault_dip_lower", "fault_dip_upper", "fault_zone_width",
                          "fault_throw", "surface_throw", "broken_bonds", "broken_bond_fraction") if m in ens]
     rows = []
@@ -574,7 +742,24 @@ def _versions() -> dict[str, str]:
 
 
 def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequence[Path]) -> str:
-    """Scene YAML, versions, seeds and input checksums as HTML."""
+    """Scene YAML, versions, seeds and input checksums as HTML.
+
+    Parameters
+    ----------
+    scene : Scene
+        The report's scene.
+    ens : xarray.Dataset
+        The ensemble (contents of ensemble.nc).
+    ens_path : Path
+        ensemble.nc (its own sha256 is listed).
+    files : sequence of Path
+        Per-realization files the report read (listed with their sha256).
+
+    Returns
+    -------
+    str
+        HTML fragment.
+    """
     versions = _versions()
     rows = [[k, v] for k, v in versions.items()]
     rows.append(["pipeline (ensemble.nc)", str(ens.attrs.get("pipeline_version", "?"))])
@@ -736,6 +921,13 @@ def _run(args: argparse.Namespace) -> None:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder")
+    if out.resolve() == Path.cwd().resolve() or not out.resolve().name:
+        raise InputError(f"{out}: give a folder of its own for the report")
+    if out.is_dir():
+        foreign = [p.name for p in out.iterdir() if not (p.name == "index.html" or p.suffix == ".png")]
+        if foreign:
+            raise InputError(f"{out}: not a report folder (holds {', '.join(sorted(foreign)[:3])}); "
+                             "refusing to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:

@@ -98,9 +98,13 @@ def test_report_without_files_uses_recorded_paths_and_compare(tmp_path, small_en
     e = xr.open_dataset(flat_ens)
     assert e.attrs["friction_dynamic_min"] == 0.1 and abs(float(e["fault_dip_mean"][-1]) - 45.5) < 1.5
     out = tmp_path / "report"
+    out.mkdir()
+    (out / "index.html").write_text("old report")
+    (out / "stale.png").write_bytes(b"old figure")
     rc = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out),
                       "--compare", str(flat_ens)])
     assert rc == 0
+    assert not (out / "stale.png").exists()  # a previous report is replaced as a whole
     local = _check_self_contained(out / "index.html")
     assert {"dip_vs_friction.png", "friction_strain_panels.png", "strain_panels.png"} <= set(local)
 
@@ -133,6 +137,10 @@ def test_report_bad_input_exit_2_nothing_written(tmp_path, small_ensemble, capsy
         "bad file": ["--input", str(ens_path), str(tmp_path / "missing.nc")],
         "bad compare": ["--input", str(ens_path), "--compare", str(strain)],
     }
+    precious = tmp_path / "results"
+    precious.mkdir()
+    (precious / "ensemble.nc").write_text("keep me")
+    cases["not a report folder"] = ["--input", str(ens_path), "--out", str(precious)]
     for case, args in cases.items():
         out = tmp_path / "out" / "report"
         rc = report.main(["--scene", str(scene_path), "--out", str(out), *args])
@@ -140,6 +148,7 @@ def test_report_bad_input_exit_2_nothing_written(tmp_path, small_ensemble, capsy
         assert rc == 2, case
         assert len(err.splitlines()) == 1 and err.startswith("pipeline.report: error:"), (case, err)
         assert not out.exists() and not list((tmp_path / "out").glob(".*")), case
+    assert (precious / "ensemble.nc").read_text() == "keep me"
 
 
 def test_every_figure_has_a_snakemake_caption():
