@@ -166,14 +166,15 @@ def _mem(grid: Grid, name: str, staggered, so: int) -> Function:
 
 
 def _pml_coefficients(grid: Grid) -> dict:
+    """1D C-PML profiles ``pml_{a,b}{x,z}{i,h}`` (integer / half-node positions)."""
     x, z = grid.dimensions
     out = {}
-    for axis in ("x", "z"):
+    for axis, dim, n in (("x", x, grid.shape[0]), ("z", z, grid.shape[1])):
         for loc in ("i", "h"):
             for kind in ("a", "b"):
-                stag = {("x", "h"): x, ("z", "h"): z}.get((axis, loc))
                 name = f"pml_{kind}{axis}{loc}"
-                out[name] = _coef(grid, name, stag)
+                stag = dim if loc == "h" else None
+                out[name] = Function(name=name, grid=grid, dimensions=(dim,), shape=(n,), staggered=stag, space_order=0)
     return out
 
 

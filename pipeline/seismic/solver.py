@@ -381,12 +381,8 @@ class Solver:
         for axis, n, lo, hi in (("x", nx, lay.npml, lay.npml), ("z", nz, z_lo, lay.npml)):
             for loc, stag in (("i", False), ("h", True)):
                 a, b = cpml_profile(n, lo, hi, lay.dx, self.dt, self.vmax, self.f0, stag, self.pml_reflection)
-                if axis == "x":
-                    a2, b2 = np.repeat(a[:, None], nz, 1), np.repeat(b[:, None], nz, 1)
-                else:
-                    a2, b2 = np.repeat(a[None, :], nx, 0), np.repeat(b[None, :], nx, 0)
-                c[f"pml_a{axis}{loc}"].data[:] = a2
-                c[f"pml_b{axis}{loc}"].data[:] = b2
+                c[f"pml_a{axis}{loc}"].data[:] = a
+                c[f"pml_b{axis}{loc}"].data[:] = b
 
     # -- model ----------------------------------------------------------------------------
     def set_model(self, vp: np.ndarray, vs: np.ndarray | None, rho: np.ndarray) -> None:
