@@ -543,7 +543,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     for f, stack in stacks.items():
         _, units, name = FIELDS[f]
         st = nan_stats(stack, q)
-        valid = "(cells valid in count realizations)"
+        valid = f"(comment: over the realizations where the cell is rock with a finite value, {f}_count)"
         data[f"{f}_mean"] = (FIELD_DIMS, st["mean"], _attrs(units, f"ensemble mean of {name}",
                                                             f"{over}: mean {valid}"))
         data[f"{f}_std"] = (FIELD_DIMS, st["std"], _attrs(
@@ -554,7 +554,8 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             f"{over}: standard_deviation {valid}", comment="std / sqrt(count)"))
         data[f"{f}_quantile"] = (("quantile", *FIELD_DIMS), st["quantile"], _attrs(
             units, f"ensemble quantiles of {name}", f"{over}: quantile {valid}",
-            comment="linear interpolation between order statistics (numpy.nanquantile 'linear')"))
+            comment=("linear interpolation between order statistics (numpy.nanquantile 'linear'); "
+                     "'quantile' is not among the CF cell methods: the level is the quantile coordinate")))
         data[f"{f}_count"] = (FIELD_DIMS, st["count"].astype(np.int32), _attrs(
             "1", f"number of realizations in which the cell is rock with a finite {name}",
             f"{over}: sum"))
@@ -713,7 +714,7 @@ def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset, 
         "time: root_mean_square realization: standard_deviation"))
     data["trace_correlation_mean"] = (dims[:3], st["correlation_mean"], _attrs(
         "1", "zero-lag correlation of a receiver's traces, mean over pairs of realizations",
-        "realization: mean (over pairs)"))
+        "realization: mean (comment: over all pairs of realizations)"))
     data["gather_correlation"] = (("realization", "realization_other", "shot", "component"),
                                   st["gather_correlation"], _attrs(
         "1", "zero-lag correlation of whole shot gathers between two realizations"))
