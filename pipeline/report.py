@@ -421,7 +421,10 @@ def fig_sem_decay(ens: xr.Dataset, path: Path) -> Path:
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_formatter(plain)
         axis.set_minor_formatter(plain if n.size <= 10 else matplotlib.ticker.NullFormatter())
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "needs two or more realizations", ha="center", va="center", transform=ax.transAxes)
     ax = axes[1]
     if "fault_dip_sem_decay" in ens:
         s = ens["fault_dip_sem_decay"].values[:, -1]
