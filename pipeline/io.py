@@ -55,6 +55,22 @@ class VarSpec:
     allow_nan: bool = False
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def publish(tmp: str | Path, path: str | Path) -> None:
+    """Move a finished temporary file into place with the usual permissions.
+
+    ``mkstemp`` creates files readable by their owner only; the published file gets
+    ``0666 & ~umask`` like any file the user creates.
+    """
+    os.chmod(tmp, 0o666 & ~_umask())
+    os.replace(tmp, path)
+
+
 def sha256_of(path: str | Path, chunk: int = 1 << 20) -> str:
     """SHA-256 hex digest of a file's bytes."""
     digest = hashlib.sha256()
@@ -158,7 +174,7 @@ def write_dataset(
         out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=dict(encoding))
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

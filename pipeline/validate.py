@@ -17,6 +17,7 @@ import yaml
 
 from pipeline.cli import stage_entry
 from pipeline.config import ConfigError, SceneLoader, load_scene, scene_from_dict
+from pipeline.io import publish
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -37,7 +38,7 @@ def _run(args: argparse.Namespace) -> None:
         with os.fdopen(fd, "w") as fh:
             fh.write(f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n")
             fh.write(scene.to_yaml())
-        os.replace(tmp, out)
+        publish(tmp, out)
     print(f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "
           f"outputs: {', '.join(scene.outputs)}")
 

@@ -37,6 +37,18 @@ def test_round_trip_values_units_provenance(tmp_path, scene):
     assert scene_from_file(ds).sha256 == scene.sha256
 
 
+def test_written_file_has_umask_permissions(tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        path = write_dataset(_dataset(), tmp_path / "a.nc", stage="pack")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
 def test_missing_units_refused_nothing_written(tmp_path):
     ds = _dataset()
     ds["x"].attrs.pop("units")

@@ -57,9 +57,11 @@ def test_realizations_each_get_a_chain(tmp_path, scene_dict):
     assert planned_jobs(tmp_path, scene_dict) == {"all": 1, "scene": 1, "pack": 5, "fault": 5}
 
 
-def test_dry_run_default_scene_plans_chain():
-    proc = subprocess.run([*SNAKEMAKE, "-n", "--cores", "2"], capture_output=True, text=True, cwd=ROOT,
-                          timeout=120)
+def test_dry_run_default_scene_plans_chain(tmp_path):
+    # in a scratch directory: results of an earlier real run must not make this a no-op
+    proc = subprocess.run([*SNAKEMAKE, "-n", "--cores", "2", "-s", str(ROOT / "Snakefile"),
+                           "--directory", str(tmp_path), "--configfile", str(ROOT / "config" / "config.yaml")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for rule in ("scene", "pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
         assert re.search(rf"^{rule}\s+\d+$", proc.stdout, re.M), rule
