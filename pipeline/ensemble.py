@@ -459,6 +459,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     width_profile = np.full((n_real, throws.size, z.size), np.nan)
     centre = {c: np.full((n_real, throws.size), np.nan) for c in ("fault_centre_x", "fault_centre_z")}
     fit_flag = np.zeros((n_real, throws.size), np.int8)
+    have_surface = True  # every strain.nc has free_surface (else surface_throw is left out)
     shots_ref: xr.Dataset | None = None
     gathers: list[tuple[Path, FloatArray, FloatArray]] = []
 
@@ -483,6 +484,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         shear = stacks["max_shear_strain"][r_i]
         marker = np.where(mask, s["marker_layer"].values, -1)
         surface = s["free_surface"].values if "free_surface" in s else None
+        have_surface = have_surface and surface is not None
         for t_i in range(throws.size):
             fit = metrics.fit_fault_band(x, z, shear[t_i], thr_s, dip_dir)
             width, profile = metrics.band_width(x, z, shear[t_i], thr_s, fit)
@@ -583,7 +585,6 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             "z: x: mean (where fault_zone_probability > 0) n_realizations: point"))
     # Metrics
     have_dem = "dem" in kinds
-    have_surface = bool(np.isfinite(metric["surface_throw"]).any())
     for m, (units, name) in METRICS.items():
         if m.startswith("broken_bond") and not have_dem:
             continue
