@@ -24,6 +24,9 @@ validate(config, "workflow/schemas/config.schema.yaml")
 shell.prefix(f"export PATH={os.path.dirname(sys.executable)}:$PATH; ")
 
 
+report: "workflow/report/workflow.rst"
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/scene.smk"
 include: "workflow/rules/pack.smk"

@@ -19,6 +19,11 @@ PER_REALIZATION = {
     "model": "model.nc",
     "shots": "shots.nc",
 }
+# Figures of the HTML report, also registered for `snakemake --report`.
+REPORT_FIGURES = ["strain_panels", "shear_panels", "vp_realizations", "ensemble_maps",
+                  "fault_zone_probability", "metric_histograms", "metrics_vs_throw", "sem_decay"]
+if SCENE.wants("shots"):
+    REPORT_FIGURES += ["shot_gathers", "shot_spread"]
 
 
 wildcard_constraints:

@@ -5,6 +5,15 @@ rule report:
         ensemble=rules.ensemble.output.ensemble,
     output:
         index=f"{RESULTS}/report/index.html",
+        figures=[
+            report(
+                f"{RESULTS}/report/{name}.png",
+                caption=f"../report/{name}.rst",
+                category=SCENE.name,
+                labels={"figure": name},
+            )
+            for name in REPORT_FIGURES
+        ],
     params:
         folder=lambda wildcards, output: os.path.dirname(output.index),
         files=lambda wildcards, input: [f for product in ensemble_inputs(wildcards) for f in input[product]],
