@@ -10,11 +10,16 @@ particles:
   distribution: uniform        # diameters uniform in [diameter_min, diameter_max]
   diameter_min: 2.0
   diameter_max: 4.0
+# Scaled from the paper's scene (500 m cover, K = 7.8 GPa, r0 = 0.05 R_min) so that the small
+# cover behaves alike: K / (rho g H) is the paper's (~640), and the bond strength K r0 against
+# the bending stress of the hanging wall (~ rho g L^2 / H) is the paper's too. With the paper's
+# own K and r0 this 60 m cover is ~8x stronger relative to its weight and hangs on the
+# footwall as a cantilever instead of faulting.
 materials:
   rock:
-    stiffness_repulsion: 7.8e9   # K_r^- [Pa] (force per metre thickness per metre overlap)
-    stiffness_attraction: 7.8e9  # K_r^+ [Pa]
-    stiffness_tangential: 7.8e9  # K_t [Pa]
+    stiffness_repulsion: 1.0e9   # K_r^- [Pa] (force per metre thickness per metre overlap)
+    stiffness_attraction: 1.0e9  # K_r^+ [Pa]
+    stiffness_tangential: 1.0e9  # K_t [Pa]
     friction_static: 0.8         # mu_s
     friction_dynamic: 0.3        # mu_d
     particle_density: 2500.0     # rho_p [kg/m3]
@@ -35,7 +40,7 @@ snapshots:
 dem:
   gravity: 9.81                  # [m/s2]; 0 switches gravity off
   damping: 100.0                 # nu [kg/s per metre thickness]
-  bond_range_factor: 0.05        # r0 = factor * R_min
+  bond_range_factor: 0.01        # r0 = factor * R_min (see the note on materials)
   bonds: true
   friction: true
   wall_friction: 0.3             # friction of the rigid boundary segments
