@@ -427,7 +427,10 @@ def run_fault(
     if resume:
         runner.load_checkpoint()
     runner.run()
-    path = write_dataset(runner.dataset(), out_path, stage="fault", scene=scene, inputs=[input_path])
+    realization = packing.attrs.get("realization")  # provenance carried down the chain
+    path = write_dataset(runner.dataset(), out_path, stage="fault", scene=scene, inputs=[input_path],
+                         realization=None if realization is None else int(realization),
+                         seed=int(packing.attrs["seed"]) if "seed" in packing.attrs else None)
     with contextlib.suppress(FileNotFoundError):
         ckpt.unlink()
     return path
