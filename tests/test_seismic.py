@@ -280,6 +280,46 @@ def test_elastic_free_surface_rayleigh_wave_speed():
         assert abs(100.0 / lag / c_rayleigh - 1) < 1.5e-2, (comp, 100.0 / lag)
 
 
+def _vacuum_layer_solver(physics, dx, comps, air=20.0):
+    """Half-space under ``air`` m of vacuum (vp = vs = rho = 0) below a flat image surface."""
+    so = 4
+    lay = GridLayout.build(int(300 / dx) + 1, int(100 / dx) + 1, dx, 0.0, 0.0, 40.0, "free_surface", so)
+    dt = choose_dt(dx, C, so)
+    nt = int(0.3 / dt) + 1
+    depth = lay.origin[1] + dx * np.arange(lay.shape[1])
+    vac = np.broadcast_to(depth < air, lay.shape)
+    solver = Solver(physics, lay, so, dt, nt, C, F0, 2, comps)
+    solver.set_model(np.where(vac, 0.0, C), np.where(vac, 0.0, C / np.sqrt(3.0)), np.where(vac, 0.0, 2000.0))
+    return solver, ricker(np.arange(nt) * dt, F0), dt
+
+
+def test_acoustic_vacuum_layer_is_a_pressure_release_surface():
+    """Air cells (vacuum: zero K and buoyancy) above rock, dx 2 m, so4: a pressure-release
+    surface at the last air node (depth 18 m when rock starts at 20 m): pressure = G(r) -
+    G(r_image) within 5 % (measured 1.6 % at 20 m, 3.3 % at 4 m below the surface; the flat
+    image method reaches 0.4 %: the vacuum's zero extension is lower order at the surface)."""
+    solver, w, dt = _vacuum_layer_solver("acoustic", 2.0, ("pressure",))
+    zs = 40.0
+    out = solver.shot((50.0, zs), np.array([[150.0, zs], [150.0, 24.0]]), w)["pressure"]
+    surface = 18.0
+    for i, d in enumerate((zs, 24.0)):
+        ref = acoustic_green_2d(np.hypot(100.0, d - zs), C, w, dt) - acoustic_green_2d(
+            np.hypot(100.0, d + zs - 2 * surface), C, w, dt
+        )
+        assert misfit(out[i], ref) < 5e-2
+
+
+def test_elastic_vacuum_layer_rayleigh_wave_speed():
+    """Solid under 20 m of vacuum (the staircase-topography treatment on a flat case), dx 2 m:
+    the surface wave along the first rock row travels at 0.919402 vs within 1.5 % (measured
+    -0.2 % on vz, 0.0 % on vx; plain vacuum formalism: -23 %)."""
+    solver, w, dt = _vacuum_layer_solver("elastic", 2.0, ("vz", "vx"))
+    out = solver.shot((20.0, 22.0), np.array([[100.0, 20.0], [200.0, 20.0]]), w)
+    for comp in ("vz", "vx"):
+        lag = _pick(out[comp][1], out[comp][0], dt, (0.05, 0.15))
+        assert abs(100.0 / lag / (0.919402 * C / np.sqrt(3.0)) - 1) < 1.5e-2, (comp, 100.0 / lag)
+
+
 # --- guards ------------------------------------------------------------------------------
 def test_dispersion_guard_refuses_with_numbers():
     """Below min_points_per_wavelength the message carries dx, ppw, v_min, f_max and the limit."""

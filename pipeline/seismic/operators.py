@@ -21,7 +21,12 @@ Elastic, isotropic (velocity-stress)::
     szz_t = lam dvx/dx + (lam + 2 mu) dvz/dz  (- vp^2 W delta)
     sxz_t = mu_xz (dvx/dz + dvz/dx)          mu_xz: harmonic mean of the 4 nodes' mu
 
-Fluid cells (mu = 0) need nothing special; vacuum (air) cells have b = lam = mu = 0.
+Fluid cells (mu = 0) need nothing special; vacuum (air) cells have b = lam = mu = 0, and a
+velocity node next to vacuum takes the buoyancy of its non-vacuum neighbour. Staircase
+topography (elastic): the top node of a column under vacuum is treated like the flat free
+surface row (``s_zz = 0``, ``s_xx`` from ``dvx/dx`` alone, no ``v_z`` above it), and the
+``d s_xz / dz`` term of ``v_x`` there is doubled (``kxz = 2``): with zero stresses in the
+vacuum the staggered stencil gives exactly half of its value with odd stress images.
 
 Boundaries
 ----------
@@ -328,6 +333,7 @@ def elastic_equations(
         "c2": _coef(grid, "c2", None),
         "muxz": _coef(grid, "muxz", (x, z)),
         "fsmask": _coef(grid, "fsmask", None),
+        "kxz": _coef(grid, "kxz", x),
         "bx": _coef(grid, "bx", x),
         "bz": _coef(grid, "bz", z),
         **_pml_coefficients(grid),
@@ -354,7 +360,7 @@ def elastic_equations(
         Eq(m["psi_xz_z"], c["pml_bzi"] * m["psi_xz_z"] + c["pml_azi"] * d_txz_z),
         Eq(m["psi_xz_x"], c["pml_bxi"] * m["psi_xz_x"] + c["pml_axi"] * d_txz_x),
         Eq(m["psi_zz_z"], c["pml_bzh"] * m["psi_zz_z"] + c["pml_azh"] * d_tzz_z),
-        Eq(vx.forward, vx + dt * c["bx"] * (d_txx_x + m["psi_xx_x"] + d_txz_z + m["psi_xz_z"])),
+        Eq(vx.forward, vx + dt * c["bx"] * (d_txx_x + m["psi_xx_x"] + c["kxz"] * d_txz_z + m["psi_xz_z"])),
         Eq(vz.forward, vz + dt * c["bz"] * (d_txz_x + m["psi_xz_x"] + d_tzz_z + m["psi_zz_z"])),
     ]
     fs.src = _sparse(grid, "src", 1, nt)

@@ -249,13 +249,21 @@ def _harmonic4(mu: np.ndarray) -> np.ndarray:
 
 
 def _mean_x(b: np.ndarray) -> np.ndarray:
+    """Buoyancy at (i + 1/2, j): mean of the two nodes, or the non-vacuum one's if one is 0."""
     bp = np.pad(b, ((0, 1), (0, 0)), mode="edge")
-    return 0.5 * (bp[:-1] + bp[1:])
+    return _pair_mean(bp[:-1], bp[1:])
 
 
 def _mean_z(b: np.ndarray) -> np.ndarray:
+    """Buoyancy at (i, j + 1/2): mean of the two nodes, or the non-vacuum one's if one is 0."""
     bp = np.pad(b, ((0, 0), (0, 1)), mode="edge")
-    return 0.5 * (bp[:, :-1] + bp[:, 1:])
+    return _pair_mean(bp[:, :-1], bp[:, 1:])
+
+
+def _pair_mean(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
+    # next to vacuum the velocity node belongs to the medium: averaging with b = 0 would
+    # halve its buoyancy and move the pressure-release surface off the first air node
+    return np.where((b1 > 0) & (b2 > 0), 0.5 * (b1 + b2), np.maximum(b1, b2))
 
 
 class Solver:
@@ -445,6 +453,22 @@ class Solver:
             bz_arr[:, :j0] = 0.0
             fluid_top = np.repeat((mu[:, j0] <= 0)[:, None].astype(float), shape[1], axis=1)
             c["fsmask"].data[:] = fluid_top
+        # staircase topography: the top node of a column under vacuum is a free-surface
+        # node like row j0 (s_zz = 0, s_xx from dvx/dx alone, no v_z above it)
+        top = np.zeros(shape, dtype=bool)
+        top[:, 1:] = ~air[:, 1:] & air[:, :-1]
+        if j0 is not None:
+            top[:, : j0 + 1] = False
+        if top.any():
+            with np.errstate(divide="ignore", invalid="ignore"):
+                surf = np.where(l2m > 0, 4.0 * mu * (lam + mu) / np.where(l2m > 0, l2m, 1.0), 0.0)
+            c11[top] = surf[top]
+            c13[top] = d13[top] = d33[top] = 0.0
+            bz_arr[:, :-1][top[:, 1:]] = 0.0
+        kxz = np.ones(shape)
+        kxz[top] = 2.0
+        kxz[:-1][top[1:]] = 2.0
+        c["kxz"].data[:] = kxz
         c["bx"].data[:] = bx_arr
         c["bz"].data[:] = bz_arr
         c["c11"].data[:] = c11
