@@ -208,7 +208,8 @@ def simulate(
         "free_surface_method": "image method (acoustic); stress imaging (elastic)"
         if acq.top == "free_surface"
         else "none",
-        "air_treatment": "vacuum (zero buoyancy and moduli) in nodes with vp <= 0 or rho <= 0; elastic: top rock node of each column treated as a free-surface node",
+        "air_treatment": "vacuum (zero buoyancy and moduli) in nodes with vp <= 0 or rho <= 0; "
+        "elastic: top rock node of each column treated as a free-surface node",
         "source_type": solver.source,
         "grid_shape": f"{nx} {nz}",
         "region_of_interest": f"x {layout.x0:g} to {layout.x0 + (layout.nx_roi - 1) * fdm.dx:g} m, "
