@@ -1,9 +1,10 @@
 """The faulting stage end to end on CPU: CLI, dem.nc, fault kinematics, determinism, resume.
 
 The run uses a reduced scene (120 x 30 m, a hexagonal lattice of 1012 discs of R = 1 m,
-4 m of throw) with softer particles (K = 7.8e7 Pa) so that gravity stresses are comparable
-with the bond strength K r0 / (2R) and the cover breaks over the fault (with 7.8 GPa a
-30 m cover simply hangs from its bonds) and so that the run takes about a second.
+4 m of throw), every DEM parameter set here (independent of the default scene's values):
+K = 7.8e7 Pa and r0 = 0.05 R_min, so that gravity stresses (rho g H ~ 0.6 MPa) are
+comparable with the bond strength K r0 / (2R) ~ 2 MPa and the cover breaks over the fault
+(with 7.8 GPa a 30 m cover simply hangs from its bonds), and the run takes about a second.
 """
 
 from __future__ import annotations
@@ -35,9 +36,17 @@ def small_scene(scene_dict: dict, **numerics) -> dict:
     d["layers"] = [{"material": "rock", "top": H}]
     d["fault"].update({"x0": X0, "throw": THROWS[-1]})
     d["snapshots"]["throws"] = list(THROWS)
-    for key in ("stiffness_repulsion", "stiffness_attraction", "stiffness_tangential"):
-        d["materials"]["rock"][key] = K_SOFT
-    d["numerics"].update({"settle_ke_tolerance": 1e-3, "checkpoint_every": 500, **numerics})
+    d["fault"].update({"dip": 60.0, "dip_direction": "right", "direction": "normal", "rate": 2.0})
+    d["particles"].update({"diameter_min": 2.0, "diameter_max": 4.0})
+    d["materials"] = {"rock": {**d["materials"][next(iter(d["materials"]))],
+                               "stiffness_repulsion": K_SOFT, "stiffness_attraction": K_SOFT,
+                               "stiffness_tangential": K_SOFT, "friction_static": 0.8, "friction_dynamic": 0.3,
+                               "particle_density": 2500.0}}
+    d["dem"].update({"gravity": 9.81, "damping": 100.0, "bond_range_factor": 0.05, "bonds": True,
+                     "friction": True, "wall_friction": 0.3})
+    d["numerics"].update({"dt_safety": 0.1, "mass_scaling": 1.0, "precision": "float64", "skin": 0.2,
+                          "neighbour_capacity": 16, "settle_ke_tolerance": 1e-3, "settle_max_time": 20.0,
+                          "checkpoint_every": 500, **numerics})
     d["grid"]["window"] = {"x_min": 0.0, "x_max": W, "z_min": 0.0, "z_max": H}
     if "acquisition" in d:
         d["acquisition"]["shots"] = {"first": 30.0, "last": 90.0, "count": 2}
