@@ -36,6 +36,7 @@ include: "workflow/rules/rockphys.smk"
 include: "workflow/rules/seismic.smk"
 include: "workflow/rules/ensemble.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/study.smk"
 
 
 rule all:

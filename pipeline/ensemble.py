@@ -142,13 +142,16 @@ class Realization:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def collect_inputs(paths: Iterable[str | Path]) -> list[Realization]:
+def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list[Realization]:
     """Group per-realization files by their ``realization`` and ``stage`` attributes.
 
     Parameters
     ----------
     paths : iterable of str or Path
         strain.nc, model.nc, shots.nc, dem.nc files of any realizations, in any order.
+    same_scene : bool
+        Refuse files of different scenes (default). The study turns this off: its cached
+        upstream files come from scenes that differ only in downstream sections.
 
     Returns
     -------
@@ -191,7 +194,7 @@ def collect_inputs(paths: Iterable[str | Path]) -> list[Realization]:
         scenes.setdefault(str(attrs.get("scene_sha256", "")), path)
     if not groups:
         raise InputError("no input files")
-    if len(scenes) > 1:
+    if same_scene and len(scenes) > 1:
         (_, a), (_, b) = list(scenes.items())[:2]
         raise InputError(f"{b}: from a different scene than {a} (scene_sha256 differs)")
     realizations = [groups[k] for k in sorted(groups)]

@@ -207,6 +207,8 @@ def ensemble_fields(files: list[dict[str, Path]], names: Sequence[tuple[str, str
             if stage in chain:
                 with xr.open_dataset(chain[stage]) as ds:
                     field_ = _final(ds, var).load()
+                    if "rock_mask" in ds:  # the air/water fill above the surface is not rock
+                        field_ = field_.where(_final(ds, "rock_mask").load() == 1)
                 out[var].append(field_)
     return {k: v for k, v in out.items() if v}
 
@@ -278,17 +280,28 @@ def _trace_misfit(traces: list[np.ndarray], reference: list[np.ndarray]) -> floa
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-def _fault_metrics(files: list[dict[str, Path]], scene: Scene) -> tuple[list[float], list[float]]:
-    """Dip and zone width of the main fault per realization (pipeline.metrics)."""
-    from pipeline import metrics
+def ensemble_of(files: list[dict[str, Path]], scene: Scene) -> xr.Dataset:
+    """The ensemble statistics and fault metrics of one setting (:mod:`pipeline.ensemble`)."""
+    from pipeline.ensemble import build_ensemble, collect_inputs
 
-    dips, widths = [], []
-    for chain in files:
-        with xr.open_dataset(chain["grid"]) as ds:
-            m = metrics.fault_metrics_from_strain(ds.load(), scene)
-        dips.append(m["dip"])
-        widths.append(m["width"])
-    return dips, widths
+    paths = [chain[stage] for chain in files for stage in ("fault", "grid", "rockphys", "seismic") if stage in chain]
+    # cached upstream files were written under scenes differing only downstream (see _stage_key)
+    return build_ensemble(scene, collect_inputs(paths, same_scene=False))
+
+
+def _final_metric(ens: xr.Dataset, name: str) -> np.ndarray:
+    """Per-realization values of metric ``name`` at the final throw (NaN where not fitted)."""
+    if name not in ens:
+        return np.full(ens.sizes.get("realization", 1), np.nan)
+    return np.asarray(ens[name].isel(throw=-1).values, dtype=float)
+
+
+def _nan_stats(values: np.ndarray) -> tuple[float, float]:
+    """NaN-aware mean and sample standard deviation (NaN where too few values)."""
+    finite = values[np.isfinite(values)]
+    mean = float(finite.mean()) if finite.size else float("nan")
+    std = float(finite.std(ddof=1)) if finite.size > 1 else float("nan")
+    return mean, std
 
 
 def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
@@ -305,13 +318,17 @@ def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
     ref_fields = ensemble_fields(ref_files, FIELDS)
     ref_means = {k: _mean(v) for k, v in ref_fields.items()}
     ref_traces = _traces(ref_files)
-    ref_dips, ref_widths = _fault_metrics(ref_files, study.scene)
+    ref_ens = ensemble_of(ref_files, study.scene)
+    ref_dip, _ = _nan_stats(_final_metric(ref_ens, "fault_dip"))
+    ref_width, _ = _nan_stats(_final_metric(ref_ens, "fault_zone_width"))
 
     rows: list[dict[str, Any]] = []
     for setting in (Setting("reference", "reference", {}), *study.settings):
         files, costs = (ref_files, ref_costs) if setting.knob == "reference" else chains(setting.overrides)
         fields = ensemble_fields(files, FIELDS)
-        dips, widths = _fault_metrics(files, study.scene)
+        ens = ref_ens if setting.knob == "reference" else ensemble_of(files, study.scene)
+        dip, dip_spread = _nan_stats(_final_metric(ens, "fault_dip"))
+        width, width_spread = _nan_stats(_final_metric(ens, "fault_zone_width"))
         row: dict[str, Any] = {
             "knob": setting.knob,
             "setting": setting.label,
@@ -320,11 +337,12 @@ def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
             "peak_memory": float(max(c.peak_memory for c in costs)),
             "particle_steps": float(np.mean([c.particle_steps for c in costs])),
             "grid_point_updates": float(np.mean([c.grid_point_updates for c in costs])),
-            "dip": float(np.mean(dips)),
-            "dip_error": abs(float(np.mean(dips)) - float(np.mean(ref_dips))),
-            "dip_spread": float(np.std(dips, ddof=1)),
-            "width_error": abs(float(np.mean(widths)) - float(np.mean(ref_widths))),
-            "width_spread": float(np.std(widths, ddof=1)),
+            "dip": dip,
+            "dip_error": abs(dip - ref_dip),
+            "dip_spread": dip_spread,
+            "fault_found": float(np.isfinite(_final_metric(ens, "fault_dip")).mean()),
+            "width_error": abs(width - ref_width),
+            "width_spread": width_spread,
             "trace_misfit": _trace_misfit(_traces(files), ref_traces),
         }
         for var, ref_mean in ref_means.items():
@@ -343,6 +361,7 @@ UNITS = {
     "dip": ("degree", "ensemble-mean dip of the main fault"),
     "dip_error": ("degree", "|ensemble-mean dip - reference ensemble-mean dip|"),
     "dip_spread": ("degree", "seed-to-seed standard deviation of the dip"),
+    "fault_found": ("1", "fraction of realizations whose main fault was fitted at the final throw"),
     "width_error": ("m", "|ensemble-mean fault-zone width - reference|"),
     "width_spread": ("m", "seed-to-seed standard deviation of the fault-zone width"),
     "trace_misfit": ("1", "normalised L2 misfit of ensemble-mean traces against the reference"),

@@ -19,6 +19,9 @@ PER_REALIZATION = {
     "model": "model.nc",
     "shots": "shots.nc",
 }
+# Speed-against-accuracy studies shipped with the project (target `study`).
+STUDY_DIR = os.path.join(workflow.basedir, "config", "studies")
+STUDIES = sorted(os.path.splitext(f)[0] for f in os.listdir(STUDY_DIR) if f.endswith(".yaml"))
 # Figures of the HTML report, also registered for `snakemake --report`.
 REPORT_FIGURES = ["strain_panels", "shear_panels", "vp_realizations", "ensemble_maps",
                   "fault_zone_probability", "metric_histograms", "metrics_vs_throw", "sem_decay"]

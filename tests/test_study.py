@@ -1,0 +1,131 @@
+"""The speed-against-accuracy study: misfits, noise floors, caching, validation, a tiny sweep."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+import yaml
+
+from pipeline.config import ConfigError, scene_from_dict
+from pipeline.study import (
+    _stage_key,
+    load_study,
+    noise_floor,
+    plot_pareto,
+    relative_misfit,
+    run_study,
+)
+
+from .conftest import ROOT
+
+
+def _field(values: np.ndarray, x: np.ndarray, z: np.ndarray) -> xr.DataArray:
+    return xr.DataArray(values, dims=("z", "x"), coords={"z": z, "x": x})
+
+
+def test_relative_misfit_same_grid_and_nan_cells():
+    x, z = np.arange(10.0), np.arange(5.0)
+    ref = _field(np.ones((5, 10)), x, z)
+    f = ref.copy() * 1.1
+    assert relative_misfit(f, ref) == pytest.approx(0.1, rel=1e-12)
+    f[0, 0] = np.nan  # cells valid in only one field are left out
+    assert relative_misfit(f, ref) == pytest.approx(0.1, rel=1e-12)
+    assert relative_misfit(ref, ref) == 0.0
+
+
+def test_relative_misfit_interpolates_a_coarser_grid():
+    xf, zf = np.linspace(0, 10, 41), np.linspace(0, 5, 21)
+    xc, zc = np.linspace(0, 10, 11), np.linspace(0, 5, 6)
+    linear = lambda x, z: 2.0 + 0.3 * x[None, :] - 0.2 * z[:, None]  # noqa: E731
+    ref = _field(linear(xf, zf), xf, zf)
+    coarse = _field(linear(xc, zc), xc, zc)
+    # a linear field is reproduced exactly by linear interpolation
+    assert relative_misfit(coarse, ref) < 1e-12
+
+
+def test_noise_floor_matches_independent_gaussian_noise():
+    rng = np.random.default_rng(3)
+    x, z = np.arange(200.0), np.arange(100.0)
+    sigma, n = 0.2, 8
+    fields = [_field(1.0 + sigma * rng.standard_normal((100, 200)), x, z) for _ in range(n)]
+    expected = sigma * np.sqrt(1 / 4 + 1 / n)  # field norm is 1 per cell
+    assert noise_floor(fields, 4) == pytest.approx(expected, rel=0.05)
+    # and it is what two independent ensembles actually show
+    other = [_field(1.0 + sigma * rng.standard_normal((100, 200)), x, z) for _ in range(4)]
+    mean = lambda fs: xr.concat(fs, "r").mean("r")  # noqa: E731
+    assert relative_misfit(mean(other), mean(fields)) == pytest.approx(expected, rel=0.05)
+
+
+def test_stage_key_depends_only_on_upstream_sections(scene):
+    seed = 1
+    grid_change = scene.replace(**{"grid.spacing": 4.0})
+    assert _stage_key(scene, "fault", seed) == _stage_key(grid_change, "fault", seed)
+    assert _stage_key(scene, "grid", seed) != _stage_key(grid_change, "grid", seed)
+    dt_change = scene.replace(**{"numerics.dt_safety": 0.05})
+    assert _stage_key(scene, "pack", seed) == _stage_key(dt_change, "pack", seed)
+    assert _stage_key(scene, "fault", seed) != _stage_key(dt_change, "fault", seed)
+    assert _stage_key(scene, "fault", 1) != _stage_key(scene, "fault", 2)
+
+
+def test_shipped_studies_validate():
+    for path in sorted((ROOT / "config" / "studies").glob("*.yaml")):
+        study = load_study(path)
+        assert study.settings and len(study.seeds) >= 2
+
+
+def test_study_refusals_name_the_key(tmp_path):
+    base = {"name": "s", "scene": str(ROOT / "config" / "config.yaml"), "seeds": [1, 2],
+            "reference": {}, "knobs": {"dt": {"settings": [{"numerics.dt_safety": -1.0}]}}}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(base))
+    with pytest.raises(ConfigError, match=r"knobs\.dt\.settings\.0.*numerics\.dt_safety"):
+        load_study(path)
+    base["seeds"] = [1]
+    path.write_text(yaml.safe_dump(base))
+    with pytest.raises(ConfigError, match="seeds"):
+        load_study(path)
+
+
+def tiny_scene(scene_dict: dict) -> dict:
+    """A few hundred discs, 3 m of throw: the whole chain in seconds."""
+    d = scene_dict
+    d["name"] = "tiny"
+    d["domain"] = {"width": 60.0, "height": 20.0}
+    d["layers"] = [{"material": "rock", "top": 20.0}]
+    d["fault"]["x0"] = 25.0
+    d["fault"]["throw"] = 3.0
+    d["snapshots"]["throws"] = [1.5, 3.0]
+    d["grid"]["window"] = {"x_min": 0.0, "x_max": 60.0, "z_min": 0.0, "z_max": 20.0}
+    d.pop("acquisition")
+    d["outputs"] = ["packing", "dem", "strain", "model"]
+    return d
+
+
+@pytest.mark.slow
+def test_tiny_sweep_end_to_end(tmp_path, scene_dict):
+    scene_file = tmp_path / "tiny.yaml"
+    scene_file.write_text(yaml.safe_dump(tiny_scene(scene_dict)))
+    scene_from_dict(yaml.safe_load(scene_file.read_text()))
+    study_file = tmp_path / "study.yaml"
+    study_file.write_text(yaml.safe_dump({
+        "name": "tiny_dt", "scene": "tiny.yaml", "seeds": [1, 2], "upto": "model",
+        "reference": {"numerics.dt_safety": 0.1},
+        "knobs": {"dt_safety": {"settings": [{"numerics.dt_safety": 0.2}]},
+                  "grid_spacing": {"settings": [{"grid.spacing": 4.0}]}},
+    }))
+    study = load_study(study_file)
+    ds = run_study(study, tmp_path / "work")
+    assert list(ds["knob"].values) == ["reference", "dt_safety", "grid_spacing"]
+    ref = ds.isel(setting=0)
+    assert float(ref["volumetric_strain_misfit"]) == 0.0
+    assert float(ref["vp_misfit"]) == 0.0
+    assert np.isfinite(ds["volumetric_strain_noise"].values).all()
+    # a larger time step means fewer steps; a grid knob reuses the reference's DEM runs
+    steps = ds["particle_steps"].values
+    assert steps[1] < 0.6 * steps[0] and steps[2] == steps[0]
+    assert float(ds["dem_wall_time"].values[2]) == pytest.approx(float(ds["dem_wall_time"].values[0]))
+    assert (ds["wall_time"].values > 0).all() and (ds["peak_memory"].values > 1e7).all()
+    paths = plot_pareto(ds, tmp_path / "plots")
+    assert [p.name for p in paths] == ["pareto_dt_safety.png", "pareto_grid_spacing.png"]
+    assert all(p.stat().st_size > 1000 for p in paths)
