@@ -320,6 +320,24 @@ def test_elastic_vacuum_layer_rayleigh_wave_speed():
         assert abs(100.0 / lag / (0.919402 * C / np.sqrt(3.0)) - 1) < 1.5e-2, (comp, 100.0 / lag)
 
 
+def test_elastic_vacuum_wall_rayleigh_wave_speed():
+    """A vertical free surface (vacuum for x < 20 m, the scarp's step faces): the surface wave
+    down the wall travels at 0.919402 vs within 1.5 % (measured 0.0 % on vz, -0.2 % on vx:
+    the mirror image of the horizontal case)."""
+    dx = 2.0
+    lay = GridLayout.build(int(100 / dx) + 1, int(300 / dx) + 1, dx, 0.0, 0.0, 40.0, "absorbing", 4)
+    dt = choose_dt(dx, C, 4)
+    nt = int(0.3 / dt) + 1
+    xs = lay.origin[0] + dx * np.arange(lay.shape[0])
+    vac = np.broadcast_to((xs < 20.0)[:, None], lay.shape)
+    solver = Solver("elastic", lay, 4, dt, nt, C, F0, 2, ("vz", "vx"))
+    solver.set_model(np.where(vac, 0.0, C), np.where(vac, 0.0, C / np.sqrt(3.0)), np.where(vac, 0.0, 2000.0))
+    out = solver.shot((22.0, 60.0), np.array([[20.0, 140.0], [20.0, 240.0]]), ricker(np.arange(nt) * dt, F0))
+    for comp in ("vz", "vx"):
+        lag = _pick(out[comp][1], out[comp][0], dt, (0.05, 0.15))
+        assert abs(100.0 / lag / (0.919402 * C / np.sqrt(3.0)) - 1) < 1.5e-2, (comp, 100.0 / lag)
+
+
 # --- guards ------------------------------------------------------------------------------
 def test_dispersion_guard_refuses_with_numbers():
     """Below min_points_per_wavelength the message carries dx, ppw, v_min, f_max and the limit."""

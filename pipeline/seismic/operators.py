@@ -23,10 +23,12 @@ Elastic, isotropic (velocity-stress)::
 
 Fluid cells (mu = 0) need nothing special; vacuum (air) cells have b = lam = mu = 0, and a
 velocity node next to vacuum takes the buoyancy of its non-vacuum neighbour. Staircase
-topography (elastic): the top node of a column under vacuum is treated like the flat free
-surface row (``s_zz = 0``, ``s_xx`` from ``dvx/dx`` alone, no ``v_z`` above it), and the
-``d s_xz / dz`` term of ``v_x`` there is doubled (``kxz = 2``): with zero stresses in the
-vacuum the staggered stencil gives exactly half of its value with odd stress images.
+topography (elastic): a rock node under vacuum is treated like the flat free-surface row
+(``s_zz = 0``, ``s_xx`` from ``dvx/dx`` alone, no ``v_z`` above it) and the ``d s_xz/dz``
+term of its ``v_x`` is doubled (``kxz = 2``: with zero stresses in the vacuum the staggered
+stencil gives exactly half of its value with odd stress images); a rock node beside vacuum
+likewise (``s_xx = 0``, ``s_zz`` from ``dvz/dz``, no ``v_x`` beside it, ``kzx = 2`` on
+``d s_xz/dx`` of ``v_z``); a node that is both has ``s_xx = s_zz = 0``.
 
 Boundaries
 ----------
@@ -334,6 +336,7 @@ def elastic_equations(
         "muxz": _coef(grid, "muxz", (x, z)),
         "fsmask": _coef(grid, "fsmask", None),
         "kxz": _coef(grid, "kxz", x),
+        "kzx": _coef(grid, "kzx", z),
         "bx": _coef(grid, "bx", x),
         "bz": _coef(grid, "bz", z),
         **_pml_coefficients(grid),
@@ -361,7 +364,7 @@ def elastic_equations(
         Eq(m["psi_xz_x"], c["pml_bxi"] * m["psi_xz_x"] + c["pml_axi"] * d_txz_x),
         Eq(m["psi_zz_z"], c["pml_bzh"] * m["psi_zz_z"] + c["pml_azh"] * d_tzz_z),
         Eq(vx.forward, vx + dt * c["bx"] * (d_txx_x + m["psi_xx_x"] + c["kxz"] * d_txz_z + m["psi_xz_z"])),
-        Eq(vz.forward, vz + dt * c["bz"] * (d_txz_x + m["psi_xz_x"] + d_tzz_z + m["psi_zz_z"])),
+        Eq(vz.forward, vz + dt * c["bz"] * (c["kzx"] * d_txz_x + m["psi_xz_x"] + d_tzz_z + m["psi_zz_z"])),
     ]
     fs.src = _sparse(grid, "src", 1, nt)
     if source == "fz":

@@ -453,22 +453,42 @@ class Solver:
             bz_arr[:, :j0] = 0.0
             fluid_top = np.repeat((mu[:, j0] <= 0)[:, None].astype(float), shape[1], axis=1)
             c["fsmask"].data[:] = fluid_top
-        # staircase topography: the top node of a column under vacuum is a free-surface
-        # node like row j0 (s_zz = 0, s_xx from dvx/dx alone, no v_z above it)
+        # staircase topography: a rock node under vacuum ("top") is a free-surface node like
+        # row j0 (s_zz = 0, s_xx from dvx/dx alone, no v_z above it); a rock node beside
+        # vacuum ("side") is its vertical counterpart (s_xx = 0, s_zz from dvz/dz alone, no
+        # v_x beside it); a node that is both has s_xx = s_zz = 0. The shear-stress
+        # derivative normal to the surface is doubled there (kxz, kzx: zero stresses in the
+        # vacuum give half the value of odd stress images).
+        rock = ~air
         top = np.zeros(shape, dtype=bool)
-        top[:, 1:] = ~air[:, 1:] & air[:, :-1]
+        top[:, 1:] = rock[:, 1:] & air[:, :-1]
+        left = np.zeros(shape, dtype=bool)
+        left[1:] = rock[1:] & air[:-1]
+        right = np.zeros(shape, dtype=bool)
+        right[:-1] = rock[:-1] & air[1:]
+        side = left | right
         if j0 is not None:
             top[:, : j0 + 1] = False
-        if top.any():
-            with np.errstate(divide="ignore", invalid="ignore"):
-                surf = np.where(l2m > 0, 4.0 * mu * (lam + mu) / np.where(l2m > 0, l2m, 1.0), 0.0)
-            c11[top] = surf[top]
-            c13[top] = d13[top] = d33[top] = 0.0
-            bz_arr[:, :-1][top[:, 1:]] = 0.0
+            side[:, :j0] = False
+        with np.errstate(divide="ignore", invalid="ignore"):
+            surf = np.where(l2m > 0, 4.0 * mu * (lam + mu) / np.where(l2m > 0, l2m, 1.0), 0.0)
+        only_top, only_side, corner = top & ~side, side & ~top, top & side
+        c11[only_top] = surf[only_top]
+        c13[only_top] = d13[only_top] = d33[only_top] = 0.0
+        d33[only_side] = surf[only_side]
+        c11[only_side] = c13[only_side] = d13[only_side] = 0.0
+        c11[corner] = c13[corner] = d13[corner] = d33[corner] = 0.0
+        bz_arr[:, :-1][top[:, 1:]] = 0.0
+        bx_arr[right] = 0.0
+        bx_arr[:-1][left[1:]] = 0.0
         kxz = np.ones(shape)
         kxz[top] = 2.0
         kxz[:-1][top[1:]] = 2.0
+        kzx = np.ones(shape)
+        kzx[side] = 2.0
+        kzx[:, :-1][side[:, 1:]] = 2.0
         c["kxz"].data[:] = kxz
+        c["kzx"].data[:] = kzx
         c["bx"].data[:] = bx_arr
         c["bz"].data[:] = bz_arr
         c["c11"].data[:] = c11
