@@ -219,7 +219,7 @@ def simulate(
         "nthreads": nthreads,
         "operator_build_seconds": float(solver.build_seconds or 0.0),
         "wall_seconds": wall,
-        "gridpoint_updates": float(nx * nz) * (nt - 1) * sx.size,
+        "grid_point_updates": float(nx * nz) * nt * sx.size,
         "source_depth_nominal": float(acq.source_depth),
         "receiver_depth_nominal": float(acq.receiver_depth),
     }
@@ -348,7 +348,7 @@ def run(args: argparse.Namespace) -> Path:
         s["nt"],
         len(result["source_x"]),
         s["wall_seconds"],
-        s["gridpoint_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,
+        s["grid_point_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,
         out,
     )
     return out
