@@ -59,7 +59,7 @@ def worker(physics: str, so: int, threads: int, size: int, steps: int) -> dict:
         solver.shot((size * dx / 2, 10.0), recs, w)
         runs.append(time.perf_counter() - t0)
     run = min(runs)
-    updates = solver.grid_points * steps
+    updates = solver.grid_points * (steps + 1)  # the Operator runs time 0 .. nt - 1
     return {
         "physics": physics,
         "space_order": so,

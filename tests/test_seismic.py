@@ -398,3 +398,19 @@ def test_solver_reuses_one_operator_across_shots_and_models():
     faster = solver.shot((30.0, 10.0), recs, w)["pressure"]
     assert solver.operator is op
     assert not np.allclose(faster, first)
+
+
+@pytest.mark.parametrize(("physics", "top"), [("acoustic", "absorbing"), ("elastic", "free_surface")])
+def test_pml_subdomains_give_the_same_traces(physics, top):
+    """Memory variables restricted to the absorbing strips (Devito SubDomains) reproduce the
+    whole-grid C-PML to float32 rounding (1e-5)."""
+    lay = GridLayout.build(31, 31, 2.0, 0.0, 0.0, 10.0, top, 4)
+    dt = choose_dt(2.0, C, 4)
+    w = ricker(np.arange(200) * dt, F0)
+    out = []
+    for sub in (False, True):
+        solver = Solver(physics, lay, 4, dt, 200, C, F0, 2, ("pressure",), pml_subdomains=sub)
+        vs = np.full(lay.shape, 1150.0) if physics == "elastic" else None
+        solver.set_model(np.full(lay.shape, C), vs, np.full(lay.shape, 2000.0))
+        out.append(solver.shot((30.0, 20.0), np.array([[55.0, 10.0], [5.0, 55.0]]), w)["pressure"])
+    assert np.abs(out[1] - out[0]).max() < 1e-5 * np.abs(out[0]).max()

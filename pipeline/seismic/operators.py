@@ -54,6 +54,7 @@ from devito import (
     Function,
     Grid,
     SparseTimeFunction,
+    SubDomain,
     TensorTimeFunction,
     TimeFunction,
     VectorTimeFunction,
@@ -189,6 +190,67 @@ def _sparse(grid: Grid, name: str, npoint: int, nt: int) -> SparseTimeFunction:
     return SparseTimeFunction(name=name, grid=grid, npoint=npoint, nt=nt)
 
 
+class _Region(SubDomain):
+    """A rectangular part of the grid: per axis None (all), ('left', n), ('right', n) or
+    ('middle', n_lo, n_hi)."""
+
+    def __init__(self, name: str, spec: tuple, grid: Grid) -> None:
+        self.name = name
+        self._spec = spec
+        super().__init__(grid=grid)
+
+    def define(self, dimensions):
+        return {d: (d if sp is None else sp) for d, sp in zip(dimensions, self._spec, strict=True)}
+
+
+def pml_regions(grid: Grid, pml_widths: tuple[int, int] | None) -> list[tuple[SubDomain | None, bool]]:
+    """Split the grid into the interior (no C-PML memory variables) and the absorbing strips.
+
+    Parameters
+    ----------
+    grid : devito.Grid
+        The grid.
+    pml_widths : (int, int) or None
+        Layer width in nodes on the sides and bottom, and at the top (0: free surface). None
+        gives one region, the whole grid, with memory variables everywhere.
+
+    Returns
+    -------
+    list of (SubDomain or None, bool)
+        Regions and whether their updates carry the C-PML terms.
+    """
+    if pml_widths is None:
+        return [(None, True)]
+    n, ntop = pml_widths
+    if n == 0 and ntop == 0:
+        return [(None, False)]
+    # the high-side strips are one node wider: the half-node profile of node n - 1 - width
+    # (at n - 1/2 - width) is already inside the layer
+    mid_x = ("middle", n, n + 1)
+    regions = [
+        (_Region("interior", (mid_x, ("middle", ntop, n + 1)), grid), False),
+        (_Region("pml_left", (("left", n), None), grid), True),
+        (_Region("pml_right", (("right", n + 1), None), grid), True),
+        (_Region("pml_bottom", (mid_x, ("right", n + 1)), grid), True),
+    ]
+    if ntop:
+        regions.append((_Region("pml_top", (mid_x, ("left", ntop)), grid), True))
+    return regions
+
+
+def _regional(regions, psis, update) -> list:
+    """Equations of one update over every region: memory variables only in the layers.
+
+    ``psis``: (psi, b, a, derivative) tuples; ``update(with_pml)`` -> list of (lhs, rhs).
+    """
+    eqs = []
+    for sd, pml in regions:
+        if pml:
+            eqs += [Eq(psi, b * psi + a * d, subdomain=sd) for psi, b, a, d in psis]
+        eqs += [Eq(lhs, rhs, subdomain=sd) for lhs, rhs in update(pml)]
+    return eqs
+
+
 def acoustic_equations(
     grid: Grid,
     space_order: int,
@@ -196,6 +258,7 @@ def acoustic_equations(
     nrec: int,
     components: tuple[str, ...],
     free_surface_row: int | None,
+    pml_widths: tuple[int, int] | None = None,
 ) -> tuple[FieldSet, list]:
     """Build the acoustic variable-density fields and update equations.
 
@@ -213,6 +276,9 @@ def acoustic_equations(
         Recorded components among ``pressure``, ``vx``, ``vz``.
     free_surface_row : int or None
         Grid row of the flat free surface (image method), or None (top absorbing).
+    pml_widths : (int, int) or None
+        C-PML widths in nodes (sides/bottom, top) for :func:`pml_regions`; None: memory
+        variables over the whole grid.
 
     Returns
     -------
@@ -249,22 +315,32 @@ def acoustic_equations(
     m = fs.memory
     dpx = p.dx(x0=x + hx / 2)
     dpz = p.dz(x0=z + hz / 2)
-    eqs = [
-        Eq(m["psi_px"], c["pml_bxh"] * m["psi_px"] + c["pml_axh"] * dpx),
-        Eq(m["psi_pz"], c["pml_bzh"] * m["psi_pz"] + c["pml_azh"] * dpz),
-        Eq(vx.forward, vx - dt * c["bx"] * (dpx + m["psi_px"])),
-        Eq(vz.forward, vz - dt * c["bz"] * (dpz + m["psi_pz"])),
-    ]
+    regions = pml_regions(grid, pml_widths)
+
+    def velocity(pml: bool) -> list:
+        px, pz = (m["psi_px"], m["psi_pz"]) if pml else (0, 0)
+        return [(vx.forward, vx - dt * c["bx"] * (dpx + px)), (vz.forward, vz - dt * c["bz"] * (dpz + pz))]
+
+    eqs = _regional(
+        regions,
+        [(m["psi_px"], c["pml_bxh"], c["pml_axh"], dpx), (m["psi_pz"], c["pml_bzh"], c["pml_azh"], dpz)],
+        velocity,
+    )
     if free_surface_row is not None:
         j0 = free_surface_row
         eqs += [Eq(vz[t + 1, x, j0 - 1 - k], vz[t + 1, x, j0 + k]) for k in range(so // 2 + 1)]
     dvx = vx.forward.dx(x0=x)
     dvz = vz.forward.dz(x0=z)
-    eqs += [
-        Eq(m["psi_vx"], c["pml_bxi"] * m["psi_vx"] + c["pml_axi"] * dvx),
-        Eq(m["psi_vz"], c["pml_bzi"] * m["psi_vz"] + c["pml_azi"] * dvz),
-        Eq(p.forward, p - dt * c["K"] * (dvx + m["psi_vx"] + dvz + m["psi_vz"])),
-    ]
+
+    def pressure(pml: bool) -> list:
+        qx, qz = (m["psi_vx"], m["psi_vz"]) if pml else (0, 0)
+        return [(p.forward, p - dt * c["K"] * (dvx + qx + dvz + qz))]
+
+    eqs += _regional(
+        regions,
+        [(m["psi_vx"], c["pml_bxi"], c["pml_axi"], dvx), (m["psi_vz"], c["pml_bzi"], c["pml_azi"], dvz)],
+        pressure,
+    )
     fs.src = _sparse(grid, "src", 1, nt)
     eqs += fs.src.inject(field=p.forward, expr=fs.src * dt * c["c2"] / (hx * hz))
     if free_surface_row is not None:
@@ -287,6 +363,7 @@ def elastic_equations(
     components: tuple[str, ...],
     free_surface_row: int | None,
     source: str = "explosive",
+    pml_widths: tuple[int, int] | None = None,
 ) -> tuple[FieldSet, list]:
     """Build the isotropic elastic velocity-stress fields and update equations.
 
@@ -307,6 +384,9 @@ def elastic_equations(
     source : str
         ``explosive`` (into ``sxx`` and ``szz``; data ``W_{n+1/2}``), ``fz`` or ``fx``
         (point force; data ``F(t_n)``).
+    pml_widths : (int, int) or None
+        C-PML widths in nodes (sides/bottom, top) for :func:`pml_regions`; None: memory
+        variables over the whole grid.
 
     Returns
     -------
@@ -358,14 +438,25 @@ def elastic_equations(
     d_txz_z = txz.dz(x0=z)
     d_txz_x = txz.dx(x0=x)
     d_tzz_z = tzz.dz(x0=z + hz / 2)
-    eqs = [
-        Eq(m["psi_xx_x"], c["pml_bxh"] * m["psi_xx_x"] + c["pml_axh"] * d_txx_x),
-        Eq(m["psi_xz_z"], c["pml_bzi"] * m["psi_xz_z"] + c["pml_azi"] * d_txz_z),
-        Eq(m["psi_xz_x"], c["pml_bxi"] * m["psi_xz_x"] + c["pml_axi"] * d_txz_x),
-        Eq(m["psi_zz_z"], c["pml_bzh"] * m["psi_zz_z"] + c["pml_azh"] * d_tzz_z),
-        Eq(vx.forward, vx + dt * c["bx"] * (d_txx_x + m["psi_xx_x"] + c["kxz"] * d_txz_z + m["psi_xz_z"])),
-        Eq(vz.forward, vz + dt * c["bz"] * (c["kzx"] * d_txz_x + m["psi_xz_x"] + d_tzz_z + m["psi_zz_z"])),
-    ]
+    regions = pml_regions(grid, pml_widths)
+
+    def velocity(pml: bool) -> list:
+        q = {k: (m[k] if pml else 0) for k in ("psi_xx_x", "psi_xz_z", "psi_xz_x", "psi_zz_z")}
+        return [
+            (vx.forward, vx + dt * c["bx"] * (d_txx_x + q["psi_xx_x"] + c["kxz"] * d_txz_z + q["psi_xz_z"])),
+            (vz.forward, vz + dt * c["bz"] * (c["kzx"] * d_txz_x + q["psi_xz_x"] + d_tzz_z + q["psi_zz_z"])),
+        ]
+
+    eqs = _regional(
+        regions,
+        [
+            (m["psi_xx_x"], c["pml_bxh"], c["pml_axh"], d_txx_x),
+            (m["psi_xz_z"], c["pml_bzi"], c["pml_azi"], d_txz_z),
+            (m["psi_xz_x"], c["pml_bxi"], c["pml_axi"], d_txz_x),
+            (m["psi_zz_z"], c["pml_bzh"], c["pml_azh"], d_tzz_z),
+        ],
+        velocity,
+    )
     fs.src = _sparse(grid, "src", 1, nt)
     if source == "fz":
         eqs += fs.src.inject(field=vz.forward, expr=fs.src * dt * c["bz"] / (hx * hz))
@@ -380,17 +471,27 @@ def elastic_equations(
     d_vz_z = vz.forward.dz(x0=z)
     d_vx_z = vx.forward.dz(x0=z + hz / 2)
     d_vz_x = vz.forward.dx(x0=x + hx / 2)
-    exx = d_vx_x + m["psi_vx_x"]
-    ezz = d_vz_z + m["psi_vz_z"]
-    eqs += [
-        Eq(m["psi_vx_x"], c["pml_bxi"] * m["psi_vx_x"] + c["pml_axi"] * d_vx_x),
-        Eq(m["psi_vz_z"], c["pml_bzi"] * m["psi_vz_z"] + c["pml_azi"] * d_vz_z),
-        Eq(m["psi_vx_z"], c["pml_bzh"] * m["psi_vx_z"] + c["pml_azh"] * d_vx_z),
-        Eq(m["psi_vz_x"], c["pml_bxh"] * m["psi_vz_x"] + c["pml_axh"] * d_vz_x),
-        Eq(txx.forward, txx + dt * (c["c11"] * exx + c["c13"] * ezz)),
-        Eq(tzz.forward, tzz + dt * (c["d13"] * exx + c["d33"] * ezz)),
-        Eq(txz.forward, txz + dt * c["muxz"] * (d_vx_z + m["psi_vx_z"] + d_vz_x + m["psi_vz_x"])),
-    ]
+
+    def stress(pml: bool) -> list:
+        q = {k: (m[k] if pml else 0) for k in ("psi_vx_x", "psi_vz_z", "psi_vx_z", "psi_vz_x")}
+        exx = d_vx_x + q["psi_vx_x"]
+        ezz = d_vz_z + q["psi_vz_z"]
+        return [
+            (txx.forward, txx + dt * (c["c11"] * exx + c["c13"] * ezz)),
+            (tzz.forward, tzz + dt * (c["d13"] * exx + c["d33"] * ezz)),
+            (txz.forward, txz + dt * c["muxz"] * (d_vx_z + q["psi_vx_z"] + d_vz_x + q["psi_vz_x"])),
+        ]
+
+    eqs += _regional(
+        regions,
+        [
+            (m["psi_vx_x"], c["pml_bxi"], c["pml_axi"], d_vx_x),
+            (m["psi_vz_z"], c["pml_bzi"], c["pml_azi"], d_vz_z),
+            (m["psi_vx_z"], c["pml_bzh"], c["pml_azh"], d_vx_z),
+            (m["psi_vz_x"], c["pml_bxh"], c["pml_axh"], d_vz_x),
+        ],
+        stress,
+    )
     if source == "explosive":
         amp = -fs.src * dt * c["c2"] / (hx * hz)
         eqs += fs.src.inject(field=txx.forward, expr=amp)

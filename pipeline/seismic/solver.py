@@ -296,6 +296,10 @@ class Solver:
         OpenMP threads; 1 builds plain C (no OpenMP).
     pml_reflection : float
         Theoretical C-PML reflection coefficient.
+    pml_subdomains : bool
+        Update the C-PML memory variables only inside the absorbing strips (Devito
+        SubDomains): 2-10 % faster per step on 2D grids but 2-3x longer to compile;
+        default False: over the whole grid (one loop nest).
     """
 
     def __init__(
@@ -312,6 +316,7 @@ class Solver:
         source: str | None = None,
         nthreads: int = 1,
         pml_reflection: float = 1e-4,
+        pml_subdomains: bool = False,
     ) -> None:
         if physics not in ("acoustic", "elastic"):
             raise ValueError(f"physics must be 'acoustic' or 'elastic', not {physics!r}")
@@ -351,9 +356,10 @@ class Solver:
             dimensions=dims,
             dtype=np.float32,
         )
+        widths = (layout.npml, layout.npml if layout.top == "absorbing" else 0) if pml_subdomains else None
         if physics == "acoustic":
             self.fields, self._eqs = acoustic_equations(
-                self.grid, space_order, self.nt, self.nrec, self.components, layout.free_surface_row
+                self.grid, space_order, self.nt, self.nrec, self.components, layout.free_surface_row, widths
             )
         else:
             self.fields, self._eqs = elastic_equations(
@@ -364,6 +370,7 @@ class Solver:
                 self.components,
                 layout.free_surface_row,
                 source=source,
+                pml_widths=widths,
             )
         self._operator: Operator | None = None
         self.build_seconds: float | None = None
