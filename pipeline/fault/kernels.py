@@ -231,8 +231,8 @@ def make_kernels(
             d = xi - x_ref[i]
             if wp.dot(d, d) > half_skin * half_skin:
                 wp.atomic_max(flags, FLAG_REBUILD, 1)
-            step = wp.length(vi) * tau
-            if not (step <= step_limit):  # also catches NaN
+            step2 = wp.dot(vi, vi) * (tau * tau)
+            if not (step2 <= step_limit * step_limit):  # also catches NaN
                 wp.atomic_max(flags, FLAG_BAD, i + 1)
         else:
             # one extra thread advances the clock and moves the boundary segments
@@ -462,7 +462,7 @@ def make_kernels(
                 if not SINGLE_MATERIAL:
                     pair = mi * n_mat + material[j]
                 dist = wp.sqrt(dist2)
-                h = d / dist
+                h = d * (real(1.0) / dist)
                 overlap = rsum - dist
                 fn = real(0.0)
                 if overlap > real(0.0):
@@ -509,7 +509,7 @@ def make_kernels(
                             active = False
                     if active:
                         dist = wp.sqrt(dist2)
-                        h = d / dist
+                        h = d * (real(1.0) / dist)
                         fn = k_rep[self_pair] * (ri - dist)
                         fi = fi + h * fn
                         if FRICTION:
