@@ -66,7 +66,8 @@ def copy_bandwidth(device: str, n: int) -> float:
     return 2 * 16 * n * reps / dt
 
 
-def build(n_target: int, device: str, radius: float = 1.0) -> DEMEngine:
+def build(n_target: int, device: str, radius: float = 1.0, block_dim: int = 256,
+          rebuild_blocks: int = 0) -> DEMEngine:
     """A bonded lattice of about ``n_target`` discs in a 4:1 box with fault boundaries."""
     cell = 2 * math.sqrt(3.0) * radius * radius
     height = math.sqrt(n_target * cell / 4.0)
@@ -80,7 +81,8 @@ def build(n_target: int, device: str, radius: float = 1.0) -> DEMEngine:
                            wall_height=2 * height)
     eng = DEMEngine(x, z, rad, mass, np.zeros(n, np.int32), [mat], bnd, gravity=9.81, damping=100.0,
                     bond_range=0.05 * radius, dt_safety=0.1, skin=0.2 * radius, neighbour_capacity=16,
-                    max_slip=10.0, device=device, batch=500)
+                    max_slip=10.0, device=device, batch=500, block_dim=block_dim,
+                    rebuild_blocks=rebuild_blocks)
     return eng
 
 
@@ -94,8 +96,9 @@ def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> fl
     return integrate + own + neighbours + slots * per_slot
 
 
-def bench(n_target: int, device: str, steps: int | None, bandwidth: float) -> dict:
-    eng = build(n_target, device)
+def bench(n_target: int, device: str, steps: int | None, bandwidth: float, block_dim: int = 256,
+          rebuild_blocks: int = 0) -> dict:
+    eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks)
     eng.run(500, moving=False)
     eng.form_bonds()
     is_cuda = eng.device.is_cuda
@@ -118,6 +121,7 @@ def bench(n_target: int, device: str, steps: int | None, bandwidth: float) -> di
         "paper_scene_steps": full, "seconds_per_realization": PAPER["particles"] * full / rate,
         "bytes_per_particle_step": bpps, "device_bandwidth_bytes_per_second": bandwidth,
         "bandwidth_fraction": bpps * rate / bandwidth, "warp": wp.__version__,
+        "block_dim": block_dim, "rebuild_blocks": rebuild_blocks,
     }
 
 
@@ -127,12 +131,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--particles", nargs="+", type=float, default=[1e4])
     parser.add_argument("--steps", type=int, default=None, help="timed steps (default: device dependent)")
+    parser.add_argument("--block-dim", type=int, nargs="+", default=[256], help="CUDA block sizes to try")
+    parser.add_argument("--rebuild-blocks", type=int, nargs="+", default=[0],
+                        help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each)")
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
     bw = copy_bandwidth(args.device, 1 << 24 if wp.get_device(args.device).is_cuda else 1 << 22)
     for n in args.particles:
-        print(json.dumps(bench(int(n), args.device, args.steps, bw)), flush=True)
+        for block_dim in args.block_dim:
+            for blocks in args.rebuild_blocks:
+                print(json.dumps(bench(int(n), args.device, args.steps, bw, block_dim, blocks)), flush=True)
     return 0
 
 

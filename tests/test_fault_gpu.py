@@ -72,3 +72,28 @@ def test_cuda_run_is_deterministic(tmp_path, scene_dict):
     keep = os.environ.get("FAULT_GPU_OUT")  # keep the file to compare with a CPU run elsewhere
     if keep:
         shutil.copy(a, Path(keep) / "small_cuda.nc")
+
+
+def test_grid_stride_rebuild_kernels_give_identical_trajectories():
+    """Rebuild kernels on a few blocks (grid-stride loops) and rebuilds forced every step
+    give the same bits as one thread per particle on the natural rebuild schedule."""
+    from pipeline.fault.boundaries import box_boundaries
+    from pipeline.fault.lattice import hex_lattice
+
+    x, z = hex_lattice(30.0, 20.0, 1.0)
+    rng = np.random.default_rng(5)
+    vel = rng.normal(0.0, 0.5, size=(x.size, 2))
+    k = 7.8e9
+    out = []
+    for blocks, force in ((0, False), (2, True)):
+        eng = DEMEngine(x + 0.5, z, np.ones(x.size), np.full(x.size, 2500 * math.pi), np.zeros(x.size, np.int32),
+                        [ContactMaterial(k, k, k, 0.8, 0.3)], box_boundaries(31.0, 40.0), bond_range=0.05,
+                        skin=0.2, device="cuda", batch=50, rebuild_blocks=blocks)
+        eng.form_bonds()
+        eng.set_velocities(vel)
+        for _ in range(20):
+            if force:
+                eng.force_rebuild()
+            eng.run(10)
+        out.append(eng.positions())
+    assert np.array_equal(out[0], out[1])

@@ -146,6 +146,11 @@ class DEMEngine:
         Warp device (``cpu``, ``cuda``, ``cuda:N``).
     batch : int
         Steps between host checks (one CUDA graph per batch length).
+    block_dim : int
+        CUDA threads per block of the per-particle kernels.
+    rebuild_blocks : int
+        CUDA blocks of the neighbour-rebuild kernels, which run every step and return at
+        once unless a rebuild is due (grid-stride loops; 0: one thread per particle).
     """
 
     def __init__(
@@ -172,6 +177,8 @@ class DEMEngine:
         max_slip: float = 0.0,
         device: str = "cpu",
         batch: int = 200,
+        block_dim: int = 256,
+        rebuild_blocks: int = 0,
     ) -> None:
         wp.init()
         self.device = wp.get_device(device)
@@ -215,6 +222,8 @@ class DEMEngine:
         self.boundaries = boundaries if boundaries is not None else Boundaries(())
         self.cap = int(neighbour_capacity)
         self.batch = int(batch)
+        self.block_dim = int(block_dim)
+        self.rebuild_blocks = int(rebuild_blocks)
         if self.cap < 1:
             raise DEMError(f"neighbour_capacity must be >= 1, got {self.cap}")
 
@@ -368,8 +377,10 @@ class DEMEngine:
         ]
 
     def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
-        for _name, kernel, dim, args in items:
-            wp.launch(kernel, dim=dim, inputs=args, device=self.device)
+        for name, kernel, dim, args in items:
+            blocks = self.rebuild_blocks if name in ("clear", "bin", "build") else 0
+            wp.launch(kernel, dim=dim, inputs=args, device=self.device, block_dim=self.block_dim,
+                      max_blocks=blocks)
 
     def _rebuild_and_forces(self) -> None:
         self._launch(self._rebuild_force_launches())

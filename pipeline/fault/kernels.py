@@ -277,15 +277,14 @@ def make_kernels(
         cell_items: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
-        if flags[FLAG_REBUILD] == 0:
-            return
-        c = cell_of(x[i], origin, inv_cell, ncx, ncz)
-        cell = c[1] * ncx + c[0]
-        slot = wp.atomic_add(cell_count, cell, 1)
-        if slot < cell_cap:
-            cell_items[cell * cell_cap + slot] = i
-        else:
-            wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
+        if flags[FLAG_REBUILD] != 0:  # no early return: safe in grid-stride launches
+            c = cell_of(x[i], origin, inv_cell, ncx, ncz)
+            cell = c[1] * ncx + c[0]
+            slot = wp.atomic_add(cell_count, cell, 1)
+            if slot < cell_cap:
+                cell_items[cell * cell_cap + slot] = i
+            else:
+                wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
 
     @wp.kernel
     def build_lists(
@@ -319,85 +318,84 @@ def make_kernels(
         n: int,
     ):
         i = wp.tid()
-        if flags[FLAG_REBUILD] == 0:
-            return
-        # keep the old row (contact history and bond states travel with the pair)
-        old = nbr_count[i]
-        for k in range(old):
-            idx = slot(i, k, n, cap)
-            s_nbr[idx] = nbr[idx]
-            if FRICTION:
-                s_hist[idx] = hist[idx]
-            if BONDS:
-                s_bond[idx] = bond[idx]
-        xi = x[i]
-        ri = radius[i]
-        c = cell_of(xi, origin, inv_cell, ncx, ncz)
-        m = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-        for cz in range(wp.max(c[1] - 1, 0), wp.min(c[1] + 2, ncz)):
-            for cx in range(wp.max(c[0] - 1, 0), wp.min(c[0] + 2, ncx)):
-                cell = cz * ncx + cx
-                cnt = wp.min(cell_count[cell], cell_cap)
-                for q in range(cnt):
-                    j = cell_items[cell * cell_cap + q]
-                    if j != i:
-                        d = xi - x[j]
-                        lim = ri + radius[j] + reach
-                        if wp.dot(d, d) < lim * lim:
-                            if m < cap:
-                                # insertion into the row, sorted by neighbour index
-                                pos = m
-                                while pos > 0:
-                                    prev = nbr[slot(i, pos - 1, n, cap)]
-                                    if prev < j:
-                                        break
-                                    nbr[slot(i, pos, n, cap)] = prev
-                                    pos = pos - 1
-                                nbr[slot(i, pos, n, cap)] = j
-                            m = m + 1
-        if m > cap:
-            wp.atomic_max(flags, FLAG_NBR_OVERFLOW, m)
-        cnt_new = wp.min(m, cap)
-        nbr_count[i] = cnt_new
-        # carry history/bond state over by merging the two sorted rows
-        p = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-        for k in range(cnt_new):
-            idx = slot(i, k, n, cap)
-            j = nbr[idx]
-            while p < old and s_nbr[slot(i, p, n, cap)] < j:
-                p = p + 1
-            found = False
-            if p < old:
-                if s_nbr[slot(i, p, n, cap)] == j:
-                    found = True
-            if FRICTION:
-                h = wp.float32(0.0)
-                if found:
-                    h = s_hist[slot(i, p, n, cap)]
-                hist[idx] = h
-            if BONDS:
-                b = wp.int8(0)
-                if found:
-                    b = s_bond[slot(i, p, n, cap)]
-                bond[idx] = b
-        x_ref[i] = xi
-        # boundary segments within reach
-        mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-        for k in range(n_wall):
-            s = closest_on_segment(xi, wall_p0[k], wall_p1[k])
-            near = False
-            if s >= real(0.0):
-                qp = wall_p0[k] + (wall_p1[k] - wall_p0[k]) * s
-                dd = xi - qp
-                lim = ri + wall_reach
-                near = wp.dot(dd, dd) < lim * lim
-            if near:
-                mask = mask | (1 << k)
-            elif FRICTION:
-                wall_hist[k * n + i] = wp.float32(0.0)
-        wall_mask[i] = mask
-        if i == 0:
-            slip[1] = slip[0]
+        if flags[FLAG_REBUILD] != 0:  # no early return: safe in grid-stride launches
+            # keep the old row (contact history and bond states travel with the pair)
+            old = nbr_count[i]
+            for k in range(old):
+                idx = slot(i, k, n, cap)
+                s_nbr[idx] = nbr[idx]
+                if FRICTION:
+                    s_hist[idx] = hist[idx]
+                if BONDS:
+                    s_bond[idx] = bond[idx]
+            xi = x[i]
+            ri = radius[i]
+            c = cell_of(xi, origin, inv_cell, ncx, ncz)
+            m = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+            for cz in range(wp.max(c[1] - 1, 0), wp.min(c[1] + 2, ncz)):
+                for cx in range(wp.max(c[0] - 1, 0), wp.min(c[0] + 2, ncx)):
+                    cell = cz * ncx + cx
+                    cnt = wp.min(cell_count[cell], cell_cap)
+                    for q in range(cnt):
+                        j = cell_items[cell * cell_cap + q]
+                        if j != i:
+                            d = xi - x[j]
+                            lim = ri + radius[j] + reach
+                            if wp.dot(d, d) < lim * lim:
+                                if m < cap:
+                                    # insertion into the row, sorted by neighbour index
+                                    pos = m
+                                    while pos > 0:
+                                        prev = nbr[slot(i, pos - 1, n, cap)]
+                                        if prev < j:
+                                            break
+                                        nbr[slot(i, pos, n, cap)] = prev
+                                        pos = pos - 1
+                                    nbr[slot(i, pos, n, cap)] = j
+                                m = m + 1
+            if m > cap:
+                wp.atomic_max(flags, FLAG_NBR_OVERFLOW, m)
+            cnt_new = wp.min(m, cap)
+            nbr_count[i] = cnt_new
+            # carry history/bond state over by merging the two sorted rows
+            p = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+            for k in range(cnt_new):
+                idx = slot(i, k, n, cap)
+                j = nbr[idx]
+                while p < old and s_nbr[slot(i, p, n, cap)] < j:
+                    p = p + 1
+                found = False
+                if p < old:
+                    if s_nbr[slot(i, p, n, cap)] == j:
+                        found = True
+                if FRICTION:
+                    h = wp.float32(0.0)
+                    if found:
+                        h = s_hist[slot(i, p, n, cap)]
+                    hist[idx] = h
+                if BONDS:
+                    b = wp.int8(0)
+                    if found:
+                        b = s_bond[slot(i, p, n, cap)]
+                    bond[idx] = b
+            x_ref[i] = xi
+            # boundary segments within reach
+            mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+            for k in range(n_wall):
+                s = closest_on_segment(xi, wall_p0[k], wall_p1[k])
+                near = False
+                if s >= real(0.0):
+                    qp = wall_p0[k] + (wall_p1[k] - wall_p0[k]) * s
+                    dd = xi - qp
+                    lim = ri + wall_reach
+                    near = wp.dot(dd, dd) < lim * lim
+                if near:
+                    mask = mask | (1 << k)
+                elif FRICTION:
+                    wall_hist[k * n + i] = wp.float32(0.0)
+            wall_mask[i] = mask
+            if i == 0:
+                slip[1] = slip[0]
 
     @wp.kernel
     def forces(
