@@ -57,7 +57,9 @@ def test_defaults_filled_from_schema(scene_dict):
 
 
 def test_float_with_unsigned_exponent_is_a_number(tmp_path, scene_dict):
+    scene_dict["materials"]["rock"]["stiffness_repulsion"] = 7.8e9
     text = yaml.safe_dump(scene_dict).replace("7800000000.0", "7.8e9")
+    assert "7.8e9" in text
     path = tmp_path / "s.yaml"
     path.write_text(text)
     assert load_scene(path).materials["rock"].stiffness_repulsion == 7.8e9
