@@ -89,7 +89,8 @@ def test_small_normal_fault_run(case, tmp_path):
     ds = xr.open_dataset(out)
     assert list(ds["throw"].values) == [0.0, *THROWS]
     assert ds["x"].dims == ("throw", "particle") and ds["x"].dtype == np.float64
-    for name in ("x", "z", "vx", "vz", "broken_bonds", "kinetic_energy", "time", "step", "z_initial"):
+    for name in ("x", "z", "vx", "vz", "broken_bonds", "kinetic_energy", "elastic_energy", "gravitational_energy",
+                 "time", "step", "z_initial"):
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
     assert ds.attrs["settle_steps"] > 0 and ds.attrs["settle_ke_ratio"] < 1e-3
     assert ds.attrs["n_bonds_initial"] > 2 * ds.sizes["particle"]
@@ -108,6 +109,7 @@ def test_small_normal_fault_run(case, tmp_path):
     broken = ds["broken_bonds"].values[-1] > 0
     assert ds["broken_bonds_total"].values[0] == 0 and ds["broken_bonds_total"].values[-1] > 5
     assert np.all(np.diff(ds["broken_bonds_total"].values) >= 0)
+    assert np.all(np.diff(ds["gravitational_energy"].values) < 0)  # the hanging wall went down
     # every broken bond lies in the zone between x0 and the dip line, widened by H / 4
     assert np.all((x0[broken] > X0 - 0.25 * H) & (x0[broken] < trace[broken] + 0.25 * H))
 

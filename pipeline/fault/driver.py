@@ -281,7 +281,8 @@ class FaultRun:
         return {
             "throw": float(throw), "x": pos[:, 0], "z": pos[:, 1], "vx": vel[:, 0], "vz": vel[:, 1],
             "broken": eng.broken_bonds().astype(np.int32), "ke": eng.kinetic_energy(),
-            "ee": eng.elastic_energy(), "time": eng.fault_steps * self.tau, "step": eng.steps_done,
+            "ee": eng.elastic_energy(), "ge": eng.gravitational_energy(),
+            "time": eng.fault_steps * self.tau, "step": eng.steps_done,
             "wall_throw": eng.slip * math.sin(math.radians(self.scene.fault.dip)),
         }
 
@@ -359,6 +360,8 @@ class FaultRun:
                 "kinetic_energy": ("throw", scalars("ke"), {"units": "J m-1", "long_name": "kinetic energy"}),
                 "elastic_energy": ("throw", scalars("ee"),
                                    {"units": "J m-1", "long_name": "energy stored in contact springs"}),
+                "gravitational_energy": ("throw", scalars("ge"),
+                                         {"units": "J m-1", "long_name": "potential energy m g z above the base"}),
                 "time": ("throw", scalars("time"), {"units": "s", "long_name": "time since faulting began"}),
                 "step": ("throw", scalars("step", np.int64), {"units": "1", "long_name": "time step index"}),
                 "wall_throw": ("throw", scalars("wall_throw"),
