@@ -97,3 +97,29 @@ def test_grid_stride_rebuild_kernels_give_identical_trajectories():
             eng.run(10)
         out.append(eng.positions())
     assert np.array_equal(out[0], out[1])
+
+
+def test_fast_graphs_with_rollback_match_safe_graphs_bit_for_bit():
+    """Batches without rebuild kernels (lists rebuilt between batches, rolled back and re-run
+    when something moved more than half the skin) give the same bits as rebuild kernels in
+    every step; fast discs force some rollbacks."""
+    from pipeline.fault.boundaries import box_boundaries
+    from pipeline.fault.lattice import hex_lattice
+
+    x, z = hex_lattice(40.0, 30.0, 1.0)
+    keep = (np.arange(x.size) % 2) == 0  # a loose gas: room to fly
+    x, z = x[keep], z[keep]
+    rng = np.random.default_rng(7)
+    vel = rng.normal(0.0, 30.0, size=(x.size, 2))
+    k = 7.8e9
+    out, engines = [], []
+    for fast in (False, True):
+        eng = DEMEngine(x + 0.5, z, np.ones(x.size), np.full(x.size, 2500 * math.pi), np.zeros(x.size, np.int32),
+                        [ContactMaterial(k, k, k, 0.8, 0.3)], box_boundaries(41.0, 60.0), bonds=False,
+                        skin=0.2, device="cuda", batch=50, fast_graphs=fast)
+        eng.set_velocities(vel)
+        eng.run(2000)
+        out.append(eng.positions())
+        engines.append(eng)
+    assert engines[1].rollbacks > 0
+    assert np.array_equal(out[0], out[1])

@@ -151,6 +151,12 @@ class DEMEngine:
     rebuild_blocks : int
         CUDA blocks of the neighbour-rebuild kernels, which run every step and return at
         once unless a rebuild is due (grid-stride loops; 0: one thread per particle).
+    fast_graphs : bool
+        On CUDA, run batches as graphs of [integrate, forces] only: the lists are rebuilt
+        between batches once anything moved a quarter of the skin; a batch in which
+        something moved more than half the skin (a contact could have been missed) is
+        rolled back and re-run with the rebuild kernels in every step. Forces do not depend
+        on when the (complete) lists were rebuilt, so both paths give the same bits.
     """
 
     def __init__(
@@ -179,6 +185,7 @@ class DEMEngine:
         batch: int = 200,
         block_dim: int = 256,
         rebuild_blocks: int = 0,
+        fast_graphs: bool = True,
     ) -> None:
         wp.init()
         self.device = wp.get_device(device)
@@ -224,6 +231,9 @@ class DEMEngine:
         self.batch = int(batch)
         self.block_dim = int(block_dim)
         self.rebuild_blocks = int(rebuild_blocks)
+        self.fast_graphs = bool(fast_graphs)
+        self.rollbacks = 0
+        self._cooldown = 0
         if self.cap < 1:
             raise DEMError(f"neighbour_capacity must be >= 1, got {self.cap}")
 
@@ -434,18 +444,26 @@ class DEMEngine:
             left -= m
             self._check_flags()
 
+    _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock",
+               "slip")
+
+    def _graph(self, key: tuple, record) -> object:
+        graph = self._graphs.get(key)
+        if graph is None:
+            with wp.ScopedCapture(device=self.device) as capture:
+                record()
+            graph = capture.graph
+            self._graphs[key] = graph
+        return graph
+
     def _run_batch(self, m: int, moving: bool) -> None:
         items = self._make_launches(moving)
         if self.device.is_cuda:
-            key = (m, bool(moving))
-            graph = self._graphs.get(key)
-            if graph is None:
-                with wp.ScopedCapture(device=self.device) as capture:
-                    for _ in range(m):
-                        self._launch(items)
-                graph = capture.graph
-                self._graphs[key] = graph
-            wp.capture_launch(graph)
+            if self.fast_graphs and self._cooldown == 0:
+                self._run_fast(m, moving, items)
+            else:
+                self._cooldown = max(self._cooldown - 1, 0)
+                self._run_safe(m, moving, items)
             return
         # CPU: the flag array is host memory; skip the rebuild launches when none is due
         flags = self._a["flags"].numpy()
@@ -455,6 +473,61 @@ class DEMEngine:
             if flags[K.FLAG_REBUILD] != 0:
                 self._launch(rebuild)
             self._launch([forces])
+
+    def _run_safe(self, m: int, moving: bool, items: list) -> None:
+        """A graph of m full steps, the (mostly idle) rebuild kernels in every step."""
+
+        def record() -> None:
+            for _ in range(m):
+                self._launch(items)
+
+        wp.capture_launch(self._graph(("safe", m, bool(moving)), record))
+
+    def _run_fast(self, m: int, moving: bool, items: list) -> None:
+        """A graph of m [integrate, forces] steps on lists rebuilt just before; rollback to
+        :meth:`_run_safe` if anything moved more than half the skin within the batch."""
+        a = self._a
+        integ, rebuild, forces = items[0], items[1:4], items[4]
+        flags = self._flags()
+        if flags[K.FLAG_REBUILD] or flags[K.FLAG_SOFT] or flags[K.FLAG_STALE]:
+            flags[K.FLAG_REBUILD] = 1
+            a["flags"].assign(flags)
+            self._launch(rebuild)
+            flags = self._flags()
+            flags[K.FLAG_REBUILD] = flags[K.FLAG_SOFT] = flags[K.FLAG_STALE] = 0
+            a["flags"].assign(flags)
+        if "backup_x" not in a:
+            for key in self._BACKUP:
+                a["backup_" + key] = wp.empty_like(a[key])
+
+        def record() -> None:
+            for key in self._BACKUP:
+                wp.copy(a["backup_" + key], a[key])
+            for _ in range(m):
+                self._launch([integ, forces])
+
+        wp.capture_launch(self._graph(("fast", m, bool(moving)), record))
+        flags = self._flags()
+        if flags[K.FLAG_STALE]:
+            for key in self._BACKUP:
+                wp.copy(a[key], a["backup_" + key])
+            flags[K.FLAG_REBUILD] = flags[K.FLAG_STALE] = flags[K.FLAG_SOFT] = flags[K.FLAG_BAD] = 0
+            a["flags"].assign(flags)
+            self.rollbacks += 1
+            self._cooldown = 20
+            self._run_safe(m, moving, items)
+
+    def _graph(self, key: tuple, record) -> object:
+        graph = self._graphs.get(key)
+        if graph is None:
+            with wp.ScopedCapture(device=self.device) as capture:
+                record()
+            graph = capture.graph
+            self._graphs[key] = graph
+        return graph
+
+    _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock",
+               "slip")
 
     def force_rebuild(self) -> None:
         """Request a neighbour rebuild at the next step (tests; history must survive)."""

@@ -26,7 +26,9 @@ Layout and conventions
   either particle (both ``h`` and ``t`` flip sign), so each side keeps its own copy.
 * Bond state per slot (int8): 0 none, 1 bonded, 2 broken (permanent).
 * ``flags`` (int32): [0] rebuild requested, [1] neighbour slots needed beyond capacity,
-  [2] cell slots needed beyond capacity, [3] non-finite or runaway particle (1-based index).
+  [2] cell slots needed beyond capacity, [3] non-finite or runaway particle (1-based index),
+  [4] moved more than half the skin since the last rebuild (kept until the host clears it),
+  [5] moved more than a quarter of the skin (same).
 """
 
 
@@ -43,7 +45,9 @@ FLAG_REBUILD = 0
 FLAG_NBR_OVERFLOW = 1
 FLAG_CELL_OVERFLOW = 2
 FLAG_BAD = 3
-N_FLAGS = 4
+FLAG_STALE = 4  # some particle/segment moved > skin/2 since the last rebuild (host resets)
+FLAG_SOFT = 5  # ... moved > skin/4: rebuild at the next batch boundary (host resets)
+N_FLAGS = 6
 
 # wall flag bits: a vertex shared by two segments belongs to one of them only
 WALL_SKIP_START = 1
@@ -229,8 +233,12 @@ def make_kernels(
             v[i] = vi
             x[i] = xi
             d = xi - x_ref[i]
-            if wp.dot(d, d) > half_skin * half_skin:
-                wp.atomic_max(flags, FLAG_REBUILD, 1)
+            dd = wp.dot(d, d)
+            if dd > real(0.25) * half_skin * half_skin:
+                wp.atomic_max(flags, FLAG_SOFT, 1)
+                if dd > half_skin * half_skin:
+                    wp.atomic_max(flags, FLAG_REBUILD, 1)
+                    wp.atomic_max(flags, FLAG_STALE, 1)
             step2 = wp.dot(vi, vi) * (tau * tau)
             if not (step2 <= step_limit * step_limit):  # also catches NaN
                 wp.atomic_max(flags, FLAG_BAD, i + 1)
@@ -249,8 +257,12 @@ def make_kernels(
                 wall_p0[k] = wall_a0[k] + wall_b0[k] * s
                 wall_p1[k] = wall_a1[k] + wall_b1[k] * s
                 wall_u[k] = wall_w[k] * u
-            if wp.abs(s - slip[1]) * wall_bmax > half_skin:
-                wp.atomic_max(flags, FLAG_REBUILD, 1)
+            wall_move = wp.abs(s - slip[1]) * wall_bmax
+            if wall_move > real(0.5) * half_skin:
+                wp.atomic_max(flags, FLAG_SOFT, 1)
+                if wall_move > half_skin:
+                    wp.atomic_max(flags, FLAG_REBUILD, 1)
+                    wp.atomic_max(flags, FLAG_STALE, 1)
 
     @wp.kernel
     def clear_cells(flags: wp.array(dtype=wp.int32), cell_count: wp.array(dtype=wp.int32)):
