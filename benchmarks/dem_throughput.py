@@ -67,7 +67,7 @@ def copy_bandwidth(device: str, n: int) -> float:
 
 
 def build(n_target: int, device: str, radius: float = 1.0, block_dim: int = 256,
-          rebuild_blocks: int = 0) -> DEMEngine:
+          rebuild_blocks: int = 0, fast_graphs: bool = True) -> DEMEngine:
     """A bonded lattice of about ``n_target`` discs in a 4:1 box with fault boundaries."""
     cell = 2 * math.sqrt(3.0) * radius * radius
     height = math.sqrt(n_target * cell / 4.0)
@@ -82,7 +82,7 @@ def build(n_target: int, device: str, radius: float = 1.0, block_dim: int = 256,
     eng = DEMEngine(x, z, rad, mass, np.zeros(n, np.int32), [mat], bnd, gravity=9.81, damping=100.0,
                     bond_range=0.05 * radius, dt_safety=0.1, skin=0.2 * radius, neighbour_capacity=16,
                     max_slip=10.0, device=device, batch=500, block_dim=block_dim,
-                    rebuild_blocks=rebuild_blocks)
+                    rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
     return eng
 
 
@@ -97,8 +97,8 @@ def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> fl
 
 
 def bench(n_target: int, device: str, steps: int | None, bandwidth: float, block_dim: int = 256,
-          rebuild_blocks: int = 0) -> dict:
-    eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks)
+          rebuild_blocks: int = 0, fast_graphs: bool = True) -> dict:
+    eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
     eng.run(500, moving=False)
     eng.form_bonds()
     is_cuda = eng.device.is_cuda
@@ -121,7 +121,8 @@ def bench(n_target: int, device: str, steps: int | None, bandwidth: float, block
         "paper_scene_steps": full, "seconds_per_realization": PAPER["particles"] * full / rate,
         "bytes_per_particle_step": bpps, "device_bandwidth_bytes_per_second": bandwidth,
         "bandwidth_fraction": bpps * rate / bandwidth, "warp": wp.__version__,
-        "block_dim": block_dim, "rebuild_blocks": rebuild_blocks,
+        "block_dim": block_dim, "rebuild_blocks": rebuild_blocks, "fast_graphs": bool(fast_graphs),
+        "rollbacks": eng.rollbacks,
     }
 
 
@@ -134,14 +135,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--block-dim", type=int, nargs="+", default=[256], help="CUDA block sizes to try")
     parser.add_argument("--rebuild-blocks", type=int, nargs="+", default=[0],
                         help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each)")
+    parser.add_argument("--fast-graphs", type=int, nargs="+", default=[1],
+                        help="1: CUDA graphs without per-step rebuild kernels (rollback if needed); 0: with")
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
     bw = copy_bandwidth(args.device, 1 << 24 if wp.get_device(args.device).is_cuda else 1 << 22)
     for n in args.particles:
-        for block_dim in args.block_dim:
-            for blocks in args.rebuild_blocks:
-                print(json.dumps(bench(int(n), args.device, args.steps, bw, block_dim, blocks)), flush=True)
+        for fast in args.fast_graphs:
+            for block_dim in args.block_dim:
+                for blocks in args.rebuild_blocks:
+                    res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast))
+                    print(json.dumps(res), flush=True)
     return 0
 
 
