@@ -75,10 +75,10 @@ def test_solid_fraction_at_least_080(packed, demo_dataset):
     assert metrics["solid_fraction"] == pytest.approx(area, rel=1e-6)
 
 
-def test_coordination_is_that_of_a_dense_packing(demo_dataset):
+def test_coordination_is_that_of_a_dense_packing(demo_dataset, scene):
     # Random dense disc packings have ~3-4 contacts per disc; a loose one far fewer.
     assert 3.0 <= demo_dataset.attrs["mean_coordination_interior"] <= 5.0
-    assert demo_dataset.attrs["contact_gap"] == pytest.approx(0.05 * 1.0)
+    assert demo_dataset.attrs["contact_gap"] == pytest.approx(scene.bond_range)
 
 
 def test_packing_is_homogeneous_and_isotropic(packed):
