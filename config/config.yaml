@@ -65,7 +65,7 @@ acquisition:
   shots: {first: 60.0, last: 180.0, count: 2}
   source_depth: 2.0              # below the initial free surface [m]
   receivers: {first: 10.0, last: 230.0, spacing: 4.0, depth: 2.0}
-  peak_frequency: 25.0           # Ricker [Hz]
+  peak_frequency: 40.0           # Ricker [Hz]: ~70 m P wavelength, a few across the 60 m cover
   record_length: 0.25            # [s]
   components: [pressure]         # pressure | vx | vz
   physics: acoustic              # acoustic | elastic

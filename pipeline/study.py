@@ -173,8 +173,8 @@ def run_chain(scene: Scene, realization: int, cache: Path, upto: str, device: st
                 cmd += ["--input", str(previous)]
             if stage == "fault":
                 cmd += ["--device", device]
-            if stage == "seismic":
-                cmd += ["--threads", "1"]
+            if stage == "seismic":  # coarse settings are the point of a dx/space-order sweep
+                cmd += ["--threads", "1", "--allow-coarse"]
             LOG.info("%s seed %d: running %s", scene.name, seed, stage)
             wall, rss = _run_stage(cmd, folder / f"{stage}.log")
             cost_file.write_text(yaml.safe_dump({"wall_time": wall, "peak_memory": rss}))
@@ -262,22 +262,36 @@ def noise_floor(reference_fields: list[xr.DataArray], n_setting: int) -> float:
 FIELDS = (("grid", "volumetric_strain"), ("grid", "max_shear_strain"), ("rockphys", "vp"))
 
 
-def _traces(files: list[dict[str, Path]]) -> list[np.ndarray]:
+def _traces(files: list[dict[str, Path]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(time axis, traces) of every realization that has shots."""
     out = []
     for chain in files:
         if "seismic" in chain:
             with xr.open_dataset(chain["seismic"]) as ds:
-                out.append(ds["traces"].values.astype(float))
+                out.append((ds["time"].values.astype(float), ds["traces"].values.astype(float)))
     return out
 
 
-def _trace_misfit(traces: list[np.ndarray], reference: list[np.ndarray]) -> float:
+def trace_misfit(traces: list[tuple[np.ndarray, np.ndarray]], reference: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Normalised L2 misfit of ensemble-mean traces, on the reference's time axis.
+
+    dt follows dx, so a seismic dx setting has its own time axis: its mean traces are
+    linearly interpolated onto the reference's samples (within the common record).
+    """
     if not traces or not reference:
         return float("nan")
-    a, b = np.mean(traces, axis=0), np.mean(reference, axis=0)
-    if a.shape != b.shape:
-        return float("nan")
-    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+    t_ref = reference[0][0]
+    ref_mean = np.mean([tr for _, tr in reference], axis=0)
+    resampled = []
+    for t, tr in traces:
+        if tr.shape[:-1] != ref_mean.shape[:-1]:
+            return float("nan")  # another acquisition: not comparable
+        flat = tr.reshape(-1, tr.shape[-1])
+        resampled.append(np.array([np.interp(t_ref, t, row, right=np.nan) for row in flat]).reshape(
+            *tr.shape[:-1], t_ref.size))
+    mean = np.mean(resampled, axis=0)
+    valid = np.isfinite(mean)
+    return float(np.linalg.norm((mean - ref_mean)[valid]) / np.linalg.norm(ref_mean[valid]))
 
 
 def ensemble_of(files: list[dict[str, Path]], scene: Scene) -> xr.Dataset:
@@ -343,7 +357,7 @@ def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
             "fault_found": float(np.isfinite(_final_metric(ens, "fault_dip")).mean()),
             "width_error": abs(width - ref_width),
             "width_spread": width_spread,
-            "trace_misfit": _trace_misfit(_traces(files), ref_traces),
+            "trace_misfit": trace_misfit(_traces(files), ref_traces),
         }
         for var, ref_mean in ref_means.items():
             row[f"{var}_misfit"] = relative_misfit(_mean(fields[var]), ref_mean) if var in fields else float("nan")

@@ -15,6 +15,7 @@ from pipeline.study import (
     plot_pareto,
     relative_misfit,
     run_study,
+    trace_misfit,
 )
 
 from .conftest import ROOT
@@ -55,6 +56,17 @@ def test_noise_floor_matches_independent_gaussian_noise():
     other = [_field(1.0 + sigma * rng.standard_normal((100, 200)), x, z) for _ in range(4)]
     mean = lambda fs: xr.concat(fs, "r").mean("r")  # noqa: E731
     assert relative_misfit(mean(other), mean(fields)) == pytest.approx(expected, rel=0.05)
+
+
+def test_trace_misfit_resamples_time_axes():
+    t_ref = np.linspace(0.0, 1.0, 501)
+    t_coarse = np.linspace(0.0, 1.0, 201)
+    signal = lambda t: np.sin(2 * np.pi * 3 * t)[None, None, None, :] * np.ones((2, 1, 4, 1))  # noqa: E731
+    reference = [(t_ref, signal(t_ref)), (t_ref, signal(t_ref))]
+    same = trace_misfit([(t_coarse, signal(t_coarse))], reference)
+    assert same < 2e-3  # linear interpolation error of a 3 Hz sine sampled at 200 Hz
+    half = trace_misfit([(t_ref, 0.5 * signal(t_ref))], reference)
+    assert half == pytest.approx(0.5, rel=1e-12)
 
 
 def test_stage_key_depends_only_on_upstream_sections(scene):
