@@ -54,6 +54,8 @@ log = logging.getLogger(__name__)
 #: of the size ratio 2 polydisperse mixture in 2D (~0.84), so the overlap relaxation converges
 #: fast; above the 0.80 the DEM stage needs.
 TARGET_FRACTION = 0.82
+#: Below this solid fraction the stage warns (issue 2 asks for >= 0.80).
+MIN_SOLID_FRACTION = 0.80
 #: Largest solid fraction aimed at away from the walls.  Discs lined up against a flat wall
 #: leave a deficit equivalent to an empty strip ``WALL_DEFICIT_FACTOR * mean radius`` wide
 #: (measured on these packings); in small boxes the domain target is lowered so that the
@@ -429,6 +431,14 @@ def run(args: argparse.Namespace) -> Path:
     p = scene.particles
     packing = pack_discs(d.width, d.height, p.diameter_min, p.diameter_max, seed)
     ds = packing_dataset(scene, packing)
+    if ds.attrs["solid_fraction"] < MIN_SOLID_FRACTION:
+        # boxes only a few discs across cannot be packed as densely next to their flat walls
+        log.warning(
+            "solid fraction %.3f is below %.2f: the box is only %.1f mean diameters high; the value is "
+            "recorded in %s (attribute solid_fraction)",
+            ds.attrs["solid_fraction"], MIN_SOLID_FRACTION,
+            d.height / (0.5 * (p.diameter_min + p.diameter_max)), args.out,
+        )
     log.info(
         "%d discs, solid fraction %.4f (interior %.4f), mean coordination %.2f, max overlap %.3g m, %.1f s",
         ds.attrs["n_particles"],
