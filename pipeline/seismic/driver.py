@@ -332,8 +332,14 @@ def run(args: argparse.Namespace) -> Path:
     except ValueError as exc:
         raise ConfigError(f"acquisition: {exc}") from None
     ds = shots_dataset(result, throw)
-    realization = getattr(args, "realization", None)
-    out = write_dataset(ds, args.out, stage="seismic", scene=scene, realization=realization, inputs=[args.input])
+    realization, seed = getattr(args, "realization", None), None
+    with xr.open_dataset(args.input) as model_attrs:  # provenance carried down the chain
+        if realization is None and "realization" in model_attrs.attrs:
+            realization = int(model_attrs.attrs["realization"])
+        if "seed" in model_attrs.attrs and realization == model_attrs.attrs.get("realization"):
+            seed = int(model_attrs.attrs["seed"])
+    out = write_dataset(ds, args.out, stage="seismic", scene=scene, realization=realization, seed=seed,
+                        inputs=[args.input])
     if args.segy:
         from pipeline.seismic.segy import write_segy
 
