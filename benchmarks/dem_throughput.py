@@ -67,7 +67,7 @@ def copy_bandwidth(device: str, n: int) -> float:
 
 
 def build(n_target: int, device: str, radius: float = 1.0, block_dim: int = 256,
-          rebuild_blocks: int = 0, fast_graphs: bool = True) -> DEMEngine:
+          rebuild_blocks: int = 0, fast_graphs: bool = False) -> DEMEngine:
     """A bonded lattice of about ``n_target`` discs in a 4:1 box with fault boundaries."""
     cell = 2 * math.sqrt(3.0) * radius * radius
     height = math.sqrt(n_target * cell / 4.0)
@@ -97,7 +97,7 @@ def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> fl
 
 
 def bench(n_target: int, device: str, steps: int | None, bandwidth: float, block_dim: int = 256,
-          rebuild_blocks: int = 0, fast_graphs: bool = True) -> dict:
+          rebuild_blocks: int = 0, fast_graphs: bool = False) -> dict:
     eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
     eng.run(500, moving=False)
     eng.form_bonds()
@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--block-dim", type=int, nargs="+", default=[256], help="CUDA block sizes to try")
     parser.add_argument("--rebuild-blocks", type=int, nargs="+", default=[0],
                         help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each)")
-    parser.add_argument("--fast-graphs", type=int, nargs="+", default=[1],
+    parser.add_argument("--fast-graphs", type=int, nargs="+", default=[0],
                         help="1: CUDA graphs without per-step rebuild kernels (rollback if needed); 0: with")
     args = parser.parse_args(argv)
     wp.config.quiet = True

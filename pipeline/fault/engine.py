@@ -157,6 +157,7 @@ class DEMEngine:
         something moved more than half the skin (a contact could have been missed) is
         rolled back and re-run with the rebuild kernels in every step. Forces do not depend
         on when the (complete) lists were rebuilt, so both paths give the same bits.
+        Off by default until measured and verified on a GPU (tests/test_fault_gpu.py).
     """
 
     def __init__(
@@ -185,7 +186,7 @@ class DEMEngine:
         batch: int = 200,
         block_dim: int = 256,
         rebuild_blocks: int = 0,
-        fast_graphs: bool = True,
+        fast_graphs: bool = False,
     ) -> None:
         wp.init()
         self.device = wp.get_device(device)
