@@ -302,7 +302,8 @@ class DEMEngine:
 
         self._setup_cells(pos, max_slip)
         self._launches: dict[str, wp.Launch] | None = None
-        self._graphs: dict[tuple[int, bool], object] = {}
+        self._graphs: dict[tuple, object] = {}
+        self._cpu_cmds: dict[bool, list] = {}
         self.steps_done = 0
         # first rebuild and force evaluation: F^0 at rest
         self._set_flag(K.FLAG_REBUILD, 1)
@@ -466,14 +467,21 @@ class DEMEngine:
                 self._cooldown = max(self._cooldown - 1, 0)
                 self._run_safe(m, moving, items)
             return
-        # CPU: the flag array is host memory; skip the rebuild launches when none is due
+        # CPU: the flag array is host memory; skip the rebuild launches when none is due.
+        # Launches are recorded once and replayed (no argument packing per step).
+        cmds = self._cpu_cmds.get(bool(moving))
+        if cmds is None:
+            cmds = [wp.launch(kernel, dim=dim, inputs=args, device=self.device, record_cmd=True)
+                    for _name, kernel, dim, args in items]
+            self._cpu_cmds[bool(moving)] = cmds
         flags = self._a["flags"].numpy()
-        integ, rebuild, forces = items[0], items[1:4], items[4]
+        integ, rebuild, forces = cmds[0], cmds[1:4], cmds[4]
         for _ in range(m):
-            self._launch([integ])
+            integ.launch()
             if flags[K.FLAG_REBUILD] != 0:
-                self._launch(rebuild)
-            self._launch([forces])
+                for cmd in rebuild:
+                    cmd.launch()
+            forces.launch()
 
     def _run_safe(self, m: int, moving: bool, items: list) -> None:
         """A graph of m full steps, the (mostly idle) rebuild kernels in every step."""
