@@ -438,13 +438,62 @@ def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_m
     return paths
 
 
+TABLE_COLUMNS = (
+    ("wall_time", "wall time [s]", "{:.3g}"),
+    ("particle_steps", "particle-steps", "{:.3g}"),
+    ("grid_point_updates", "grid-point updates", "{:.3g}"),
+    ("volumetric_strain_misfit", "eps_v misfit", "{:.3g}"),
+    ("volumetric_strain_noise", "eps_v noise", "{:.3g}"),
+    ("vp_misfit", "Vp misfit", "{:.3g}"),
+    ("vp_noise", "Vp noise", "{:.3g}"),
+    ("dip", "dip [deg]", "{:.1f}"),
+    ("dip_error", "dip error [deg]", "{:.1f}"),
+    ("dip_spread", "dip spread [deg]", "{:.1f}"),
+    ("fault_found", "fault fitted", "{:.2f}"),
+    ("trace_misfit", "trace misfit", "{:.3g}"),
+)
+
+
+def write_study_report(ds: xr.Dataset, figures: Sequence[Path], out_dir: Path) -> Path:
+    """A self-contained ``index.html`` beside the figures: the table of cost and error."""
+    import html
+
+    rows = []
+    for i in range(ds.sizes["setting"]):
+        cells = "".join(
+            f"<td>{fmt.format(float(ds[name].values[i]))}</td>" for name, _, fmt in TABLE_COLUMNS if name in ds
+        )
+        rows.append(f"<tr><td>{html.escape(str(ds['knob'].values[i]))}</td>"
+                    f"<td>{html.escape(str(ds['label'].values[i]))}</td>{cells}</tr>")
+    head = "".join(f"<th>{label}</th>" for name, label, _ in TABLE_COLUMNS if name in ds)
+    figs = "".join(f'<figure><img src="{Path(f).name}" alt="{Path(f).stem}"></figure>' for f in figures)
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>study {html.escape(ds.attrs.get("study_name", ""))}</title>
+<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse;font-size:0.85em}}
+td,th{{border:1px solid #999;padding:2px 6px;text-align:right}} figure{{display:inline-block;margin:0.5em}}</style>
+</head><body>
+<h1>Speed against accuracy: {html.escape(ds.attrs.get("study_name", ""))}</h1>
+<p>{html.escape(ds.attrs.get("study_description", ""))} Seeds: {html.escape(ds.attrs.get("study_seeds", ""))}.
+Each setting against the reference (finest) setting; a misfit below its <em>noise</em> column is not
+distinguishable from seed-to-seed variation with this many seeds.</p>
+<pre>reference: {html.escape(ds.attrs.get("study_reference", ""))}</pre>
+<table><tr><th>knob</th><th>setting</th>{head}</tr>{"".join(rows)}</table>
+{figs}
+</body></html>
+"""
+    out = Path(out_dir) / "index.html"
+    out.write_text(page)
+    return out
+
+
 def _run(args: argparse.Namespace) -> None:
     study = load_study(args.study)
     workdir = Path(args.workdir or Path(args.out).with_suffix("").as_posix() + "_work")
     ds = run_study(study, workdir, device=args.device)
     write_dataset(ds, args.out, stage="study", scene=study.scene, inputs=[study.source])
     if args.plot:
-        plot_pareto(read_dataset(args.out), Path(args.plot))
+        written = read_dataset(args.out)
+        write_study_report(written, plot_pareto(written, Path(args.plot)), Path(args.plot))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -16,6 +16,7 @@ from pipeline.study import (
     relative_misfit,
     run_study,
     trace_misfit,
+    write_study_report,
 )
 
 from .conftest import ROOT
@@ -141,3 +142,5 @@ def test_tiny_sweep_end_to_end(tmp_path, scene_dict):
     paths = plot_pareto(ds, tmp_path / "plots")
     assert [p.name for p in paths] == ["pareto_dt_safety.png", "pareto_grid_spacing.png"]
     assert all(p.stat().st_size > 1000 for p in paths)
+    page = write_study_report(ds, paths, tmp_path / "plots").read_text()
+    assert "pareto_dt_safety.png" in page and "dt_safety=0.2" in page and "http" not in page
