@@ -348,6 +348,7 @@ def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
             "setting": setting.label,
             "wall_time": float(np.mean([c.wall_time for c in costs])),
             "dem_wall_time": float(np.mean([c.stage_wall.get("fault", 0.0) for c in costs])),
+            "seismic_wall_time": float(np.mean([c.stage_wall.get("seismic", 0.0) for c in costs])),
             "peak_memory": float(max(c.peak_memory for c in costs)),
             "particle_steps": float(np.mean([c.particle_steps for c in costs])),
             "grid_point_updates": float(np.mean([c.grid_point_updates for c in costs])),
@@ -369,6 +370,7 @@ def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
 UNITS = {
     "wall_time": ("s", "mean wall time of one realization's chain"),
     "dem_wall_time": ("s", "mean wall time of the DEM stage"),
+    "seismic_wall_time": ("s", "mean wall time of the seismic stage (0 where not run)"),
     "peak_memory": ("byte", "peak resident memory of the stage processes"),
     "particle_steps": ("1", "particles times DEM time steps per realization"),
     "grid_point_updates": ("1", "seismic grid points times time steps per realization"),
@@ -440,6 +442,8 @@ def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_m
 
 TABLE_COLUMNS = (
     ("wall_time", "wall time [s]", "{:.3g}"),
+    ("dem_wall_time", "DEM [s]", "{:.3g}"),
+    ("seismic_wall_time", "seismic [s]", "{:.3g}"),
     ("particle_steps", "particle-steps", "{:.3g}"),
     ("grid_point_updates", "grid-point updates", "{:.3g}"),
     ("volumetric_strain_misfit", "eps_v misfit", "{:.3g}"),

@@ -31,3 +31,7 @@ knobs:
   particle_size:
     settings:
       - {particles.diameter_min: 3.0, particles.diameter_max: 6.0}
+  budget:                        # the README's three budgets; the reference is "publication"
+    settings:
+      - {numerics.dt_safety: 0.1, fault.rate: 2.0}                      # default (the shipped scene)
+      - {numerics.dt_safety: 0.2, fault.rate: 4.0}                      # quick look
