@@ -1,0 +1,63 @@
+"""The default scene's chain on the CPU: pack -> fault -> grid, checked as physics.
+
+The hanging wall moves down by the requested throw while the footwall stays; bonds break
+only in the zone above the basement fault; the gridded strain is concentrated along the
+fault (issue 3's and issue 4's default-scene checks).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from pipeline import grid, pack
+from pipeline.fault import driver
+from pipeline.io import write_dataset
+
+from .conftest import DEFAULT_SCENE
+
+
+@pytest.fixture(scope="module")
+def default_chain(tmp_path_factory, scene):
+    folder = tmp_path_factory.mktemp("chain")
+    d, p = scene.domain, scene.particles
+    packing = pack.pack_discs(d.width, d.height, p.diameter_min, p.diameter_max, scene.seed_of(0))
+    packing_path = write_dataset(pack.packing_dataset(scene, packing), folder / "packing.nc", stage="pack",
+                                 scene=scene, realization=0)
+    dem_path = driver.run_fault(DEFAULT_SCENE, packing_path, folder / "dem.nc")
+    return scene, dem_path
+
+
+def test_default_scene_hanging_wall_moves_by_the_throw(default_chain):
+    scene, dem_path = default_chain
+    with xr.open_dataset(dem_path) as ds:
+        x0, z0 = ds["x"].values[0], ds["z"].values[0]
+        dz = ds["z"].values[-1] - z0
+        broken = ds["broken_bonds"].values[-1] > 0
+        assert ds["throw"].values[-1] == scene.snapshots.throws[-1]
+        assert ds.attrs["realization"] == 0 and ds.attrs["seed"] == scene.seed_of(0)
+    f, h = scene.fault, scene.domain.height
+    hanging = x0 > f.x0 + h  # well inside the hanging wall, whatever way the fault propagates
+    footwall = x0 < f.x0 - h
+    assert hanging.sum() > 300 and footwall.sum() > 100
+    assert np.median(dz[hanging]) == pytest.approx(-f.throw, rel=0.05)
+    assert abs(np.median(dz[footwall])) < 0.05 * f.throw
+    # bonds broke in the zone above the basement fault; the few elsewhere are where the
+    # hanging wall rides on its moving base (basal shear), within two diameters of it
+    assert broken.sum() > 10
+    near_fault = np.abs(x0 - f.x0) < 0.75 * h
+    assert near_fault[broken].mean() >= 0.9
+    elsewhere = broken & ~near_fault
+    assert np.all(z0[elsewhere] < 2 * scene.particles.diameter_max)
+
+
+def test_default_scene_strain_concentrates_along_the_fault(default_chain):
+    scene, dem_path = default_chain
+    stats = grid.fault_band_statistic_from_dem(dem_path, scene, half_width=0.5 * scene.domain.height)
+    assert stats["band_cells"] > 50 and stats["away_cells"] > 50
+    assert stats["ratio_volumetric"] > 3.0, stats
+    assert stats["ratio_shear"] > 3.0, stats
+    assert math.isfinite(stats["band_shear"])
