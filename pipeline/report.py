@@ -793,8 +793,28 @@ def _read_realization_files(realizations: Sequence[Realization], kind: str, limi
     return out
 
 
+def study_sections(studies: Sequence[Path], out_dir: Path) -> str:
+    """HTML of the speed-against-accuracy studies: table and one Pareto figure per knob."""
+    from pipeline.study import plot_pareto, study_table_html
+
+    parts = []
+    for path in studies:
+        ds = read_dataset(path)
+        if ds.attrs.get("stage") != "study" or "knob" not in ds:
+            raise InputError(f"{path}: not a study.nc (stage {ds.attrs.get('stage')!r})")
+        name = str(ds.attrs.get("study_name", Path(path).stem))
+        figures = plot_pareto(ds, out_dir, prefix=f"study_{name}_")
+        parts.append(
+            f'<h3>{html.escape(name)}</h3><p>{html.escape(str(ds.attrs.get("study_description", "")))} '
+            f"Seeds {html.escape(str(ds.attrs.get('study_seeds', '')))}; a misfit below its noise column is "
+            "not distinguishable from seed-to-seed variation.</p>" + study_table_html(ds)
+            + "".join(f'<figure><img src="{html.escape(f.name)}" alt="{html.escape(f.stem)}"></figure>'
+                      for f in figures))
+    return '<h2 id="study">Speed against accuracy</h2>' + "".join(parts) if parts else ""
+
+
 def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Path] = (),
-                 compare: Sequence[Path] = ()) -> Path:
+                 compare: Sequence[Path] = (), studies: Sequence[Path] = ()) -> Path:
     """Write ``index.html`` and its figures into ``out_dir`` (which must exist, empty).
 
     Parameters
@@ -809,6 +829,8 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
         Per-realization files (strain, model, shots, dem).
     compare : sequence of Path
         ensemble.nc files of other scenes for the dip-against-friction figure.
+    studies : sequence of Path
+        study.nc files (:mod:`pipeline.study`): their tables and Pareto figures.
 
     Returns
     -------
@@ -905,6 +927,7 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
         _section("friction_strain_panels", written, "no other scene given (--compare), or its strain.nc "
                  "files are not where its ensemble.nc recorded them"),
         _section("dip_vs_friction", written, "no other scene given (--compare)"),
+        study_sections(studies, out_dir),
         '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
         f"pipeline.report {html.escape(__version__)}.</p>",
@@ -934,7 +957,8 @@ def _run(args: argparse.Namespace) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        build_report(scene, ens_path, tmp, files, [Path(p) for p in args.compare])
+        build_report(scene, ens_path, tmp, files, [Path(p) for p in args.compare],
+                     [Path(p) for p in args.study])
         os.chmod(tmp, 0o755)
         if out.exists():
             old = out.with_name(f".{out.name}.old")
@@ -958,6 +982,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="output folder (index.html and PNG figures)")
     parser.add_argument("--compare", action="append", default=[], metavar="ENSEMBLE",
                         help="ensemble.nc of another scene for the dip-against-friction figure (repeatable)")
+    parser.add_argument("--study", action="append", default=[], metavar="STUDY",
+                        help="study.nc of pipeline.study: its table and Pareto figures (repeatable)")
     parser.add_argument("files", nargs="*", metavar="FILE",
                         help="per-realization strain.nc, model.nc, shots.nc, dem.nc files")
     return stage_entry(_run, parser, argv)

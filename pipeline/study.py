@@ -408,8 +408,12 @@ def _to_dataset(study: Study, rows: list[dict[str, Any]]) -> xr.Dataset:
     return ds
 
 
-def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_misfit") -> list[Path]:
-    """One cost-against-error PNG per knob (wall time against ``error``, noise band shaded)."""
+def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_misfit",
+                prefix: str = "") -> list[Path]:
+    """One cost-against-error PNG per knob (wall time against ``error``, noise band shaded).
+
+    Files are ``<prefix>pareto_<knob>.png`` in ``out_dir``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -433,7 +437,7 @@ def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_m
         ax.set_ylabel(error.replace("_", " "))
         ax.set_title(f"{ds.attrs.get('study_name', '')}: {knob}")
         fig.tight_layout()
-        path = out_dir / f"pareto_{knob}.png"
+        path = out_dir / f"{prefix}pareto_{knob}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
@@ -458,8 +462,8 @@ TABLE_COLUMNS = (
 )
 
 
-def write_study_report(ds: xr.Dataset, figures: Sequence[Path], out_dir: Path) -> Path:
-    """A self-contained ``index.html`` beside the figures: the table of cost and error."""
+def study_table_html(ds: xr.Dataset) -> str:
+    """The cost and error of every setting as an HTML table (also used by the report stage)."""
     import html
 
     rows = []
@@ -470,6 +474,13 @@ def write_study_report(ds: xr.Dataset, figures: Sequence[Path], out_dir: Path) -
         rows.append(f"<tr><td>{html.escape(str(ds['knob'].values[i]))}</td>"
                     f"<td>{html.escape(str(ds['label'].values[i]))}</td>{cells}</tr>")
     head = "".join(f"<th>{label}</th>" for name, label, _ in TABLE_COLUMNS if name in ds)
+    return f"<table><tr><th>knob</th><th>setting</th>{head}</tr>{''.join(rows)}</table>"
+
+
+def write_study_report(ds: xr.Dataset, figures: Sequence[Path], out_dir: Path) -> Path:
+    """A self-contained ``index.html`` beside the figures: the table of cost and error."""
+    import html
+
     figs = "".join(f'<figure><img src="{Path(f).name}" alt="{Path(f).stem}"></figure>' for f in figures)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>study {html.escape(ds.attrs.get("study_name", ""))}</title>
@@ -481,7 +492,7 @@ td,th{{border:1px solid #999;padding:2px 6px;text-align:right}} figure{{display:
 Each setting against the reference (finest) setting; a misfit below its <em>noise</em> column is not
 distinguishable from seed-to-seed variation with this many seeds.</p>
 <pre>reference: {html.escape(ds.attrs.get("study_reference", ""))}</pre>
-<table><tr><th>knob</th><th>setting</th>{head}</tr>{"".join(rows)}</table>
+{study_table_html(ds)}
 {figs}
 </body></html>
 """

@@ -6,6 +6,7 @@ import re
 from html.parser import HTMLParser
 from pathlib import Path
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -156,3 +157,33 @@ def test_every_figure_has_a_snakemake_caption():
         caption = ROOT / "workflow" / "report" / f"{stem}.rst"
         assert caption.is_file(), caption
         assert caption.read_text().strip()
+
+
+def test_report_includes_study_tables_and_pareto_figures(tmp_path, small_ensemble):
+    from pipeline.io import write_dataset
+
+    _, scene_path, ens_path, files = small_ensemble
+    attrs = {"units": "1", "long_name": "test"}
+    study = xr.Dataset(
+        {
+            "knob": ("setting", np.array(["reference", "dt_safety", "dt_safety"], dtype=object), attrs),
+            "label": ("setting", np.array(["reference", "dt_safety=0.2", "dt_safety=0.3"], dtype=object), attrs),
+            "wall_time": ("setting", [10.0, 5.0, 3.0], {"units": "s", "long_name": "wall time"}),
+            "volumetric_strain_misfit": ("setting", [0.0, 0.2, 0.5], attrs),
+            "volumetric_strain_noise": ("setting", [0.3, 0.3, 0.3], attrs),
+        },
+        coords={"setting": ("setting", np.arange(3), attrs)},
+        attrs={"study_name": "toy", "study_seeds": "1 2", "study_description": "A toy sweep."},
+    )
+    study_path = write_dataset(study, tmp_path / "study.nc", stage="study")
+    out = tmp_path / "report"
+    rc = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out),
+                      "--study", str(study_path), *map(str, files)])
+    assert rc == 0
+    local = _check_self_contained(out / "index.html")
+    assert "study_toy_pareto_dt_safety.png" in local
+    page = (out / "index.html").read_text()
+    assert "Speed against accuracy" in page and "dt_safety=0.3" in page
+    not_a_study = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out",
+                               str(tmp_path / "r2"), "--study", str(ens_path)])
+    assert not_a_study == 2 and not (tmp_path / "r2").exists()
