@@ -408,11 +408,29 @@ def _to_dataset(study: Study, rows: list[dict[str, Any]]) -> xr.Dataset:
     return ds
 
 
+def _axes_for(sub: xr.Dataset, error: str) -> tuple[str, str, str | None]:
+    """(cost, error, noise) variables for one knob's settings.
+
+    A knob that leaves the strain field untouched (all its ``error`` values 0) but changes
+    the traces is a seismic knob: it is shown as seismic cost against trace misfit.
+    """
+    field_untouched = error in sub and np.allclose(np.nan_to_num(sub[error].values), 0.0)
+    if field_untouched and "trace_misfit" in sub and np.isfinite(sub["trace_misfit"].values).any():
+        cost = "grid_point_updates" if "grid_point_updates" in sub else "wall_time"
+        return cost, "trace_misfit", None
+    return "wall_time", error, error.replace("_misfit", "_noise")
+
+
+COST_LABELS = {"wall_time": "wall time per realization [s]", "grid_point_updates": "seismic grid-point updates"}
+
+
 def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_misfit",
                 prefix: str = "") -> list[Path]:
-    """One cost-against-error PNG per knob (wall time against ``error``, noise band shaded).
+    """One cost-against-error PNG per knob, the seed-noise band shaded.
 
-    Files are ``<prefix>pareto_<knob>.png`` in ``out_dir``.
+    DEM and grid knobs: wall time against ``error``; seismic knobs (those that leave the
+    strain field as it is): grid-point updates against the trace misfit. Files are
+    ``<prefix>pareto_<knob>.png`` in ``out_dir``.
     """
     import matplotlib
 
@@ -422,19 +440,21 @@ def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_m
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     knobs = [k for k in dict.fromkeys(ds["knob"].values) if k != "reference"]
-    noise_name = error.replace("_misfit", "_noise")
     for knob in knobs:
         sel = (ds["knob"] == knob) | (ds["knob"] == "reference")
         sub = ds.isel(setting=np.flatnonzero(sel.values))
+        cost, err, noise = _axes_for(sub.isel(setting=np.flatnonzero(sub["knob"].values == knob)), error)
         fig, ax = plt.subplots(figsize=(5, 3.6))
-        ax.plot(sub["wall_time"], sub[error], "o-")
-        for x, y, label in zip(sub["wall_time"].values, sub[error].values, sub["label"].values, strict=True):
+        ax.plot(sub[cost], sub[err], "o-")
+        for x, y, label in zip(sub[cost].values, sub[err].values, sub["label"].values, strict=True):
             ax.annotate(str(label), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
-        if noise_name in sub:
-            ax.axhspan(0, float(np.nanmax(sub[noise_name].values)), color="0.85", label="seed noise")
+        if noise is not None and noise in sub:
+            ax.axhspan(0, float(np.nanmax(sub[noise].values)), color="0.85", label="seed noise")
             ax.legend(fontsize=7)
-        ax.set_xlabel("wall time per realization [s]")
-        ax.set_ylabel(error.replace("_", " "))
+        if cost == "grid_point_updates":
+            ax.set_xscale("log")
+        ax.set_xlabel(COST_LABELS[cost])
+        ax.set_ylabel(err.replace("_", " "))
         ax.set_title(f"{ds.attrs.get('study_name', '')}: {knob}")
         fig.tight_layout()
         path = out_dir / f"{prefix}pareto_{knob}.png"
