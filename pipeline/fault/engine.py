@@ -446,18 +446,6 @@ class DEMEngine:
             left -= m
             self._check_flags()
 
-    _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock",
-               "slip")
-
-    def _graph(self, key: tuple, record) -> object:
-        graph = self._graphs.get(key)
-        if graph is None:
-            with wp.ScopedCapture(device=self.device) as capture:
-                record()
-            graph = capture.graph
-            self._graphs[key] = graph
-        return graph
-
     def _run_batch(self, m: int, moving: bool) -> None:
         items = self._make_launches(moving)
         if self.device.is_cuda:
