@@ -470,13 +470,16 @@ def scene_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scene:
         raise ConfigError(f"{source}: {exc}") from None
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read, validate and build the scene in YAML file ``path``."""
-    path = Path(path)
+def read_yaml_file(path: str | Path, what: str) -> Any:
+    """Read a user's YAML file (a scene, a study); ConfigError in one line if it cannot be."""
     try:
-        data = read_yaml(path)
+        return read_yaml(path)
     except OSError as exc:
-        raise ConfigError(f"{path}: cannot read scene: {exc.strerror}") from None
+        raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    return scene_from_dict(data, source=str(path))
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read, validate and build the scene in YAML file ``path``."""
+    return scene_from_dict(read_yaml_file(path, "scene"), source=str(path))

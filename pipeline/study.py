@@ -36,7 +36,7 @@ import xarray as xr
 import yaml
 
 from pipeline.cli import StageError, stage_entry
-from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_yaml
+from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_yaml, read_yaml_file
 from pipeline.io import read_dataset, write_dataset
 
 LOG = logging.getLogger("pipeline.study")
@@ -79,10 +79,7 @@ class Study:
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file; ConfigError names the key on refusal."""
     path = Path(path)
-    try:
-        raw = read_yaml(path)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read study: {exc.strerror}") from None
+    raw = read_yaml_file(path, "study")
     schema = read_yaml(STUDY_SCHEMA)
     errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(raw), key=lambda e: list(e.path))
     if errors:

@@ -98,6 +98,9 @@ def test_study_refusals_name_the_key(tmp_path):
     path.write_text(yaml.safe_dump(base))
     with pytest.raises(ConfigError, match="seeds"):
         load_study(path)
+    path.write_text("knobs: [unclosed\n")
+    with pytest.raises(ConfigError, match="s.yaml: not valid YAML"):
+        load_study(path)
 
 
 def tiny_scene(scene_dict: dict) -> dict:
