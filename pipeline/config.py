@@ -317,10 +317,9 @@ def _path(error: jsonschema.ValidationError) -> str:
 def _schema_errors(raw: dict[str, Any]) -> None:
     schema = _load_schema()
     validator = _fill_defaults(jsonschema.Draft202012Validator)(schema)
-    # Two passes: the first fills defaults (also of nested objects created by defaults).
+    # One pass fills the defaults and checks them: a default object (e.g. dem: {}) is
+    # inserted before the validator descends into it, so its own defaults are filled too.
     errors = sorted(validator.iter_errors(raw), key=lambda e: list(e.absolute_path))
-    if not errors:
-        errors = sorted(validator.iter_errors(raw), key=lambda e: list(e.absolute_path))
     if errors:
         err = errors[0]
         message = err.message.replace("\n", " ")
