@@ -33,8 +33,16 @@ from pipeline.fault.boundaries import fault_boundaries  # noqa: E402
 from pipeline.fault.engine import ContactMaterial, DEMEngine  # noqa: E402
 from pipeline.fault.lattice import hex_lattice  # noqa: E402
 
-PAPER = {"particles": 290_000, "throw": 100.0, "dip": 60.0, "rate": 1.0, "r_min": 0.625,
-         "density": 2500.0, "k": 7.8e9, "dt_safety": 0.1}
+PAPER = {
+    "particles": 290_000,
+    "throw": 100.0,
+    "dip": 60.0,
+    "rate": 1.0,
+    "r_min": 0.625,
+    "density": 2500.0,
+    "k": 7.8e9,
+    "dt_safety": 0.1,
+}
 
 
 def paper_steps() -> int:
@@ -66,8 +74,14 @@ def copy_bandwidth(device: str, n: int) -> float:
     return 2 * 16 * n * reps / dt
 
 
-def build(n_target: int, device: str, radius: float = 1.0, block_dim: int = 256,
-          rebuild_blocks: int = 0, fast_graphs: bool = False) -> DEMEngine:
+def build(
+    n_target: int,
+    device: str,
+    radius: float = 1.0,
+    block_dim: int = 256,
+    rebuild_blocks: int = 0,
+    fast_graphs: bool = False,
+) -> DEMEngine:
     """A bonded lattice of about ``n_target`` discs in a 4:1 box with fault boundaries."""
     cell = 2 * math.sqrt(3.0) * radius * radius
     height = math.sqrt(n_target * cell / 4.0)
@@ -77,27 +91,52 @@ def build(n_target: int, device: str, radius: float = 1.0, block_dim: int = 256,
     rad = np.full(n, radius)
     mass = PAPER["density"] * math.pi * rad**2
     mat = ContactMaterial(PAPER["k"], PAPER["k"], PAPER["k"], 0.8, 0.3)
-    bnd = fault_boundaries(width, height, 0.4 * width, 60.0, "right", "normal", rate=1.0, friction=0.3,
-                           wall_height=2 * height)
-    eng = DEMEngine(x, z, rad, mass, np.zeros(n, np.int32), [mat], bnd, gravity=9.81, damping=100.0,
-                    bond_range=0.05 * radius, dt_safety=0.1, skin=0.2 * radius, neighbour_capacity=16,
-                    max_slip=10.0, device=device, batch=500, block_dim=block_dim,
-                    rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
+    bnd = fault_boundaries(
+        width, height, 0.4 * width, 60.0, "right", "normal", rate=1.0, friction=0.3, wall_height=2 * height
+    )
+    eng = DEMEngine(
+        x,
+        z,
+        rad,
+        mass,
+        np.zeros(n, np.int32),
+        [mat],
+        bnd,
+        gravity=9.81,
+        damping=100.0,
+        bond_range=0.05 * radius,
+        dt_safety=0.1,
+        skin=0.2 * radius,
+        neighbour_capacity=16,
+        max_slip=10.0,
+        device=device,
+        batch=500,
+        block_dim=block_dim,
+        rebuild_blocks=rebuild_blocks,
+        fast_graphs=fast_graphs,
+    )
     return eng
 
 
 def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> float:
     """Estimated DRAM bytes per particle and step (see module docstring)."""
     v2 = 2 * real_bytes
-    integrate = 3 * v2 + real_bytes + v2 + 2 * v2          # read x v f inv_mass x_ref, write x v
-    own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4 + v2         # x v radius weight material count mask, write f
-    neighbours = 2 * v2 + real_bytes + 4                   # x_j v_j r_j mat_j (once per particle)
-    per_slot = 4 + 4 + 1 + 4 + 1                           # nbr, hist, bond read; hist, bond write
+    integrate = 3 * v2 + real_bytes + v2 + 2 * v2  # read x v f inv_mass x_ref, write x v
+    own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4 + v2  # x v radius weight material count mask, write f
+    neighbours = 2 * v2 + real_bytes + 4  # x_j v_j r_j mat_j (once per particle)
+    per_slot = 4 + 4 + 1 + 4 + 1  # nbr, hist, bond read; hist, bond write
     return integrate + own + neighbours + slots * per_slot
 
 
-def bench(n_target: int, device: str, steps: int | None, bandwidth: float, block_dim: int = 256,
-          rebuild_blocks: int = 0, fast_graphs: bool = False) -> dict:
+def bench(
+    n_target: int,
+    device: str,
+    steps: int | None,
+    bandwidth: float,
+    block_dim: int = 256,
+    rebuild_blocks: int = 0,
+    fast_graphs: bool = False,
+) -> dict:
     eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
     eng.run(500, moving=False)
     eng.form_bonds()
@@ -115,13 +154,22 @@ def bench(n_target: int, device: str, steps: int | None, bandwidth: float, block
     bpps = bytes_per_particle_step(eng, slots, 8 if eng.precision == "float64" else 4)
     full = paper_steps()
     return {
-        "device": str(eng.device), "device_name": eng.device.name if is_cuda else "cpu",
-        "particles": int(eng.n), "steps": int(steps), "seconds": dt,
-        "particle_steps_per_second": rate, "mean_neighbour_slots": slots,
-        "paper_scene_steps": full, "seconds_per_realization": PAPER["particles"] * full / rate,
-        "bytes_per_particle_step": bpps, "device_bandwidth_bytes_per_second": bandwidth,
-        "bandwidth_fraction": bpps * rate / bandwidth, "warp": wp.__version__,
-        "block_dim": block_dim, "rebuild_blocks": rebuild_blocks, "fast_graphs": bool(fast_graphs),
+        "device": str(eng.device),
+        "device_name": eng.device.name if is_cuda else "cpu",
+        "particles": int(eng.n),
+        "steps": int(steps),
+        "seconds": dt,
+        "particle_steps_per_second": rate,
+        "mean_neighbour_slots": slots,
+        "paper_scene_steps": full,
+        "seconds_per_realization": PAPER["particles"] * full / rate,
+        "bytes_per_particle_step": bpps,
+        "device_bandwidth_bytes_per_second": bandwidth,
+        "bandwidth_fraction": bpps * rate / bandwidth,
+        "warp": wp.__version__,
+        "block_dim": block_dim,
+        "rebuild_blocks": rebuild_blocks,
+        "fast_graphs": bool(fast_graphs),
         "rollbacks": eng.rollbacks,
     }
 
@@ -133,10 +181,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--particles", nargs="+", type=float, default=[1e4])
     parser.add_argument("--steps", type=int, default=None, help="timed steps (default: device dependent)")
     parser.add_argument("--block-dim", type=int, nargs="+", default=[256], help="CUDA block sizes to try")
-    parser.add_argument("--rebuild-blocks", type=int, nargs="+", default=[0],
-                        help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each)")
-    parser.add_argument("--fast-graphs", type=int, nargs="+", default=[0],
-                        help="1: CUDA graphs without per-step rebuild kernels (rollback if needed); 0: with")
+    parser.add_argument(
+        "--rebuild-blocks",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each)",
+    )
+    parser.add_argument(
+        "--fast-graphs",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="1: CUDA graphs without per-step rebuild kernels (rollback if needed); 0: with",
+    )
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()

@@ -222,9 +222,7 @@ class Scene:
         """Random seed of realization ``realization`` (0-based)."""
         seeds = self.realizations.seeds
         if not 0 <= realization < len(seeds):
-            raise ConfigError(
-                f"realizations.seeds: realization {realization} out of range 0..{len(seeds) - 1}"
-            )
+            raise ConfigError(f"realizations.seeds: realization {realization} out of range 0..{len(seeds) - 1}")
         return seeds[realization]
 
     def to_yaml(self) -> str:
@@ -256,11 +254,14 @@ class SceneLoader(yaml.SafeLoader):
     """YAML loader that reads ``7.8e9`` as a float (PyYAML's YAML 1.1 wants ``7.8e+9``)."""
 
 
-_FLOAT_PATTERN = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+_FLOAT_PATTERN = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                    |[-+]?\.(?:inf|Inf|INF)
-                   |\.(?:nan|NaN|NAN))$""", re.X)
+                   |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
 SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
 
 
@@ -336,59 +337,103 @@ def _check(condition: bool, key: str, message: str) -> None:
 def _semantic_checks(raw: dict[str, Any]) -> None:
     d = raw["domain"]
     p = raw["particles"]
-    _check(p["diameter_min"] <= p["diameter_max"], "particles.diameter_min",
-           f"{p['diameter_min']} exceeds particles.diameter_max {p['diameter_max']}")
-    _check(p["diameter_max"] < min(d["width"], d["height"]), "particles.diameter_max",
-           f"{p['diameter_max']} m does not fit the domain {d['width']} x {d['height']} m")
+    _check(
+        p["diameter_min"] <= p["diameter_max"],
+        "particles.diameter_min",
+        f"{p['diameter_min']} exceeds particles.diameter_max {p['diameter_max']}",
+    )
+    _check(
+        p["diameter_max"] < min(d["width"], d["height"]),
+        "particles.diameter_max",
+        f"{p['diameter_max']} m does not fit the domain {d['width']} x {d['height']} m",
+    )
     for name, m in raw["materials"].items():
-        _check(m["friction_dynamic"] <= m["friction_static"], f"materials.{name}.friction_dynamic",
-               f"mu_d = {m['friction_dynamic']} exceeds mu_s = {m['friction_static']}")
+        _check(
+            m["friction_dynamic"] <= m["friction_static"],
+            f"materials.{name}.friction_dynamic",
+            f"mu_d = {m['friction_dynamic']} exceeds mu_s = {m['friction_static']}",
+        )
     previous = 0.0
     for i, layer in enumerate(raw["layers"]):
-        _check(layer["material"] in raw["materials"], f"layers.{i}.material",
-               f"unknown material '{layer['material']}' (known: {', '.join(raw['materials'])})")
-        _check(layer["top"] > previous, f"layers.{i}.top",
-               f"{layer['top']} must be above the previous layer's top {previous}")
+        _check(
+            layer["material"] in raw["materials"],
+            f"layers.{i}.material",
+            f"unknown material '{layer['material']}' (known: {', '.join(raw['materials'])})",
+        )
+        _check(
+            layer["top"] > previous,
+            f"layers.{i}.top",
+            f"{layer['top']} must be above the previous layer's top {previous}",
+        )
         previous = layer["top"]
-    _check(previous >= d["height"], f"layers.{len(raw['layers']) - 1}.top",
-           f"the layers end at {previous} m, below the domain height {d['height']} m")
+    _check(
+        previous >= d["height"],
+        f"layers.{len(raw['layers']) - 1}.top",
+        f"the layers end at {previous} m, below the domain height {d['height']} m",
+    )
     f = raw["fault"]
-    _check(0.0 < f["x0"] < d["width"], "fault.x0",
-           f"{f['x0']} m is outside the domain (0, {d['width']})")
+    _check(0.0 < f["x0"] < d["width"], "fault.x0", f"{f['x0']} m is outside the domain (0, {d['width']})")
     throws = raw["snapshots"]["throws"]
-    _check(all(b > a for a, b in zip(throws[:-1], throws[1:], strict=True)), "snapshots.throws",
-           f"{throws} must be strictly increasing")
-    _check(throws[-1] <= f["throw"], "snapshots.throws",
-           f"largest snapshot {throws[-1]} m exceeds fault.throw {f['throw']} m")
+    _check(
+        all(b > a for a, b in zip(throws[:-1], throws[1:], strict=True)),
+        "snapshots.throws",
+        f"{throws} must be strictly increasing",
+    )
+    _check(
+        throws[-1] <= f["throw"],
+        "snapshots.throws",
+        f"largest snapshot {throws[-1]} m exceeds fault.throw {f['throw']} m",
+    )
     g = raw["grid"]
     w = g.setdefault("window", {"x_min": 0.0, "x_max": d["width"], "z_min": 0.0, "z_max": d["height"]})
     _check(w["x_min"] < w["x_max"], "grid.window.x_max", f"{w['x_max']} must exceed x_min {w['x_min']}")
     _check(w["z_min"] < w["z_max"], "grid.window.z_max", f"{w['z_max']} must exceed z_min {w['z_min']}")
-    _check(g["spacing"] <= min(w["x_max"] - w["x_min"], w["z_max"] - w["z_min"]), "grid.spacing",
-           f"{g['spacing']} m is larger than the grid window")
+    _check(
+        g["spacing"] <= min(w["x_max"] - w["x_min"], w["z_max"] - w["z_min"]),
+        "grid.spacing",
+        f"{g['spacing']} m is larger than the grid window",
+    )
     wants_shots = "shots" in raw["outputs"]
-    _check(not wants_shots or "acquisition" in raw, "acquisition",
-           "required when outputs include 'shots'")
+    _check(not wants_shots or "acquisition" in raw, "acquisition", "required when outputs include 'shots'")
     if "acquisition" in raw:
         a = raw["acquisition"]
         _check("shots" in a, "acquisition.shots", "is required")
         _check("receivers" in a, "acquisition.receivers", "is required")
         s, r = a["shots"], a["receivers"]
         _check(s["first"] <= s["last"], "acquisition.shots.last", f"{s['last']} is before first {s['first']}")
-        _check(s["count"] == 1 or s["last"] > s["first"], "acquisition.shots.count",
-               f"{s['count']} shots need last > first")
+        _check(
+            s["count"] == 1 or s["last"] > s["first"],
+            "acquisition.shots.count",
+            f"{s['count']} shots need last > first",
+        )
         _check(r["first"] < r["last"], "acquisition.receivers.last", f"{r['last']} is before first {r['first']}")
-        for key, x in (("shots.first", s["first"]), ("shots.last", s["last"]),
-                       ("receivers.first", r["first"]), ("receivers.last", r["last"])):
-            _check(w["x_min"] <= x <= w["x_max"], f"acquisition.{key}",
-                   f"{x} m is outside the grid window [{w['x_min']}, {w['x_max']}]")
-        _check(a["source_depth"] < d["height"], "acquisition.source_depth",
-               f"{a['source_depth']} m is below the model base")
+        for key, x in (
+            ("shots.first", s["first"]),
+            ("shots.last", s["last"]),
+            ("receivers.first", r["first"]),
+            ("receivers.last", r["last"]),
+        ):
+            _check(
+                w["x_min"] <= x <= w["x_max"],
+                f"acquisition.{key}",
+                f"{x} m is outside the grid window [{w['x_min']}, {w['x_max']}]",
+            )
+        _check(
+            a["source_depth"] < d["height"],
+            "acquisition.source_depth",
+            f"{a['source_depth']} m is below the model base",
+        )
         if a["physics"] == "acoustic":
-            _check(set(a["components"]) <= {"pressure"}, "acquisition.components",
-                   f"{a['components']} need physics: elastic (acoustic records pressure only)")
-        _check(a["dx"] <= g["spacing"] * 4, "acquisition.dx",
-               f"{a['dx']} m is coarser than four model cells ({g['spacing']} m)")
+            _check(
+                set(a["components"]) <= {"pressure"},
+                "acquisition.components",
+                f"{a['components']} need physics: elastic (acoustic records pressure only)",
+            )
+        _check(
+            a["dx"] <= g["spacing"] * 4,
+            "acquisition.dx",
+            f"{a['dx']} m is coarser than four model cells ({g['spacing']} m)",
+        )
 
 
 def _build(raw: dict[str, Any]) -> Scene:
@@ -403,17 +448,26 @@ def _build(raw: dict[str, Any]) -> Scene:
     if "acquisition" in raw:
         a = raw["acquisition"]
         s, r = a["shots"], a["receivers"]
-        shots = (s["first"],) if s["count"] == 1 else tuple(
-            float(x) for x in _linspace(s["first"], s["last"], s["count"]))
+        shots = (
+            (s["first"],) if s["count"] == 1 else tuple(float(x) for x in _linspace(s["first"], s["last"], s["count"]))
+        )
         n_rec = int(math.floor((r["last"] - r["first"]) / r["spacing"] + 1e-9)) + 1
         receivers = tuple(r["first"] + i * r["spacing"] for i in range(n_rec))
         acquisition = Acquisition(
-            shot_x=shots, source_depth=a["source_depth"], receiver_x=receivers,
-            receiver_depth=r["depth"], peak_frequency=a["peak_frequency"],
-            record_length=a["record_length"], components=tuple(a["components"]),
-            physics=a["physics"], dx=a["dx"], space_order=a["space_order"],
+            shot_x=shots,
+            source_depth=a["source_depth"],
+            receiver_x=receivers,
+            receiver_depth=r["depth"],
+            peak_frequency=a["peak_frequency"],
+            record_length=a["record_length"],
+            components=tuple(a["components"]),
+            physics=a["physics"],
+            dx=a["dx"],
+            space_order=a["space_order"],
             min_points_per_wavelength=a["min_points_per_wavelength"],
-            absorbing_width=a["absorbing_width"], top=a["top"])
+            absorbing_width=a["absorbing_width"],
+            top=a["top"],
+        )
     rp = raw["rockphys"]
     ens = raw["ensemble"]
     return Scene(
@@ -428,12 +482,21 @@ def _build(raw: dict[str, Any]) -> Scene:
         dem=Dem(**raw["dem"]),
         numerics=Numerics(**raw["numerics"]),
         grid=Grid(**{**raw["grid"], "window": Window(**raw["grid"]["window"])}),
-        rockphys=RockPhys(rp["vp_law"], rp["density_law"], rp["gardner"]["a"], rp["gardner"]["b"],
-                          rp["fill_above_surface"], rp["min_volume_ratio"]),
+        rockphys=RockPhys(
+            rp["vp_law"],
+            rp["density_law"],
+            rp["gardner"]["a"],
+            rp["gardner"]["b"],
+            rp["fill_above_surface"],
+            rp["min_volume_ratio"],
+        ),
         acquisition=acquisition,
         realizations=Realizations(tuple(raw["realizations"]["seeds"])),
-        ensemble=Ensemble(tuple(ens["quantiles"]), ens["fault_zone_threshold"]["max_shear_strain"],
-                          ens["fault_zone_threshold"]["volumetric_strain"]),
+        ensemble=Ensemble(
+            tuple(ens["quantiles"]),
+            ens["fault_zone_threshold"]["max_shear_strain"],
+            ens["fault_zone_threshold"]["volumetric_strain"],
+        ),
         outputs=tuple(p for p in PRODUCTS if p in raw["outputs"]),
         raw=raw,
     )

@@ -181,8 +181,10 @@ def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list
             LOG.info("%s: a %s file, not used by the ensemble", path, stage)
             continue
         if stage not in KIND_OF_STAGE:
-            raise InputError(f"{path}: global attribute 'stage' is {stage!r}, expected one of "
-                             f"{', '.join(KIND_OF_STAGE)} (strain/model/shots/dem files)")
+            raise InputError(
+                f"{path}: global attribute 'stage' is {stage!r}, expected one of "
+                f"{', '.join(KIND_OF_STAGE)} (strain/model/shots/dem files)"
+            )
         k = _realization_of(path, attrs)
         kind = KIND_OF_STAGE[stage]
         entry = groups.setdefault(k, Realization(k))
@@ -205,8 +207,10 @@ def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list
         missing = kinds - set(r.files)
         if missing:
             some = next(iter(r.files.values()))
-            raise InputError(f"realization {r.index}: no {', '.join(sorted(missing))} file "
-                             f"(other realizations have one; e.g. beside {some})")
+            raise InputError(
+                f"realization {r.index}: no {', '.join(sorted(missing))} file "
+                f"(other realizations have one; e.g. beside {some})"
+            )
     return realizations
 
 
@@ -224,8 +228,7 @@ def _realization_of(path: Path, attrs: dict) -> int:
     match = _REALIZATION_DIR.match(path.resolve().parent.name)
     if match is None:
         raise InputError(f"{path}: global attribute 'realization' is missing (and the folder is not r<k>)")
-    LOG.warning("%s: no 'realization' attribute; realization %s taken from the folder name",
-                path, match.group(1))
+    LOG.warning("%s: no 'realization' attribute; realization %s taken from the folder name", path, match.group(1))
     return int(match.group(1))
 
 
@@ -296,8 +299,13 @@ def nan_stats(a: FloatArray, q: Sequence[float]) -> dict[str, FloatArray]:
         std = np.nanstd(a, axis=0, ddof=1)
     std = np.where(count >= 2, std, np.nan)
     sem = np.where(count >= 2, std / np.sqrt(np.maximum(count, 1)), np.nan)
-    return {"count": count.astype(np.int64), "mean": np.where(count >= 1, mean, np.nan),
-            "std": std, "sem": sem, "quantile": nan_quantile(a, q)}
+    return {
+        "count": count.astype(np.int64),
+        "mean": np.where(count >= 1, mean, np.nan),
+        "std": std,
+        "sem": sem,
+        "quantile": nan_quantile(a, q),
+    }
 
 
 def running_sem(a: FloatArray) -> FloatArray:
@@ -383,8 +391,7 @@ def trace_statistics(traces: FloatArray) -> dict[str, FloatArray]:
     with np.errstate(invalid="ignore", divide="ignore"):
         gn = g / np.sqrt(np.sum(g**2, axis=-1, keepdims=True))
     gather_corr = np.einsum("ascl,bscl->absc", gn, gn)
-    return {"mean": mean, "std": std, "rms": rms, "correlation_mean": corr_mean,
-            "gather_correlation": gather_corr}
+    return {"mean": mean, "std": std, "rms": rms, "correlation_mean": corr_mean, "gather_correlation": gather_corr}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -503,7 +510,8 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             centre["fault_centre_z"][r_i, t_i] = fit.z_c
             if surface is not None:
                 metric["surface_throw"][r_i, t_i] = metrics.surface_throw(
-                    x, surface[t_i], fit, dip_dir, near=near, far=far)
+                    x, surface[t_i], fit, dip_dir, near=near, far=far
+                )
         if "dem" in real.files:
             d_path = real.files["dem"]
             d = read_dataset(d_path, DEM_SPEC)
@@ -530,18 +538,37 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
 
     coords = {
-        "realization": ("realization", np.array([r.index for r in realizations], np.int32),
-                        _attrs("1", "realization index")),
-        "seed": ("realization", np.array([-1 if r.seed is None else r.seed for r in realizations], np.int64),
-                 _attrs("1", "random seed of the realization")),
+        "realization": (
+            "realization",
+            np.array([r.index for r in realizations], np.int32),
+            _attrs("1", "realization index"),
+        ),
+        "seed": (
+            "realization",
+            np.array([-1 if r.seed is None else r.seed for r in realizations], np.int64),
+            _attrs("1", "random seed of the realization"),
+        ),
         "throw": ("throw", throws, {**coord_attrs["throw"], **_attrs("m", "vertical throw of the fault")}),
-        "z": ("z", z, {**coord_attrs["z"], "units": "m",
-                       "long_name": coord_attrs["z"].get("long_name", "height above the model base")}),
-        "x": ("x", x, {**coord_attrs["x"], "units": "m",
-                       "long_name": coord_attrs["x"].get("long_name", "horizontal position")}),
+        "z": (
+            "z",
+            z,
+            {
+                **coord_attrs["z"],
+                "units": "m",
+                "long_name": coord_attrs["z"].get("long_name", "height above the model base"),
+            },
+        ),
+        "x": (
+            "x",
+            x,
+            {**coord_attrs["x"], "units": "m", "long_name": coord_attrs["x"].get("long_name", "horizontal position")},
+        ),
         "quantile": ("quantile", np.array(q), _attrs("1", "quantile level over realizations")),
-        "n_realizations": ("n_realizations", np.arange(1, n_real + 1, dtype=np.int32),
-                           _attrs("1", "number of realizations used (the first n)")),
+        "n_realizations": (
+            "n_realizations",
+            np.arange(1, n_real + 1, dtype=np.int32),
+            _attrs("1", "number of realizations used (the first n)"),
+        ),
     }
     data: dict[str, tuple] = {}
     over = "realization"
@@ -549,43 +576,92 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         _, units, name = FIELDS[f]
         st = nan_stats(stack, q)
         valid = f"(comment: over the realizations where the cell is rock with a finite value, {f}_count)"
-        data[f"{f}_mean"] = (FIELD_DIMS, st["mean"], _attrs(units, f"ensemble mean of {name}",
-                                                            f"{over}: mean {valid}"))
-        data[f"{f}_std"] = (FIELD_DIMS, st["std"], _attrs(
-            units, f"ensemble standard deviation of {name}", f"{over}: standard_deviation {valid}",
-            comment="sample standard deviation (ddof = 1); NaN where fewer than 2 valid realizations"))
-        data[f"{f}_sem"] = (FIELD_DIMS, st["sem"], _attrs(
-            units, f"standard error of the ensemble mean of {name}",
-            f"{over}: standard_deviation {valid}", comment="std / sqrt(count)"))
-        data[f"{f}_quantile"] = (("quantile", *FIELD_DIMS), st["quantile"], _attrs(
-            units, f"ensemble quantiles of {name}", f"{over}: quantile {valid}",
-            comment=("linear interpolation between order statistics (numpy.nanquantile 'linear'); "
-                     "'quantile' is not among the CF cell methods: the level is the quantile coordinate")))
-        data[f"{f}_count"] = (FIELD_DIMS, st["count"].astype(np.int32), _attrs(
-            "1", f"number of realizations in which the cell is rock with a finite {name}",
-            f"{over}: sum"))
+        data[f"{f}_mean"] = (FIELD_DIMS, st["mean"], _attrs(units, f"ensemble mean of {name}", f"{over}: mean {valid}"))
+        data[f"{f}_std"] = (
+            FIELD_DIMS,
+            st["std"],
+            _attrs(
+                units,
+                f"ensemble standard deviation of {name}",
+                f"{over}: standard_deviation {valid}",
+                comment="sample standard deviation (ddof = 1); NaN where fewer than 2 valid realizations",
+            ),
+        )
+        data[f"{f}_sem"] = (
+            FIELD_DIMS,
+            st["sem"],
+            _attrs(
+                units,
+                f"standard error of the ensemble mean of {name}",
+                f"{over}: standard_deviation {valid}",
+                comment="std / sqrt(count)",
+            ),
+        )
+        data[f"{f}_quantile"] = (
+            ("quantile", *FIELD_DIMS),
+            st["quantile"],
+            _attrs(
+                units,
+                f"ensemble quantiles of {name}",
+                f"{over}: quantile {valid}",
+                comment=(
+                    "linear interpolation between order statistics (numpy.nanquantile 'linear'); "
+                    "'quantile' is not among the CF cell methods: the level is the quantile coordinate"
+                ),
+            ),
+        )
+        data[f"{f}_count"] = (
+            FIELD_DIMS,
+            st["count"].astype(np.int32),
+            _attrs("1", f"number of realizations in which the cell is rock with a finite {name}", f"{over}: sum"),
+        )
     rock_p = rock.mean(axis=0)
-    data["rock_probability"] = (FIELD_DIMS, rock_p, _attrs(
-        "1", "fraction of realizations in which the cell is rock", f"{over}: mean"))
+    data["rock_probability"] = (
+        FIELD_DIMS,
+        rock_p,
+        _attrs("1", "fraction of realizations in which the cell is rock", f"{over}: mean"),
+    )
     with np.errstate(invalid="ignore"):
-        in_zone = rock & ((np.nan_to_num(stacks["max_shear_strain"], nan=-np.inf) > thr_s)
-                          | (np.abs(np.nan_to_num(stacks["volumetric_strain"], nan=0.0)) > thr_v))
+        in_zone = rock & (
+            (np.nan_to_num(stacks["max_shear_strain"], nan=-np.inf) > thr_s)
+            | (np.abs(np.nan_to_num(stacks["volumetric_strain"], nan=0.0)) > thr_v)
+        )
     zone_p = in_zone.mean(axis=0)
-    data["fault_zone_probability"] = (FIELD_DIMS, zone_p, _attrs(
-        "1", "fraction of realizations in which the cell is in the fault zone", f"{over}: mean",
-        comment=(f"fault zone: rock and max_shear_strain > {thr_s} or |volumetric_strain| > {thr_v}; "
-                 "denominator: all realizations")))
+    data["fault_zone_probability"] = (
+        FIELD_DIMS,
+        zone_p,
+        _attrs(
+            "1",
+            "fraction of realizations in which the cell is in the fault zone",
+            f"{over}: mean",
+            comment=(
+                f"fault zone: rock and max_shear_strain > {thr_s} or |volumetric_strain| > {thr_v}; "
+                "denominator: all realizations"
+            ),
+        ),
+    )
     ever_zone = zone_p > 0
     for f, stack in stacks.items():
         _, units, name = FIELDS[f]
         sem_n = running_sem(stack)
-        data[f"{f}_sem_domain_mean"] = (("n_realizations", "throw"), _cell_mean(sem_n), _attrs(
-            units, f"mean over cells of the SEM of {name} from the first n realizations",
-            "z: x: mean n_realizations: point"))
-        data[f"{f}_sem_fault_zone_mean"] = (("n_realizations", "throw"),
-                                            _cell_mean(sem_n, ever_zone[None]), _attrs(
-            units, f"mean over fault-zone cells of the SEM of {name} from the first n realizations",
-            "z: x: mean (where fault_zone_probability > 0) n_realizations: point"))
+        data[f"{f}_sem_domain_mean"] = (
+            ("n_realizations", "throw"),
+            _cell_mean(sem_n),
+            _attrs(
+                units,
+                f"mean over cells of the SEM of {name} from the first n realizations",
+                "z: x: mean n_realizations: point",
+            ),
+        )
+        data[f"{f}_sem_fault_zone_mean"] = (
+            ("n_realizations", "throw"),
+            _cell_mean(sem_n, ever_zone[None]),
+            _attrs(
+                units,
+                f"mean over fault-zone cells of the SEM of {name} from the first n realizations",
+                "z: x: mean (where fault_zone_probability > 0) n_realizations: point",
+            ),
+        )
     # Metrics
     have_dem = "dem" in kinds
     for m, (units, name) in METRICS.items():
@@ -596,23 +672,46 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         vals = metric[m]
         st = nan_stats(vals, q)
         data[m] = (("realization", "throw"), vals, _attrs(units, name))
-        data[f"{m}_mean"] = (("throw",), st["mean"], _attrs(units, f"ensemble mean of the {name}",
-                                                            f"{over}: mean"))
-        data[f"{m}_std"] = (("throw",), st["std"], _attrs(units, f"ensemble standard deviation of the {name}",
-                                                          f"{over}: standard_deviation",
-                                                          comment="ddof = 1"))
-        data[f"{m}_sem_decay"] = (("n_realizations", "throw"), running_sem(vals), _attrs(
-            units, f"SEM of the ensemble mean {name} from the first n realizations",
-            f"{over}: standard_deviation"))
-    data["fault_zone_width_profile"] = (("realization", "throw", "z"), width_profile, _attrs(
-        "m", "fault-zone width perpendicular to the band, per height along dip"))
-    data["fault_fit_flag"] = (("realization", "throw"), fit_flag, _attrs(
-        "1", "quality flag of the fault-band fit", flag_values=np.arange(4, dtype=np.int8),
-        flag_meanings=metrics.FLAG_MEANINGS))
-    data["fault_centre_x"] = (("realization", "throw"), centre["fault_centre_x"],
-                              _attrs("m", "x of the weighted centre of the fitted fault line"))
-    data["fault_centre_z"] = (("realization", "throw"), centre["fault_centre_z"],
-                              _attrs("m", "height of the weighted centre of the fitted fault line"))
+        data[f"{m}_mean"] = (("throw",), st["mean"], _attrs(units, f"ensemble mean of the {name}", f"{over}: mean"))
+        data[f"{m}_std"] = (
+            ("throw",),
+            st["std"],
+            _attrs(
+                units, f"ensemble standard deviation of the {name}", f"{over}: standard_deviation", comment="ddof = 1"
+            ),
+        )
+        data[f"{m}_sem_decay"] = (
+            ("n_realizations", "throw"),
+            running_sem(vals),
+            _attrs(
+                units, f"SEM of the ensemble mean {name} from the first n realizations", f"{over}: standard_deviation"
+            ),
+        )
+    data["fault_zone_width_profile"] = (
+        ("realization", "throw", "z"),
+        width_profile,
+        _attrs("m", "fault-zone width perpendicular to the band, per height along dip"),
+    )
+    data["fault_fit_flag"] = (
+        ("realization", "throw"),
+        fit_flag,
+        _attrs(
+            "1",
+            "quality flag of the fault-band fit",
+            flag_values=np.arange(4, dtype=np.int8),
+            flag_meanings=metrics.FLAG_MEANINGS,
+        ),
+    )
+    data["fault_centre_x"] = (
+        ("realization", "throw"),
+        centre["fault_centre_x"],
+        _attrs("m", "x of the weighted centre of the fitted fault line"),
+    )
+    data["fault_centre_z"] = (
+        ("realization", "throw"),
+        centre["fault_centre_z"],
+        _attrs("m", "height of the weighted centre of the fitted fault line"),
+    )
     if gathers and shots_ref is not None:
         time, traces, resampled = common_time_axis(gathers)
         _add_seismic(data, coords, traces, shots_ref, time, resampled)
@@ -630,8 +729,7 @@ def _initial_bonds(d: xr.Dataset) -> float:
     return 0.0
 
 
-def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]
-                     ) -> tuple[FloatArray, FloatArray, bool]:
+def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]) -> tuple[FloatArray, FloatArray, bool]:
     """Stack gathers of all realizations on one time axis.
 
     Parameters
@@ -676,56 +774,103 @@ def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]
     out = np.empty((len(gathers), *tr_ref.shape[:-1], t_common.size))
     for i, (_, t, tr) in enumerate(gathers):
         out[i] = make_interp_spline(t, tr, k=3, axis=-1)(t_common)
-    LOG.warning("shot gathers sampled differently (dt %s s): resampled onto dt = %.4g s, %d samples",
-                ", ".join(f"{d:.4g}" for d in dts), dts[coarse], t_common.size)
+    LOG.warning(
+        "shot gathers sampled differently (dt %s s): resampled onto dt = %.4g s, %d samples",
+        ", ".join(f"{d:.4g}" for d in dts),
+        dts[coarse],
+        t_common.size,
+    )
     return t_common, out, True
 
 
-def _add_seismic(data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset, time: FloatArray,
-                 resampled: bool) -> None:
+def _add_seismic(
+    data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset, time: FloatArray, resampled: bool
+) -> None:
     st = trace_statistics(traces)
     units = str(ref["traces"].attrs.get("units", "1"))
-    comp = [str(c) for c in ref["component"].values] if "component" in ref.coords else [
-        str(i) for i in range(traces.shape[2])]
+    comp = (
+        [str(c) for c in ref["component"].values]
+        if "component" in ref.coords
+        else [str(i) for i in range(traces.shape[2])]
+    )
     coords["component"] = ("component", np.array(comp, dtype=object), _attrs("1", "receiver component"))
     for c in ("shot", "receiver"):
         vals = ref[c].values if c in ref.coords else np.arange(ref.sizes[c])
         coords[c] = (c, vals, _attrs("1", f"{c} index"))
     if "component_units" in ref:
-        data["component_units"] = (("component",), np.array([str(u) for u in ref["component_units"].values],
-                                                            dtype=object),
-                                   _attrs("1", "units of each component's traces (as in shots.nc)"))
-    coords["time"] = ("time", time, _attrs(
-        "s", "time after source ignition",
-        comment=("traces of differently sampled realizations resampled here (cubic spline)" if resampled
-                 else "the realizations' common sampling")))
+        data["component_units"] = (
+            ("component",),
+            np.array([str(u) for u in ref["component_units"].values], dtype=object),
+            _attrs("1", "units of each component's traces (as in shots.nc)"),
+        )
+    coords["time"] = (
+        "time",
+        time,
+        _attrs(
+            "s",
+            "time after source ignition",
+            comment=(
+                "traces of differently sampled realizations resampled here (cubic spline)"
+                if resampled
+                else "the realizations' common sampling"
+            ),
+        ),
+    )
     coords["receiver_x"] = ("receiver", ref["receiver_x"].values, _attrs("m", "receiver position x"))
     coords["source_x"] = ("shot", ref["source_x"].values, _attrs("m", "source position x"))
-    coords["realization_other"] = ("realization_other", coords["realization"][1],
-                                   _attrs("1", "realization index (second of a pair)"))
+    coords["realization_other"] = (
+        "realization_other",
+        coords["realization"][1],
+        _attrs("1", "realization index (second of a pair)"),
+    )
     dims = ("shot", "component", "receiver", "time")
-    data["traces_mean"] = (dims, st["mean"], _attrs(units, "ensemble mean of the traces",
-                                                    "realization: mean"))
-    data["traces_std"] = (dims, st["std"], _attrs(units, "ensemble standard deviation of the traces",
-                                                  "realization: standard_deviation", comment="ddof = 1"))
-    data["rms_amplitude"] = (("realization", *dims[:3]), st["rms"], _attrs(
-        units, "RMS amplitude of the trace", "time: root_mean_square"))
+    data["traces_mean"] = (dims, st["mean"], _attrs(units, "ensemble mean of the traces", "realization: mean"))
+    data["traces_std"] = (
+        dims,
+        st["std"],
+        _attrs(
+            units, "ensemble standard deviation of the traces", "realization: standard_deviation", comment="ddof = 1"
+        ),
+    )
+    data["rms_amplitude"] = (
+        ("realization", *dims[:3]),
+        st["rms"],
+        _attrs(units, "RMS amplitude of the trace", "time: root_mean_square"),
+    )
     rms_st = nan_stats(st["rms"], (0.5,))
-    data["rms_amplitude_mean"] = (dims[:3], rms_st["mean"], _attrs(
-        units, "ensemble mean of the RMS trace amplitude", "time: root_mean_square realization: mean"))
-    data["rms_amplitude_std"] = (dims[:3], rms_st["std"], _attrs(
-        units, "ensemble standard deviation of the RMS trace amplitude",
-        "time: root_mean_square realization: standard_deviation"))
-    data["trace_correlation_mean"] = (dims[:3], st["correlation_mean"], _attrs(
-        "1", "zero-lag correlation of a receiver's traces, mean over pairs of realizations",
-        "realization: mean (comment: over all pairs of realizations)"))
-    data["gather_correlation"] = (("realization", "realization_other", "shot", "component"),
-                                  st["gather_correlation"], _attrs(
-        "1", "zero-lag correlation of whole shot gathers between two realizations"))
+    data["rms_amplitude_mean"] = (
+        dims[:3],
+        rms_st["mean"],
+        _attrs(units, "ensemble mean of the RMS trace amplitude", "time: root_mean_square realization: mean"),
+    )
+    data["rms_amplitude_std"] = (
+        dims[:3],
+        rms_st["std"],
+        _attrs(
+            units,
+            "ensemble standard deviation of the RMS trace amplitude",
+            "time: root_mean_square realization: standard_deviation",
+        ),
+    )
+    data["trace_correlation_mean"] = (
+        dims[:3],
+        st["correlation_mean"],
+        _attrs(
+            "1",
+            "zero-lag correlation of a receiver's traces, mean over pairs of realizations",
+            "realization: mean (comment: over all pairs of realizations)",
+        ),
+    )
+    data["gather_correlation"] = (
+        ("realization", "realization_other", "shot", "component"),
+        st["gather_correlation"],
+        _attrs("1", "zero-lag correlation of whole shot gathers between two realizations"),
+    )
 
 
-def _global_attrs(scene: Scene, realizations: Sequence[Realization], thr_s: float, thr_v: float,
-                  near: float, far: float) -> dict[str, object]:
+def _global_attrs(
+    scene: Scene, realizations: Sequence[Realization], thr_s: float, thr_v: float, near: float, far: float
+) -> dict[str, object]:
     frictions = {name: m.friction_dynamic for name, m in scene.materials.items()}
     return {
         "title": f"ensemble statistics of scene {scene.name} over {len(realizations)} realizations",
@@ -742,8 +887,10 @@ def _global_attrs(scene: Scene, realizations: Sequence[Realization], thr_s: floa
         "friction_dynamic_min": float(min(frictions.values())),
         "throw_columns_near": float(near),
         "throw_columns_far": float(far),
-        "masking": ("per-cell statistics use only the realizations where the cell is rock with a finite "
-                    "value (count in <field>_count); mean and quantiles need 1, std and SEM 2 values"),
+        "masking": (
+            "per-cell statistics use only the realizations where the cell is rock with a finite "
+            "value (count in <field>_count); mean and quantiles need 1, std and SEM 2 values"
+        ),
     }
 
 
@@ -756,22 +903,33 @@ def _run(args: argparse.Namespace) -> None:
         raise InputError(f"{realizations[0].files['strain']}: from scene '{name}', not '{scene.name}'")
     ds = build_ensemble(scene, realizations)
     if sha is not None and sha != scene.sha256:
-        LOG.warning("the inputs were made with a different resolution of scene '%s' (sha256 %s, "
-                    "--scene has %s)", scene.name, sha, scene.sha256)
+        LOG.warning(
+            "the inputs were made with a different resolution of scene '%s' (sha256 %s, --scene has %s)",
+            scene.name,
+            sha,
+            scene.sha256,
+        )
         ds.attrs["inputs_scene_sha256"] = sha
     inputs = [p for r in realizations for p in r.files.values()]
     write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs)
     fin = ds["fault_dip"].isel(throw=-1).values
-    LOG.info("wrote %s: %d realizations; dip at throw %.1f m: %s deg", args.out, len(realizations),
-             float(ds["throw"][-1]), ", ".join("nan" if not math.isfinite(v) else f"{v:.1f}" for v in fin))
+    LOG.info(
+        "wrote %s: %d realizations; dip at throw %.1f m: %s deg",
+        args.out,
+        len(realizations),
+        float(ds["throw"][-1]),
+        ", ".join("nan" if not math.isfinite(v) else f"{v:.1f}" for v in fin),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m pipeline.ensemble``; returns the exit code."""
-    parser = stage_parser("ensemble", "Ensemble statistics, fault metrics and trace statistics over "
-                                      "the realizations of a scene.")
-    parser.add_argument("files", nargs="+", metavar="FILE",
-                        help="per-realization strain.nc, model.nc, shots.nc and dem.nc files")
+    parser = stage_parser(
+        "ensemble", "Ensemble statistics, fault metrics and trace statistics over the realizations of a scene."
+    )
+    parser.add_argument(
+        "files", nargs="+", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc and dem.nc files"
+    )
     return stage_entry(_run, parser, argv)
 
 

@@ -1,6 +1,6 @@
 """Stage ``grid``: per-particle finite strain of ``dem.nc`` gridded into ``strain.nc``.
 
-Recipe (DESIGN.md §4.2, issue 4)::
+Recipe (docs/design.md §4.2)::
 
     python -m pipeline.grid --scene S.yaml --input dem.nc --out strain.nc [--plot DIR]
 
@@ -328,8 +328,13 @@ def compute_strain(
     nb = sk.reference_neighbourhood(
         x_all[0], z_all[0], radius, opt.neighbour_factor, opt.min_neighbours, opt.min_isotropy
     )
-    log.info("neighbourhoods: %d particles, mean %.2f neighbours, %d flagged (%.2f s)",
-             radius.size, nb.count.mean(), int((nb.flag != 0).sum()), time.perf_counter() - t0)
+    log.info(
+        "neighbourhoods: %d particles, mean %.2f neighbours, %d flagged (%.2f s)",
+        radius.size,
+        nb.count.mean(),
+        int((nb.flag != 0).sum()),
+        time.perf_counter() - t0,
+    )
 
     nt = throws.size
     shape3 = (nt, grid.nz, grid.nx)
@@ -347,15 +352,21 @@ def compute_strain(
     for t in range(nt):
         t1 = time.perf_counter()
         eps_p, gam_p, flag = sk.particle_strain(nb, x_all[0], z_all[0], x_all[t], z_all[t])
-        g = grid_particles(x_all[t], z_all[t], radius, material, marker, eps_p, gam_p, grid,
-                           len(names), opt.marker_bands)
+        g = grid_particles(
+            x_all[t], z_all[t], radius, material, marker, eps_p, gam_p, grid, len(names), opt.marker_bands
+        )
         for key in out:
             out[key][t] = getattr(g, key)
         free_surface[t] = g.free_surface
         flagged[t] = int((flag != sk.FLAG_OK).sum())
         filled[t] = g.filled_cells
-        log.info("throw %g m: %d flagged particles, %d filled cells (%.2f s)",
-                 throws[t], flagged[t], filled[t], time.perf_counter() - t1)
+        log.info(
+            "throw %g m: %d flagged particles, %d filled cells (%.2f s)",
+            throws[t],
+            flagged[t],
+            filled[t],
+            time.perf_counter() - t1,
+        )
 
     return build_strain_dataset(out, free_surface, flagged, filled, throws, grid, scene, opt, nb)
 
@@ -409,61 +420,105 @@ def build_strain_dataset(
     }
     ds = xr.Dataset(
         {
-            "volumetric_strain": (dims3, fields["volumetric_strain"], {
-                "units": "1",
-                "long_name": "relative volumetric strain det(F) - 1, area-weighted (NaN outside rock)",
-            }),
-            "max_shear_strain": (dims3, fields["max_shear_strain"], {
-                "units": "1",
-                "long_name": "maximum Green-Lagrange shear strain sqrt(((Exx-Ezz)/2)^2+Exz^2), "
-                             "area-weighted (NaN outside rock)",
-            }),
-            "solid_fraction": (dims3, fields["solid_fraction"], {
-                "units": "1",
-                "long_name": "area of discs in the cell over the cell area (exact disc-cell overlap)",
-            }),
+            "volumetric_strain": (
+                dims3,
+                fields["volumetric_strain"],
+                {
+                    "units": "1",
+                    "long_name": "relative volumetric strain det(F) - 1, area-weighted (NaN outside rock)",
+                },
+            ),
+            "max_shear_strain": (
+                dims3,
+                fields["max_shear_strain"],
+                {
+                    "units": "1",
+                    "long_name": "maximum Green-Lagrange shear strain sqrt(((Exx-Ezz)/2)^2+Exz^2), "
+                    "area-weighted (NaN outside rock)",
+                },
+            ),
+            "solid_fraction": (
+                dims3,
+                fields["solid_fraction"],
+                {
+                    "units": "1",
+                    "long_name": "area of discs in the cell over the cell area (exact disc-cell overlap)",
+                },
+            ),
             "material": (dims3, fields["material"], mat_attrs),
-            "marker_layer": (dims3, fields["marker_layer"], {
-                "units": "1",
-                "long_name": "initial-height marker band index by area (-1 outside rock)",
-                "band_thickness": scene.domain.height / opt.marker_bands,
-                "comment": "band = floor(z_initial / band_thickness), 0 at the base",
-            }),
-            "rock_mask": (dims3, fields["rock_mask"], {
-                "units": "1",
-                "long_name": "rock mask (1 rock, 0 above the free surface or outside the particles)",
-                "flag_values": np.array([0, 1], dtype=np.int8),
-                "flag_meanings": "no_rock rock",
-            }),
-            "free_surface": (("throw", "x"), free_surface, {
-                "units": "m",
-                "long_name": "height of the deformed free surface (highest disc point in the column)",
-                "positive": "up",
-            }),
-            "flagged_particles": (("throw",), flagged, {
-                "units": "count",
-                "long_name": "particles without a valid strain (degenerate or inverted neighbourhood)",
-            }),
-            "filled_cells": (("throw",), filled, {
-                "units": "count",
-                "long_name": "rock cells without valid-strain particle area, filled from the nearest cell",
-            }),
+            "marker_layer": (
+                dims3,
+                fields["marker_layer"],
+                {
+                    "units": "1",
+                    "long_name": "initial-height marker band index by area (-1 outside rock)",
+                    "band_thickness": scene.domain.height / opt.marker_bands,
+                    "comment": "band = floor(z_initial / band_thickness), 0 at the base",
+                },
+            ),
+            "rock_mask": (
+                dims3,
+                fields["rock_mask"],
+                {
+                    "units": "1",
+                    "long_name": "rock mask (1 rock, 0 above the free surface or outside the particles)",
+                    "flag_values": np.array([0, 1], dtype=np.int8),
+                    "flag_meanings": "no_rock rock",
+                },
+            ),
+            "free_surface": (
+                ("throw", "x"),
+                free_surface,
+                {
+                    "units": "m",
+                    "long_name": "height of the deformed free surface (highest disc point in the column)",
+                    "positive": "up",
+                },
+            ),
+            "flagged_particles": (
+                ("throw",),
+                flagged,
+                {
+                    "units": "count",
+                    "long_name": "particles without a valid strain (degenerate or inverted neighbourhood)",
+                },
+            ),
+            "filled_cells": (
+                ("throw",),
+                filled,
+                {
+                    "units": "count",
+                    "long_name": "rock cells without valid-strain particle area, filled from the nearest cell",
+                },
+            ),
         },
         coords={
             "throw": ("throw", throws, {"units": "m", "long_name": "vertical fault throw"}),
-            "z": ("z", grid.z, {
-                "units": "m", "long_name": "height above the model base (cell centre)",
-                "positive": "up", "axis": "Z",
-            }),
-            "x": ("x", grid.x, {
-                "units": "m", "long_name": "horizontal position (cell centre)", "axis": "X",
-            }),
+            "z": (
+                "z",
+                grid.z,
+                {
+                    "units": "m",
+                    "long_name": "height above the model base (cell centre)",
+                    "positive": "up",
+                    "axis": "Z",
+                },
+            ),
+            "x": (
+                "x",
+                grid.x,
+                {
+                    "units": "m",
+                    "long_name": "horizontal position (cell centre)",
+                    "axis": "X",
+                },
+            ),
         },
         attrs={
             "material_names": " ".join(names),
             "grid_spacing": grid.spacing,
             "strain_method": "best-fit deformation gradient over reference neighbours "
-                             "(O'Sullivan et al. 2003); eps_v = det F - 1",
+            "(O'Sullivan et al. 2003); eps_v = det F - 1",
             "neighbour_factor": opt.neighbour_factor,
             "min_neighbours": opt.min_neighbours,
             "min_isotropy": opt.min_isotropy,
@@ -509,18 +564,27 @@ def dem_dataset(
     pos = {"units": "m", "positive": "up"}
     return xr.Dataset(
         {
-            "x": (("throw", "particle"), np.asarray(x, dtype=np.float64),
-                  {"units": "m", "long_name": "disc centre x"}),
+            "x": (("throw", "particle"), np.asarray(x, dtype=np.float64), {"units": "m", "long_name": "disc centre x"}),
             "z": (("throw", "particle"), z, {**pos, "long_name": "disc centre height"}),
-            "radius": (("particle",), np.asarray(radius, dtype=np.float64),
-                       {"units": "m", "long_name": "disc radius"}),
-            "material": (("particle",), np.asarray(material, dtype=np.int32),
-                         {"units": "1", "long_name": "material index"}),
-            "z_initial": (("particle",), z_initial,
-                          {**pos, "long_name": "disc centre height in the settled reference"}),
+            "radius": (("particle",), np.asarray(radius, dtype=np.float64), {"units": "m", "long_name": "disc radius"}),
+            "material": (
+                ("particle",),
+                np.asarray(material, dtype=np.int32),
+                {"units": "1", "long_name": "material index"},
+            ),
+            "z_initial": (
+                ("particle",),
+                z_initial,
+                {**pos, "long_name": "disc centre height in the settled reference"},
+            ),
         },
-        coords={"throw": ("throw", np.asarray(throws, dtype=np.float64),
-                          {"units": "m", "long_name": "vertical fault throw"})},
+        coords={
+            "throw": (
+                "throw",
+                np.asarray(throws, dtype=np.float64),
+                {"units": "m", "long_name": "vertical fault throw"},
+            )
+        },
     )
 
 
@@ -530,8 +594,9 @@ def read_dem(path: str | Path) -> xr.Dataset:
     if "z_initial" in ds:
         units = ds["z_initial"].attrs.get("units")
         if units != "m" or ds["z_initial"].dims != ("particle",):
-            raise InputError(f"{path}: variable 'z_initial' must be (particle,) in 'm', got "
-                             f"{ds['z_initial'].dims} in '{units}'")
+            raise InputError(
+                f"{path}: variable 'z_initial' must be (particle,) in 'm', got {ds['z_initial'].dims} in '{units}'"
+            )
         if not np.isfinite(ds["z_initial"].values).all():
             raise InputError(f"{path}: variable 'z_initial' holds NaN values, none allowed")
     return ds
@@ -546,7 +611,7 @@ def fault_band_statistic(
     throw: float | None = None,
     half_width: float | None = None,
 ) -> dict[str, float]:
-    """Strain inside against away from the fault band (issue 4 chain test).
+    """Strain inside against away from the fault band (the default-scene chain test).
 
     The band is the set of rock cells within ``half_width`` of the basement fault plane
     projected upward (through ``(fault.x0, 0)`` at ``fault.dip``); "away" is the rock cells
@@ -648,7 +713,10 @@ def run(args: argparse.Namespace) -> Path:
     ds.attrs["grid_wall_time_s"] = time.perf_counter() - t0
     realization = dem.attrs.get("realization")
     path = write_dataset(
-        ds, args.out, stage="grid", scene=scene,
+        ds,
+        args.out,
+        stage="grid",
+        scene=scene,
         realization=int(realization) if realization is not None else None,
         seed=int(dem.attrs["seed"]) if "seed" in dem.attrs else None,
         inputs=[args.input],
@@ -657,8 +725,7 @@ def run(args: argparse.Namespace) -> Path:
         from pipeline import plotting
 
         plotting.strain_panels(ds, Path(args.plot) / "volumetric_strain.png", scene=scene)
-        plotting.strain_panels(ds, Path(args.plot) / "max_shear_strain.png", field="max_shear_strain",
-                               scene=scene)
+        plotting.strain_panels(ds, Path(args.plot) / "max_shear_strain.png", field="max_shear_strain", scene=scene)
     return path
 
 
@@ -668,16 +735,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = stage_parser("grid", "Per-particle finite strain of dem.nc gridded into strain.nc.")
     parser.add_argument("--input", required=True, help="dem.nc from the fault stage")
-    parser.add_argument("--plot", default=None, metavar="DIR",
-                        help="also render strain panels (PNG) into DIR")
-    parser.add_argument("--marker-bands", type=int, default=None,
-                        help="number of initial-height marker bands (default: scene grid.marker_bands)")
-    parser.add_argument("--neighbour-factor", type=float, default=None,
-                        help="neighbours within factor*(Ri+Rj) of the reference (default: scene grid.neighbour_factor)")
-    parser.add_argument("--min-neighbours", type=int, default=None,
-                        help="fewer neighbours flag a particle (default: scene grid.min_neighbours)")
-    parser.add_argument("--min-isotropy", type=float, default=None,
-                        help="neighbourhood eigenvalue ratio below this flags it (default: scene grid.min_isotropy)")
+    parser.add_argument("--plot", default=None, metavar="DIR", help="also render strain panels (PNG) into DIR")
+    parser.add_argument(
+        "--marker-bands",
+        type=int,
+        default=None,
+        help="number of initial-height marker bands (default: scene grid.marker_bands)",
+    )
+    parser.add_argument(
+        "--neighbour-factor",
+        type=float,
+        default=None,
+        help="neighbours within factor*(Ri+Rj) of the reference (default: scene grid.neighbour_factor)",
+    )
+    parser.add_argument(
+        "--min-neighbours",
+        type=int,
+        default=None,
+        help="fewer neighbours flag a particle (default: scene grid.min_neighbours)",
+    )
+    parser.add_argument(
+        "--min-isotropy",
+        type=float,
+        default=None,
+        help="neighbourhood eigenvalue ratio below this flags it (default: scene grid.min_isotropy)",
+    )
     return parser
 
 

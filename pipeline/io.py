@@ -2,7 +2,7 @@
 
 Every file the pipeline writes goes through :func:`write_dataset`, which refuses a variable
 without ``units`` and ``long_name``, adds the CF and provenance global attributes of
-DESIGN.md §3, and writes to a temporary file beside the target that is renamed into place
+docs/design.md §3, and writes to a temporary file beside the target that is renamed into place
 only once complete (so a failure or Ctrl-C never leaves a partial file). Every file a stage
 reads goes through :func:`read_dataset`, which names the file and variable in its errors.
 """
@@ -94,7 +94,7 @@ def provenance(
     seed: int | None = None,
     inputs: Iterable[str | Path] = (),
 ) -> dict[str, str | int]:
-    """Global attributes that say where a file came from (DESIGN.md §3)."""
+    """Global attributes that say where a file came from (docs/design.md §3)."""
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     inputs = [Path(p) for p in inputs]
     attrs: dict[str, str | int] = {
@@ -216,13 +216,9 @@ def read_dataset(path: str | Path, required: Mapping[str, VarSpec] | None = None
             raise InputError(f"{path}: required variable '{name}' is missing")
         var = ds[name]
         if spec.units is not None and var.attrs.get("units") != spec.units:
-            raise InputError(
-                f"{path}: variable '{name}' has units '{var.attrs.get('units')}', expected '{spec.units}'"
-            )
+            raise InputError(f"{path}: variable '{name}' has units '{var.attrs.get('units')}', expected '{spec.units}'")
         if spec.dims is not None and tuple(var.dims) != tuple(spec.dims):
-            raise InputError(
-                f"{path}: variable '{name}' has dimensions {tuple(var.dims)}, expected {tuple(spec.dims)}"
-            )
+            raise InputError(f"{path}: variable '{name}' has dimensions {tuple(var.dims)}, expected {tuple(spec.dims)}")
         if not spec.allow_nan and var.dtype.kind == "f" and np.isnan(var.values).any():
             count = int(np.isnan(var.values).sum())
             raise InputError(f"{path}: variable '{name}' holds {count} NaN value(s), none allowed")

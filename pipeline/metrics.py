@@ -151,8 +151,7 @@ def _spacing(coord: FloatArray) -> float:
     return float(np.median(d)) if d.size else 1.0
 
 
-def _hough(px: FloatArray, pz: FloatArray, rise: float, strip: float, angles: FloatArray
-           ) -> tuple[float, float]:
+def _hough(px: FloatArray, pz: FloatArray, rise: float, strip: float, angles: FloatArray) -> tuple[float, float]:
     """Dip [deg] and offset of the strip of width ``strip`` holding the most points.
 
     ``rise``: +1 for lines rising to the right (x growing with z), -1 to the left.
@@ -164,8 +163,9 @@ def _hough(px: FloatArray, pz: FloatArray, rise: float, strip: float, angles: Fl
     lo = rho.min()
     idx = np.floor((rho - lo) / b).astype(np.int64)
     nb = int(idx.max()) + 1
-    counts = np.bincount((np.arange(len(angles))[:, None] * nb + idx).ravel(),
-                         minlength=len(angles) * nb).reshape(len(angles), nb)
+    counts = np.bincount((np.arange(len(angles))[:, None] * nb + idx).ravel(), minlength=len(angles) * nb).reshape(
+        len(angles), nb
+    )
     csum = np.concatenate([np.zeros((len(angles), 1)), np.cumsum(counts, axis=1)], axis=1)
     k = 6
     window = csum[:, k:] - csum[:, :-k] if nb >= k else csum[:, -1:] - csum[:, :1]
@@ -288,9 +288,19 @@ def fit_fault_band(
             halves.append(_dip_of_slope(_row_fit(rows[part], cols[part], wts[part])[1], rise))
         else:
             halves.append(math.nan)
-    return BandFit(dip=_dip_of_slope(slope, rise), dip_lower=halves[0], dip_upper=halves[1],
-                   x_c=x_c, z_c=z_c, slope=slope, half_width=half, rms=rms,
-                   n_cells=int(sel.sum()), z_bottom=float(rows.min()), z_top=float(rows.max()))
+    return BandFit(
+        dip=_dip_of_slope(slope, rise),
+        dip_lower=halves[0],
+        dip_upper=halves[1],
+        x_c=x_c,
+        z_c=z_c,
+        slope=slope,
+        half_width=half,
+        rms=rms,
+        n_cells=int(sel.sum()),
+        z_bottom=float(rows.min()),
+        z_top=float(rows.max()),
+    )
 
 
 def _crossing(xa: float, ga: float, xb: float, gb: float, thr: float) -> float:
@@ -354,16 +364,16 @@ def band_width(
         while hi < nx - 1 and np.isfinite(row[hi + 1]) and row[hi + 1] > threshold:
             hi += 1
         left = x[lo] - 0.5 * h if lo == 0 else _crossing(x[lo], row[lo], x[lo - 1], row[lo - 1], threshold)
-        right = (x[hi] + 0.5 * h if hi == nx - 1
-                 else _crossing(x[hi], row[hi], x[hi + 1], row[hi + 1], threshold))
+        right = x[hi] + 0.5 * h if hi == nx - 1 else _crossing(x[hi], row[hi], x[hi + 1], row[hi + 1], threshold)
         profile[i] = (right - left) * sin_dip
     if not np.isfinite(profile).any():
         return math.nan, profile
     return float(np.nanmedian(profile)), profile
 
 
-def _side_columns(x: FloatArray, x_fault: float, side: float, near: float, far: float
-                  ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+def _side_columns(
+    x: FloatArray, x_fault: float, side: float, near: float, far: float
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Footwall and hanging-wall column masks at horizontal distance [near, far] of the fault."""
     d = side * (x - x_fault)  # > 0 on the hanging-wall side
     hanging = (d >= near) & (d <= far)

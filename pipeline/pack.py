@@ -54,7 +54,7 @@ log = logging.getLogger(__name__)
 #: of the size ratio 2 polydisperse mixture in 2D (~0.84), so the overlap relaxation converges
 #: fast; above the 0.80 the DEM stage needs.
 TARGET_FRACTION = 0.82
-#: Below this solid fraction the stage warns (issue 2 asks for >= 0.80).
+#: Below this solid fraction the stage warns.
 MIN_SOLID_FRACTION = 0.80
 #: Largest solid fraction aimed at away from the walls.  Discs lined up against a flat wall
 #: leave a deficit equivalent to an empty strip ``WALL_DEFICIT_FACTOR * mean radius`` wide
@@ -64,7 +64,7 @@ BULK_FRACTION_MAX = 0.83
 WALL_DEFICIT_FACTOR = 0.2
 #: Largest accepted overlap (disc-disc and disc-wall) as a fraction of the smallest radius.
 #: For the paper scene (R_min = 0.625 m) that is 6.25e-4 m, a quarter of the gravitational
-#: overlap at 500 m depth (~2.5e-3 m, DESIGN.md 4.1) that settling produces anyway.
+#: overlap at 500 m depth (~2.5e-3 m, docs/design.md §4.1) that settling produces anyway.
 OVERLAP_TOLERANCE_FACTOR = 1.0e-3
 #: Contacts for the coordination number: surface gap below this fraction of R_min when the
 #: scene gives no bond range (otherwise the scene's bond range r0 is used).
@@ -436,8 +436,10 @@ def run(args: argparse.Namespace) -> Path:
         log.warning(
             "solid fraction %.3f is below %.2f: the box is only %.1f mean diameters high; the value is "
             "recorded in %s (attribute solid_fraction)",
-            ds.attrs["solid_fraction"], MIN_SOLID_FRACTION,
-            d.height / (0.5 * (p.diameter_min + p.diameter_max)), args.out,
+            ds.attrs["solid_fraction"],
+            MIN_SOLID_FRACTION,
+            d.height / (0.5 * (p.diameter_min + p.diameter_max)),
+            args.out,
         )
     log.info(
         "%d discs, solid fraction %.4f (interior %.4f), mean coordination %.2f, max overlap %.3g m, %.1f s",

@@ -80,8 +80,7 @@ def draw_markers(ax: Axes, panel: xr.Dataset) -> None:
     if finite.size == 0 or finite.min() == finite.max():
         return
     levels = np.arange(finite.min(), finite.max()) + 0.5
-    ax.contour(panel["x"].values, panel["z"].values, mk, levels=levels, colors="k",
-               linewidths=0.5, alpha=0.7)
+    ax.contour(panel["x"].values, panel["z"].values, mk, levels=levels, colors="k", linewidths=0.5, alpha=0.7)
 
 
 def strain_panels(
@@ -131,14 +130,22 @@ def strain_panels(
     x0, x1, z0, z1 = _extent(ds)
     aspect = (z1 - z0) / (x1 - x0)
     n = len(throws)
-    fig, axes = plt.subplots(n, 1, figsize=(width_in, max(1.5, width_in * aspect + 0.6) * n),
-                             squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(
+        n, 1, figsize=(width_in, max(1.5, width_in * aspect + 0.6) * n), squeeze=False, constrained_layout=True
+    )
     image = None
     for ax, t in zip(axes[:, 0], throws, strict=True):
         panel = sub.sel(throw=t)
-        image = ax.imshow(panel[field].values, origin="lower", extent=(x0, x1, z0, z1),
-                          cmap=cmap, vmin=-vlim if diverging else 0.0, vmax=vlim,
-                          interpolation="nearest", aspect="equal")
+        image = ax.imshow(
+            panel[field].values,
+            origin="lower",
+            extent=(x0, x1, z0, z1),
+            cmap=cmap,
+            vmin=-vlim if diverging else 0.0,
+            vmax=vlim,
+            interpolation="nearest",
+            aspect="equal",
+        )
         draw_markers(ax, panel)
         if "free_surface" in panel:
             ax.plot(panel["x"].values, panel["free_surface"].values, "k-", lw=0.8)
@@ -208,8 +215,16 @@ def field_map(
         fig, ax = plt.subplots(figsize=(10, max(2.0, 10 * aspect + 1.0)), constrained_layout=True)
     else:
         fig = ax.figure
-    image = ax.imshow(values, origin="lower", extent=(x0, x1, z0, z1), cmap=colours,
-                      vmin=vmin, vmax=vmax, interpolation="nearest", aspect="equal")
+    image = ax.imshow(
+        values,
+        origin="lower",
+        extent=(x0, x1, z0, z1),
+        cmap=colours,
+        vmin=vmin,
+        vmax=vmax,
+        interpolation="nearest",
+        aspect="equal",
+    )
     fig.colorbar(image, ax=ax, shrink=0.8, label=_LABELS.get(var, var))
     ax.set_title(f"{var}, throw {float(panel['throw']):g} m", fontsize=9, loc="left")
     ax.set_xlabel("x [m]")

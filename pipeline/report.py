@@ -63,8 +63,7 @@ FIGURES: dict[str, tuple[str, str]] = {
     ),
     "shear_panels": (
         "Maximum shear strain at each saved throw",
-        "Maximum shear strain of the same realization; the localised band is the fault the "
-        "metrics are fitted to.",
+        "Maximum shear strain of the same realization; the localised band is the fault the metrics are fitted to.",
     ),
     "vp_realizations": (
         "P-wave velocity of several realizations (paper figure 4)",
@@ -139,8 +138,7 @@ def _extent(x: np.ndarray, z: np.ndarray) -> tuple[float, float, float, float]:
     return float(x[0] - hx), float(x[-1] + hx), float(z[0] - hz), float(z[-1] + hz)
 
 
-def _map_figsize(x: np.ndarray, z: np.ndarray, rows: int, cols: int, width: float = 11.0
-                 ) -> tuple[float, float]:
+def _map_figsize(x: np.ndarray, z: np.ndarray, rows: int, cols: int, width: float = 11.0) -> tuple[float, float]:
     x0, x1, z0, z1 = _extent(x, z)
     panel_h = max(1.4, (width / cols) * (z1 - z0) / (x1 - x0) + 0.7)
     return width, panel_h * rows + 0.4
@@ -185,16 +183,23 @@ def fig_vp_realizations(models: dict[int, xr.Dataset], path: Path, limit: int = 
     if not keys:
         return None
     ref = models[keys[0]]
-    vals = np.concatenate([np.where(models[k]["rock_mask"].values[-1] == 1, models[k]["vp"].values[-1],
-                                    np.nan).ravel() for k in keys])
+    vals = np.concatenate(
+        [np.where(models[k]["rock_mask"].values[-1] == 1, models[k]["vp"].values[-1], np.nan).ravel() for k in keys]
+    )
     vmin, vmax = float(np.nanmin(vals)), float(np.nanmax(vals))
-    fig, axes = plt.subplots(len(keys), 1, squeeze=False, constrained_layout=True,
-                             figsize=_map_figsize(ref["x"].values, ref["z"].values, len(keys), 1))
+    fig, axes = plt.subplots(
+        len(keys),
+        1,
+        squeeze=False,
+        constrained_layout=True,
+        figsize=_map_figsize(ref["x"].values, ref["z"].values, len(keys), 1),
+    )
     for ax, k in zip(axes[:, 0], keys, strict=True):
         plotting.field_map(models[k], "vp", path, cmap="viridis", vmin=vmin, vmax=vmax, ax=ax)
         seed = models[k].attrs.get("seed", "?")
-        ax.set_title(f"realization {k} (seed {seed}): Vp, throw {float(models[k]['throw'][-1]):g} m",
-                     fontsize=9, loc="left")
+        ax.set_title(
+            f"realization {k} (seed {seed}): Vp, throw {float(models[k]['throw'][-1]):g} m", fontsize=9, loc="left"
+        )
     return _save(fig, path)
 
 
@@ -245,8 +250,9 @@ def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
     x = ens["x"].values
     x = x[(x >= xlim[0]) & (x <= xlim[1])]
     z = ens["z"].values
-    fig, axes = plt.subplots(len(fields), 2, squeeze=False, constrained_layout=True,
-                             figsize=_map_figsize(x, z, len(fields), 2, width=13.0))
+    fig, axes = plt.subplots(
+        len(fields), 2, squeeze=False, constrained_layout=True, figsize=_map_figsize(x, z, len(fields), 2, width=13.0)
+    )
     for row, f in zip(axes, fields, strict=True):
         mean = ens[f"{f}_mean"].isel(throw=-1)
         if f == "volumetric_strain":
@@ -285,17 +291,19 @@ def fig_fault_zone_probability(ens: xr.Dataset, path: Path) -> Path:
     aspect = (z[-1] - z[0]) / max(shown[-1] - shown[0], 1e-9) if shown.size > 1 else 1.0
     ncols = 1 if aspect < 0.4 else min(len(idx), 4 if aspect < 1.5 else 6)
     nrows = -(-len(idx) // ncols)
-    fig, axes = plt.subplots(nrows, ncols, squeeze=False, constrained_layout=True,
-                             figsize=_map_figsize(shown, z, nrows, ncols, width=12.0))
-    for ax in axes.ravel()[len(idx):]:
+    fig, axes = plt.subplots(
+        nrows, ncols, squeeze=False, constrained_layout=True, figsize=_map_figsize(shown, z, nrows, ncols, width=12.0)
+    )
+    for ax in axes.ravel()[len(idx) :]:
         ax.set_visible(False)
     image = None
     cmap = plt.get_cmap("Reds").with_extremes(bad="0.85")
     for ax, t_i in zip(axes.ravel(), idx, strict=False):
         p = ens["fault_zone_probability"].values[t_i]
         p = np.where(ens["rock_probability"].values[t_i] > 0, p, np.nan)
-        image = ax.imshow(p, origin="lower", extent=_extent(x, z), cmap=cmap, vmin=0, vmax=1,
-                          interpolation="nearest", aspect="equal")
+        image = ax.imshow(
+            p, origin="lower", extent=_extent(x, z), cmap=cmap, vmin=0, vmax=1, interpolation="nearest", aspect="equal"
+        )
         for r_i in range(ens.sizes["realization"]):
             _fault_line(ax, ens, r_i, t_i, color="k", lw=0.6, alpha=0.6)
         ax.set_xlim(*xlim)
@@ -331,8 +339,7 @@ def fig_metric_histograms(ens: xr.Dataset, path: Path) -> Path:
         The written PNG.
     """
     panels = [(m, label) for m, label in METRIC_PANELS if m in ens]
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False, constrained_layout=True)
     n = ens.sizes["realization"]
     for ax, (m, label) in zip(axes[0], panels, strict=True):
         vals = ens[m].values[:, -1]
@@ -366,8 +373,7 @@ def fig_metrics_vs_throw(ens: xr.Dataset, path: Path) -> Path:
         The written PNG.
     """
     panels = [(m, label) for m, label in METRIC_PANELS if m in ens]
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False, constrained_layout=True)
     t = ens["throw"].values
     for ax, (m, label) in zip(axes[0], panels, strict=True):
         for r_i in range(ens.sizes["realization"]):
@@ -438,8 +444,15 @@ def fig_sem_decay(ens: xr.Dataset, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_gather(ax: plt.Axes, traces: np.ndarray, receiver_x: np.ndarray, time: np.ndarray,
-                title: str = "", clip: float | None = None, cmap: str = "gray_r") -> float:
+def plot_gather(
+    ax: plt.Axes,
+    traces: np.ndarray,
+    receiver_x: np.ndarray,
+    time: np.ndarray,
+    title: str = "",
+    clip: float | None = None,
+    cmap: str = "gray_r",
+) -> float:
     """Draw one gather ``(receiver, time)`` as an image; returns the colour clip used.
 
     Parameters
@@ -465,8 +478,15 @@ def plot_gather(ax: plt.Axes, traces: np.ndarray, receiver_x: np.ndarray, time: 
     if clip is None:
         clip = plotting.symmetric_limit(traces, 0.98)
     dx = (receiver_x[1] - receiver_x[0]) / 2 if receiver_x.size > 1 else 1.0
-    ax.imshow(traces.T, aspect="auto", cmap=cmap, vmin=-clip, vmax=clip, interpolation="bilinear",
-              extent=(receiver_x[0] - dx, receiver_x[-1] + dx, time[-1], time[0]))
+    ax.imshow(
+        traces.T,
+        aspect="auto",
+        cmap=cmap,
+        vmin=-clip,
+        vmax=clip,
+        interpolation="bilinear",
+        extent=(receiver_x[0] - dx, receiver_x[-1] + dx, time[-1], time[0]),
+    )
     ax.set_xlabel("receiver x [m]")
     ax.set_ylabel("time [s]")
     ax.set_title(title, fontsize=9, loc="left")
@@ -496,12 +516,14 @@ def fig_shot_gathers(shots: dict[int, xr.Dataset], ens: xr.Dataset, path: Path, 
     rx, t = ens["receiver_x"].values, ens["time"].values
     mean = ens["traces_mean"].values[0, 0]
     clip = plotting.symmetric_limit(mean, 0.98)
-    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(3.4 * (len(keys) + 1), 4.0), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        1, len(keys) + 1, figsize=(3.4 * (len(keys) + 1), 4.0), squeeze=False, constrained_layout=True
+    )
     for ax, k in zip(axes[0], keys, strict=False):
         own = shots[k]  # its own time axis (realizations may be sampled differently)
-        plot_gather(ax, own["traces"].values[0, 0], own["receiver_x"].values, own["time"].values,
-                    f"realization {k}", clip)
+        plot_gather(
+            ax, own["traces"].values[0, 0], own["receiver_x"].values, own["time"].values, f"realization {k}", clip
+        )
     plot_gather(axes[0, -1], mean, rx, t, "ensemble mean", clip)
     comp = str(ens["component"].values[0])
     fig.suptitle(f"shot at x = {float(ens['source_x'][0]):g} m, component {comp}", fontsize=9)
@@ -527,9 +549,15 @@ def fig_shot_spread(ens: xr.Dataset, path: Path) -> Path:
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
     std = np.nan_to_num(ens["traces_std"].values[0, 0])
     dx = (rx[1] - rx[0]) / 2 if rx.size > 1 else 1.0
-    image = axes[0].imshow(std.T, aspect="auto", cmap="magma_r", vmin=0.0,
-                           vmax=plotting.symmetric_limit(std, 0.99), interpolation="bilinear",
-                           extent=(rx[0] - dx, rx[-1] + dx, t[-1], t[0]))
+    image = axes[0].imshow(
+        std.T,
+        aspect="auto",
+        cmap="magma_r",
+        vmin=0.0,
+        vmax=plotting.symmetric_limit(std, 0.99),
+        interpolation="bilinear",
+        extent=(rx[0] - dx, rx[-1] + dx, t[-1], t[0]),
+    )
     fig.colorbar(image, ax=axes[0], shrink=0.8)
     axes[0].set_xlabel("receiver x [m]")
     axes[0].set_ylabel("time [s]")
@@ -612,8 +640,13 @@ def fig_friction_strain_panels(scenes: dict[str, tuple[xr.Dataset, xr.Dataset]],
     ref = scenes[order[0]][1]
     x, z = ref["x"].values, ref["z"].values
     shown = x[(x >= lo) & (x <= hi)]
-    fig, axes = plt.subplots(len(throws), len(order), squeeze=False, constrained_layout=True,
-                             figsize=_map_figsize(shown, z, len(throws), len(order), width=12.0))
+    fig, axes = plt.subplots(
+        len(throws),
+        len(order),
+        squeeze=False,
+        constrained_layout=True,
+        figsize=_map_figsize(shown, z, len(throws), len(order), width=12.0),
+    )
     cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.85")
     image = None
     for col, name in enumerate(order):
@@ -622,8 +655,16 @@ def fig_friction_strain_panels(scenes: dict[str, tuple[xr.Dataset, xr.Dataset]],
             ax = axes[row, col]
             panel = strain.sel(throw=t, method="nearest")
             sx, sz = panel["x"].values, panel["z"].values
-            image = ax.imshow(panel["volumetric_strain"].values, origin="lower", extent=_extent(sx, sz),
-                              cmap=cmap, vmin=-vlim, vmax=vlim, interpolation="nearest", aspect="equal")
+            image = ax.imshow(
+                panel["volumetric_strain"].values,
+                origin="lower",
+                extent=_extent(sx, sz),
+                cmap=cmap,
+                vmin=-vlim,
+                vmax=vlim,
+                interpolation="nearest",
+                aspect="equal",
+            )
             plotting.draw_markers(ax, panel)
             t_i = int(np.argmin(np.abs(ens["throw"].values - t)))
             _fault_line(ax, ens, 0, t_i, color="k", lw=0.8, ls="--")
@@ -653,10 +694,16 @@ def fig_dip_vs_friction(ensembles: dict[str, xr.Dataset], path: Path) -> Path:
     for i, (name, e) in enumerate(ensembles.items()):
         mu = friction_of(e)
         mean, std = float(e["fault_dip_mean"].values[-1]), float(e["fault_dip_std"].values[-1])
-        ax.errorbar([mu], [mean], yerr=[0.0 if not math.isfinite(std) else std], fmt="o", color=f"C{i}",
-                    capsize=3, label=f"{name} (n = {e.sizes['realization']})")
-        ax.plot(np.full(e.sizes["realization"], mu), e["fault_dip"].values[:, -1], ".", color=f"C{i}",
-                alpha=0.5)
+        ax.errorbar(
+            [mu],
+            [mean],
+            yerr=[0.0 if not math.isfinite(std) else std],
+            fmt="o",
+            color=f"C{i}",
+            capsize=3,
+            label=f"{name} (n = {e.sizes['realization']})",
+        )
+        ax.plot(np.full(e.sizes["realization"], mu), e["fault_dip"].values[:, -1], ".", color=f"C{i}", alpha=0.5)
     ax.set_xlabel(r"dynamic friction $\mu_d$ (smallest of the scene)")
     ax.set_ylabel("fault dip at the largest throw [deg]")
     ax.legend(fontsize=7)
@@ -686,8 +733,12 @@ def _fmt(v: float, digits: int = 3) -> str:
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 0) -> str:
     head = "".join(f'<th class="{"l" if i < left else ""}">{html.escape(h)}</th>' for i, h in enumerate(header))
-    body = "".join("<tr>" + "".join(f'<td class="{"l" if i < left else ""}">{html.escape(c)}</td>'
-                                    for i, c in enumerate(r)) + "</tr>" for r in rows)
+    body = "".join(
+        "<tr>"
+        + "".join(f'<td class="{"l" if i < left else ""}">{html.escape(c)}</td>' for i, c in enumerate(r))
+        + "</tr>"
+        for r in rows
+    )
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
@@ -704,8 +755,20 @@ def metrics_tables(ens: xr.Dataset) -> str:
     str
         HTML fragment.
     """
-    names = [m for m in ("fault_dip", "fault_dip_lower", "fault_dip_upper", "fault_zone_width",
-                         "fault_throw", "surface_throw", "broken_bonds", "broken_bond_fraction") if m in ens]
+    names = [
+        m
+        for m in (
+            "fault_dip",
+            "fault_dip_lower",
+            "fault_dip_upper",
+            "fault_zone_width",
+            "fault_throw",
+            "surface_throw",
+            "broken_bonds",
+            "broken_bond_fraction",
+        )
+        if m in ens
+    ]
     rows = []
     for t_i, t in enumerate(ens["throw"].values):
         row = [f"{t:g}"]
@@ -715,10 +778,13 @@ def metrics_tables(ens: xr.Dataset) -> str:
         rows.append(row)
     out = "<p>Ensemble mean ± standard deviation per throw.</p>" + _table(["throw [m]", *names], rows)
     seeds = ens["seed"].values
-    rows = [[str(k), str(seeds[i]), *[_fmt(ens[m].values[i, -1], 4) for m in names]]
-            for i, k in enumerate(ens["realization"].values)]
-    out += (f"<p>Per realization at the largest throw ({float(ens['throw'][-1]):g} m).</p>"
-            + _table(["realization", "seed", *names], rows))
+    rows = [
+        [str(k), str(seeds[i]), *[_fmt(ens[m].values[i, -1], 4) for m in names]]
+        for i, k in enumerate(ens["realization"].values)
+    ]
+    out += f"<p>Per realization at the largest throw ({float(ens['throw'][-1]):g} m).</p>" + _table(
+        ["realization", "seed", *names], rows
+    )
     return out
 
 
@@ -728,8 +794,10 @@ def _section(stem: str, written: dict[str, Path], missing: str = "", note: str =
     if note:
         caption = f"{caption} Shown: {note}."
     if stem in written:
-        out += (f'<figure><img src="{html.escape(written[stem].name)}" alt="{html.escape(title)}">'
-                f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        out += (
+            f'<figure><img src="{html.escape(written[stem].name)}" alt="{html.escape(title)}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+        )
     else:
         out += f'<p class="note">Not available: {html.escape(missing or "no data")}.</p>'
     return out
@@ -739,9 +807,15 @@ def _versions() -> dict[str, str]:
     import netCDF4
     import scipy
 
-    return {"pipeline": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "xarray": xr.__version__, "netCDF4": netCDF4.__version__,
-            "matplotlib": matplotlib.__version__}
+    return {
+        "pipeline": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "xarray": xr.__version__,
+        "netCDF4": netCDF4.__version__,
+        "matplotlib": matplotlib.__version__,
+    }
 
 
 def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequence[Path]) -> str:
@@ -778,14 +852,15 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     if files:
         rows = [[str(p), sha256_of(p)] for p in files]
         out += "<p>Per-realization files read by the report:</p>" + _table(["file", "sha256"], rows, left=2)
-    out += (f"<h3>Scene '{html.escape(scene.name)}' (sha256 {html.escape(scene.sha256)})</h3>"
-            f"<pre>{html.escape(str(ens.attrs.get('scene', scene.to_yaml())))}</pre>")
+    out += (
+        f"<h3>Scene '{html.escape(scene.name)}' (sha256 {html.escape(scene.sha256)})</h3>"
+        f"<pre>{html.escape(str(ens.attrs.get('scene', scene.to_yaml())))}</pre>"
+    )
     out += f"<h3>History</h3><pre>{html.escape(str(ens.attrs.get('history', '')))}</pre>"
     return out
 
 
-def _read_realization_files(realizations: Sequence[Realization], kind: str, limit: int
-                            ) -> dict[int, xr.Dataset]:
+def _read_realization_files(realizations: Sequence[Realization], kind: str, limit: int) -> dict[int, xr.Dataset]:
     out = {}
     for r in realizations:
         if kind in r.files and len(out) < limit:
@@ -805,16 +880,25 @@ def study_sections(studies: Sequence[Path], out_dir: Path) -> str:
         name = str(ds.attrs.get("study_name", Path(path).stem))
         figures = plot_pareto(ds, out_dir, prefix=f"study_{name}_")
         parts.append(
-            f'<h3>{html.escape(name)}</h3><p>{html.escape(str(ds.attrs.get("study_description", "")))} '
+            f"<h3>{html.escape(name)}</h3><p>{html.escape(str(ds.attrs.get('study_description', '')))} "
             f"Seeds {html.escape(str(ds.attrs.get('study_seeds', '')))}; a misfit below its noise column is "
-            "not distinguishable from seed-to-seed variation.</p>" + study_table_html(ds)
-            + "".join(f'<figure><img src="{html.escape(f.name)}" alt="{html.escape(f.stem)}"></figure>'
-                      for f in figures))
+            "not distinguishable from seed-to-seed variation.</p>"
+            + study_table_html(ds)
+            + "".join(
+                f'<figure><img src="{html.escape(f.name)}" alt="{html.escape(f.stem)}"></figure>' for f in figures
+            )
+        )
     return '<h2 id="study">Speed against accuracy</h2>' + "".join(parts) if parts else ""
 
 
-def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Path] = (),
-                 compare: Sequence[Path] = (), studies: Sequence[Path] = ()) -> Path:
+def build_report(
+    scene: Scene,
+    ens_path: Path,
+    out_dir: Path,
+    files: Sequence[Path] = (),
+    compare: Sequence[Path] = (),
+    studies: Sequence[Path] = (),
+) -> Path:
     """Write ``index.html`` and its figures into ``out_dir`` (which must exist, empty).
 
     Parameters
@@ -871,8 +955,7 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
     if strains:
         k, s = next(iter(strains.items()))
         put("strain_panels", plotting.strain_panels(s, png["strain_panels"], scene=scene))
-        put("shear_panels", plotting.strain_panels(s, png["shear_panels"], field="max_shear_strain",
-                                                   scene=scene))
+        put("shear_panels", plotting.strain_panels(s, png["shear_panels"], field="max_shear_strain", scene=scene))
         shown = f"realization {k} (seed {s.attrs.get('seed', '?')})"
     put("vp_realizations", fig_vp_realizations(models, png["vp_realizations"]))
     put("ensemble_maps", fig_ensemble_maps(ens, png["ensemble_maps"]))
@@ -902,16 +985,20 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
     parts = [
         f"<h1>Fault-zone ensemble report: {html.escape(scene.name)}</h1>",
         f"<p>{html.escape(scene.description)}</p>",
-        "<p>" + html.escape(
+        "<p>"
+        + html.escape(
             f"{n} realization(s); {scene.fault.dip:g}-degree {scene.fault.direction} basement fault "
             f"(hanging wall to the {scene.fault.dip_direction}), throws "
             f"{', '.join(f'{t:g}' for t in ens['throw'].values)} m; dynamic friction {mu}. "
             f"At {t_last:g} m throw the fitted fault dips {_fmt(dip)} ± {_fmt(dip_sd, 2)} degrees "
             f"(mean ± std over realizations). Fault-zone threshold: max shear strain > "
             f"{ens.attrs.get('threshold_max_shear_strain')} or |eps_v| > "
-            f"{ens.attrs.get('threshold_volumetric_strain')}.") + "</p>",
+            f"{ens.attrs.get('threshold_volumetric_strain')}."
+        )
+        + "</p>",
         '<p class="note">' + html.escape(str(ens.attrs.get("masking", ""))) + ".</p>",
-        "<ul>" + "".join(f'<li><a href="#{s}">{html.escape(FIGURES[s][0])}</a></li>' for s in FIGURES)
+        "<ul>"
+        + "".join(f'<li><a href="#{s}">{html.escape(FIGURES[s][0])}</a></li>' for s in FIGURES)
         + '<li><a href="#metrics">Metric tables</a></li><li><a href="#provenance">Provenance</a></li></ul>',
         _section("strain_panels", written, no_files, shown),
         _section("shear_panels", written, no_files, shown),
@@ -924,17 +1011,22 @@ def build_report(scene: Scene, ens_path: Path, out_dir: Path, files: Sequence[Pa
         _section("sem_decay", written),
         _section("shot_gathers", written, "no shots in this scene or no shots.nc given"),
         _section("shot_spread", written, "no shots in this scene"),
-        _section("friction_strain_panels", written, "no other scene given (--compare), or its strain.nc "
-                 "files are not where its ensemble.nc recorded them"),
+        _section(
+            "friction_strain_panels",
+            written,
+            "no other scene given (--compare), or its strain.nc files are not where its ensemble.nc recorded them",
+        ),
         _section("dip_vs_friction", written, "no other scene given (--compare)"),
         study_sections(studies, out_dir),
         '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
         f"pipeline.report {html.escape(__version__)}.</p>",
     ]
-    page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>{html.escape(scene.name)}: fault-zone ensemble report</title>"
-            f"<style>{CSS}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n")
+    page = (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{html.escape(scene.name)}: fault-zone ensemble report</title>"
+        f"<style>{CSS}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n"
+    )
     index = out_dir / "index.html"
     index.write_text(page, encoding="utf-8")
     return index
@@ -952,13 +1044,13 @@ def _run(args: argparse.Namespace) -> None:
     if out.is_dir():
         foreign = [p.name for p in out.iterdir() if not (p.name == "index.html" or p.suffix == ".png")]
         if foreign:
-            raise InputError(f"{out}: not a report folder (holds {', '.join(sorted(foreign)[:3])}); "
-                             "refusing to replace it")
+            raise InputError(
+                f"{out}: not a report folder (holds {', '.join(sorted(foreign)[:3])}); refusing to replace it"
+            )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        build_report(scene, ens_path, tmp, files, [Path(p) for p in args.compare],
-                     [Path(p) for p in args.study])
+        build_report(scene, ens_path, tmp, files, [Path(p) for p in args.compare], [Path(p) for p in args.study])
         os.chmod(tmp, 0o755)
         if out.exists():
             old = out.with_name(f".{out.name}.old")
@@ -980,12 +1072,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scene", required=True, help="scene YAML file")
     parser.add_argument("--input", required=True, help="ensemble.nc of the scene")
     parser.add_argument("--out", required=True, help="output folder (index.html and PNG figures)")
-    parser.add_argument("--compare", action="append", default=[], metavar="ENSEMBLE",
-                        help="ensemble.nc of another scene for the dip-against-friction figure (repeatable)")
-    parser.add_argument("--study", action="append", default=[], metavar="STUDY",
-                        help="study.nc of pipeline.study: its table and Pareto figures (repeatable)")
-    parser.add_argument("files", nargs="*", metavar="FILE",
-                        help="per-realization strain.nc, model.nc, shots.nc, dem.nc files")
+    parser.add_argument(
+        "--compare",
+        action="append",
+        default=[],
+        metavar="ENSEMBLE",
+        help="ensemble.nc of another scene for the dip-against-friction figure (repeatable)",
+    )
+    parser.add_argument(
+        "--study",
+        action="append",
+        default=[],
+        metavar="STUDY",
+        help="study.nc of pipeline.study: its table and Pareto figures (repeatable)",
+    )
+    parser.add_argument(
+        "files", nargs="*", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc, dem.nc files"
+    )
     return stage_entry(_run, parser, argv)
 
 

@@ -1,6 +1,6 @@
 """Stage ``rockphys``: P and S velocity and density from gridded volumetric strain.
 
-Recipe (DESIGN.md §4.3, the paper's quadratic law)::
+Recipe (docs/design.md §4.3, the paper's quadratic law)::
 
     python -m pipeline.rockphys --scene S.yaml --input strain.nc --out model.nc
 
@@ -309,12 +309,12 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
     names = " ".join(scene.material_names)
     if strain.attrs.get("material_names", names) != names:
         raise InputError(
-            f"{source}: material_names '{strain.attrs.get('material_names')}' differ from the "
-            f"scene's '{names}'"
+            f"{source}: material_names '{strain.attrs.get('material_names')}' differ from the scene's '{names}'"
         )
     try:
-        f = rock_properties(strain["volumetric_strain"].values, strain["material"].values,
-                            strain["rock_mask"].values, scene)
+        f = rock_properties(
+            strain["volumetric_strain"].values, strain["material"].values, strain["rock_mask"].values, scene
+        )
     except ValueError as exc:
         if isinstance(exc, ConfigError):
             raise
@@ -329,51 +329,101 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
     dims = ("throw", "z", "x")
     rp = scene.rockphys
     fill = rp.fill_above_surface
-    rho_name = ("density by mass conservation rho0/(1+e)" if rp.density_law == "mass_conservation"
-                else "density by Gardner's law")
+    rho_name = (
+        "density by mass conservation rho0/(1+e)"
+        if rp.density_law == "mass_conservation"
+        else "density by Gardner's law"
+    )
     ds = xr.Dataset(
         {
-            "vp": (dims, f.vp, {
-                "units": "m s-1", "long_name": "P-wave velocity (paper quadratic law of eps_v)",
-                "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
-            }),
-            "vs": (dims, f.vs, {
-                "units": "m s-1", "long_name": "S-wave velocity Vp/sqrt(3)",
-                "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
-            }),
-            "rho": (dims, f.rho, {
-                "units": "kg m-3", "long_name": rho_name,
-                "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
-            }),
-            "rock_mask": (dims, strain["rock_mask"].values.astype(np.int8), {
-                "units": "1", "long_name": "rock mask (1 rock, 0 no rock), copied from strain.nc",
-                "flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "no_rock rock",
-            }),
-            "material": (dims, strain["material"].values.astype(np.int32), {
-                "units": "1", "long_name": "dominant material index (-1 outside rock)",
-                "flag_meanings": names,
-            }),
-            "volumetric_strain_clamped_count": (("throw",), clamped, {
-                "units": "count", "long_name": "rock cells with volumetric strain outside [-1, 1], clamped",
-            }),
-            "clamped_low_count": (("throw",), count["low"], {
-                "units": "count", "long_name": "rock cells with volumetric strain below -1, clamped",
-            }),
-            "clamped_high_count": (("throw",), count["high"], {
-                "units": "count", "long_name": "rock cells with volumetric strain above 1, clamped",
-            }),
-            "density_capped_count": (("throw",), count["capped"], {
-                "units": "count",
-                "long_name": f"rock cells with 1 + eps_v below {rp.min_volume_ratio}, density capped",
-            }),
-            "extended_below_count": (("throw",), count["below"], {
-                "units": "count",
-                "long_name": "cells without rock below a column's rock, given its lowest rock cell's values",
-            }),
+            "vp": (
+                dims,
+                f.vp,
+                {
+                    "units": "m s-1",
+                    "long_name": "P-wave velocity (paper quadratic law of eps_v)",
+                    "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
+                },
+            ),
+            "vs": (
+                dims,
+                f.vs,
+                {
+                    "units": "m s-1",
+                    "long_name": "S-wave velocity Vp/sqrt(3)",
+                    "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
+                },
+            ),
+            "rho": (
+                dims,
+                f.rho,
+                {
+                    "units": "kg m-3",
+                    "long_name": rho_name,
+                    "comment": f"cells without rock above the surface: {fill}; below the rock: lowest rock cell",
+                },
+            ),
+            "rock_mask": (
+                dims,
+                strain["rock_mask"].values.astype(np.int8),
+                {
+                    "units": "1",
+                    "long_name": "rock mask (1 rock, 0 no rock), copied from strain.nc",
+                    "flag_values": np.array([0, 1], dtype=np.int8),
+                    "flag_meanings": "no_rock rock",
+                },
+            ),
+            "material": (
+                dims,
+                strain["material"].values.astype(np.int32),
+                {
+                    "units": "1",
+                    "long_name": "dominant material index (-1 outside rock)",
+                    "flag_meanings": names,
+                },
+            ),
+            "volumetric_strain_clamped_count": (
+                ("throw",),
+                clamped,
+                {
+                    "units": "count",
+                    "long_name": "rock cells with volumetric strain outside [-1, 1], clamped",
+                },
+            ),
+            "clamped_low_count": (
+                ("throw",),
+                count["low"],
+                {
+                    "units": "count",
+                    "long_name": "rock cells with volumetric strain below -1, clamped",
+                },
+            ),
+            "clamped_high_count": (
+                ("throw",),
+                count["high"],
+                {
+                    "units": "count",
+                    "long_name": "rock cells with volumetric strain above 1, clamped",
+                },
+            ),
+            "density_capped_count": (
+                ("throw",),
+                count["capped"],
+                {
+                    "units": "count",
+                    "long_name": f"rock cells with 1 + eps_v below {rp.min_volume_ratio}, density capped",
+                },
+            ),
+            "extended_below_count": (
+                ("throw",),
+                count["below"],
+                {
+                    "units": "count",
+                    "long_name": "cells without rock below a column's rock, given its lowest rock cell's values",
+                },
+            ),
         },
-        coords={
-            name: (name, strain[name].values, dict(strain[name].attrs)) for name in ("throw", "z", "x")
-        },
+        coords={name: (name, strain[name].values, dict(strain[name].attrs)) for name in ("throw", "z", "x")},
         attrs={
             "material_names": names,
             "vp_law": rp.vp_law,
@@ -409,11 +459,17 @@ def run(args: argparse.Namespace) -> Path:
     strain = read_dataset(args.input, STRAIN_REQUIRED)
     ds = compute_model(strain, scene, source=str(args.input))
     if ds.attrs["clamped_cells"] or ds.attrs["density_capped_cells"]:
-        log.warning("%d cell(s) clamped to [-1, 1], %d density-capped",
-                    ds.attrs["clamped_cells"], ds.attrs["density_capped_cells"])
+        log.warning(
+            "%d cell(s) clamped to [-1, 1], %d density-capped",
+            ds.attrs["clamped_cells"],
+            ds.attrs["density_capped_cells"],
+        )
     realization = strain.attrs.get("realization")
     return write_dataset(
-        ds, args.out, stage="rockphys", scene=scene,
+        ds,
+        args.out,
+        stage="rockphys",
+        scene=scene,
         realization=int(realization) if realization is not None else None,
         seed=int(strain.attrs["seed"]) if "seed" in strain.attrs else None,
         inputs=[args.input],

@@ -1,4 +1,4 @@
-"""Speed against accuracy: sweep the knobs of DESIGN.md §6 and measure cost and error.
+"""Speed against accuracy: sweep the knobs of docs/design.md §6 and measure cost and error.
 
 A study (``config/studies/*.yaml``, schema ``workflow/schemas/study.schema.yaml``) names a
 base scene, the overrides that make its finest (reference) setting, several seeds, and
@@ -96,8 +96,16 @@ def load_study(path: str | Path) -> Study:
                 _scene_for(base, reference, overrides, raw["seeds"])
             except ConfigError as exc:
                 raise ConfigError(f"{path}: knobs.{knob}.settings.{i}: {exc}") from None
-    return Study(raw["name"], raw.get("description", ""), base, tuple(raw["seeds"]),
-                 raw.get("upto", "model"), reference, tuple(settings), path)
+    return Study(
+        raw["name"],
+        raw.get("description", ""),
+        base,
+        tuple(raw["seeds"]),
+        raw.get("upto", "model"),
+        reference,
+        tuple(settings),
+        path,
+    )
 
 
 def _scene_for(base: Scene, reference: dict[str, Any], overrides: dict[str, Any], seeds: Sequence[int]) -> Scene:
@@ -284,8 +292,9 @@ def trace_misfit(traces: list[tuple[np.ndarray, np.ndarray]], reference: list[tu
         if tr.shape[:-1] != ref_mean.shape[:-1]:
             return float("nan")  # another acquisition: not comparable
         flat = tr.reshape(-1, tr.shape[-1])
-        resampled.append(np.array([np.interp(t_ref, t, row, right=np.nan) for row in flat]).reshape(
-            *tr.shape[:-1], t_ref.size))
+        resampled.append(
+            np.array([np.interp(t_ref, t, row, right=np.nan) for row in flat]).reshape(*tr.shape[:-1], t_ref.size)
+        )
     mean = np.mean(resampled, axis=0)
     valid = np.isfinite(mean)
     return float(np.linalg.norm((mean - ref_mean)[valid]) / np.linalg.norm(ref_mean[valid]))
@@ -382,12 +391,17 @@ UNITS = {
 
 
 def _to_dataset(study: Study, rows: list[dict[str, Any]]) -> xr.Dataset:
-    ds = xr.Dataset(coords={"setting": ("setting", np.arange(len(rows)),
-                                        {"units": "1", "long_name": "setting index"})})
-    ds["knob"] = ("setting", np.array([r["knob"] for r in rows], dtype=object),
-                  {"units": "1", "long_name": "knob swept by this setting"})
-    ds["label"] = ("setting", np.array([r["setting"] for r in rows], dtype=object),
-                   {"units": "1", "long_name": "scene overrides of this setting"})
+    ds = xr.Dataset(coords={"setting": ("setting", np.arange(len(rows)), {"units": "1", "long_name": "setting index"})})
+    ds["knob"] = (
+        "setting",
+        np.array([r["knob"] for r in rows], dtype=object),
+        {"units": "1", "long_name": "knob swept by this setting"},
+    )
+    ds["label"] = (
+        "setting",
+        np.array([r["setting"] for r in rows], dtype=object),
+        {"units": "1", "long_name": "scene overrides of this setting"},
+    )
     for name in rows[0]:
         if name in ("knob", "setting"):
             continue
@@ -396,12 +410,14 @@ def _to_dataset(study: Study, rows: list[dict[str, Any]]) -> xr.Dataset:
             long_name = f"normalised L2 misfit of the ensemble-mean {name[:-7]} against the reference"
         if name.endswith("_noise"):
             long_name = f"misfit of the ensemble-mean {name[:-6]} expected from seed noise alone"
-        ds[name] = ("setting", np.array([r[name] for r in rows], dtype=float),
-                    {"units": units, "long_name": long_name})
-    ds.attrs.update(study_name=study.name, study_description=study.description,
-                    study_seeds=" ".join(map(str, study.seeds)),
-                    study_reference=yaml.safe_dump(study.reference).strip(),
-                    study_file=Path(study.source).read_text())
+        ds[name] = ("setting", np.array([r[name] for r in rows], dtype=float), {"units": units, "long_name": long_name})
+    ds.attrs.update(
+        study_name=study.name,
+        study_description=study.description,
+        study_seeds=" ".join(map(str, study.seeds)),
+        study_reference=yaml.safe_dump(study.reference).strip(),
+        study_file=Path(study.source).read_text(),
+    )
     return ds
 
 
@@ -421,8 +437,7 @@ def _axes_for(sub: xr.Dataset, error: str) -> tuple[str, str, str | None]:
 COST_LABELS = {"wall_time": "wall time per realization [s]", "grid_point_updates": "seismic grid-point updates"}
 
 
-def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_misfit",
-                prefix: str = "") -> list[Path]:
+def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_misfit", prefix: str = "") -> list[Path]:
     """One cost-against-error PNG per knob, the seed-noise band shaded.
 
     DEM and grid knobs: wall time against ``error``; seismic knobs (those that leave the
@@ -488,8 +503,10 @@ def study_table_html(ds: xr.Dataset) -> str:
         cells = "".join(
             f"<td>{fmt.format(float(ds[name].values[i]))}</td>" for name, _, fmt in TABLE_COLUMNS if name in ds
         )
-        rows.append(f"<tr><td>{html.escape(str(ds['knob'].values[i]))}</td>"
-                    f"<td>{html.escape(str(ds['label'].values[i]))}</td>{cells}</tr>")
+        rows.append(
+            f"<tr><td>{html.escape(str(ds['knob'].values[i]))}</td>"
+            f"<td>{html.escape(str(ds['label'].values[i]))}</td>{cells}</tr>"
+        )
     head = "".join(f"<th>{label}</th>" for name, label, _ in TABLE_COLUMNS if name in ds)
     return f"<table><tr><th>knob</th><th>setting</th>{head}</tr>{''.join(rows)}</table>"
 

@@ -39,8 +39,10 @@ def _run(args: argparse.Namespace) -> None:
             fh.write(f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n")
             fh.write(scene.to_yaml())
         publish(tmp, out)
-    print(f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "
-          f"outputs: {', '.join(scene.outputs)}")
+    print(
+        f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "
+        f"outputs: {', '.join(scene.outputs)}"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

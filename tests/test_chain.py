@@ -2,7 +2,7 @@
 
 The hanging wall moves down by the requested throw while the footwall stays; bonds break
 only in the zone above the basement fault; the gridded strain is concentrated along the
-fault (issue 3's and issue 4's default-scene checks).
+fault (the DEM and strain default-scene checks).
 """
 
 from __future__ import annotations
@@ -25,8 +25,9 @@ def default_chain(tmp_path_factory, scene):
     folder = tmp_path_factory.mktemp("chain")
     d, p = scene.domain, scene.particles
     packing = pack.pack_discs(d.width, d.height, p.diameter_min, p.diameter_max, scene.seed_of(0))
-    packing_path = write_dataset(pack.packing_dataset(scene, packing), folder / "packing.nc", stage="pack",
-                                 scene=scene, realization=0)
+    packing_path = write_dataset(
+        pack.packing_dataset(scene, packing), folder / "packing.nc", stage="pack", scene=scene, realization=0
+    )
     dem_path = driver.run_fault(DEFAULT_SCENE, packing_path, folder / "dem.nc")
     return scene, dem_path
 

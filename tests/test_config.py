@@ -146,7 +146,9 @@ def test_entry_point_exit_code_2_one_line(tmp_path, scene_dict):
     out = tmp_path / "p.nc"
     proc = subprocess.run(
         [sys.executable, "-m", "pipeline.validate", "--scene", str(path)],
-        capture_output=True, text=True, cwd=ROOT,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
     )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "fault.dip" in proc.stderr

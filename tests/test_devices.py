@@ -42,8 +42,9 @@ def _holder(count: int) -> subprocess.Popen:
         "import sys; from pipeline.devices import acquire_device; "
         f"print(acquire_device('cuda:auto', count={count}), flush=True); sys.stdin.read()"
     )
-    return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT)
+    return subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT
+    )
 
 
 def test_concurrent_jobs_get_distinct_gpus():

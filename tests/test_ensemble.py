@@ -20,7 +20,7 @@ from pipeline import ensemble, metrics
 from pipeline.io import write_dataset
 
 MARKER_THICKNESS = 10.0  # [m] initial thickness of the synthetic marker bands
-BAND_SIGMA = 3.0         # [m] Gaussian half-width of the synthetic shear band
+BAND_SIGMA = 3.0  # [m] Gaussian half-width of the synthetic shear band
 
 
 def _a(units: str, long_name: str) -> dict[str, str]:
@@ -57,8 +57,7 @@ def synthetic_fields(scene, dip: float, rng: np.random.Generator, holes: float =
     for i, t in enumerate(throws):
         band, dist = gaussian_band(xx, zz, x0, dip, side, BAND_SIGMA, 0.1 + 0.03 * t)
         hanging = side * dist < 0
-        surface_col = np.where(side * (x - (x0 - side * height / math.tan(math.radians(dip)))) > 0,
-                               height - t, height)
+        surface_col = np.where(side * (x - (x0 - side * height / math.tan(math.radians(dip)))) > 0, height - t, height)
         rock = zz < surface_col[None, :]
         rock &= rng.random(zz.shape) > holes
         z_initial = np.where(hanging, zz + t, zz)
@@ -79,8 +78,9 @@ def grid_coords(f: dict) -> dict:
     }
 
 
-def write_realization(folder: Path, scene, k: int, dip: float, *, shots: bool = True, dem: bool = True,
-                      holes: float = 0.02) -> list[Path]:
+def write_realization(
+    folder: Path, scene, k: int, dip: float, *, shots: bool = True, dem: bool = True, holes: float = 0.02
+) -> list[Path]:
     """Write strain.nc, model.nc (and shots.nc, dem.nc) of realization ``k``; return the paths."""
     rng = np.random.default_rng(100 + k)
     f = synthetic_fields(scene, dip, rng, holes)
@@ -108,22 +108,26 @@ def write_realization(folder: Path, scene, k: int, dip: float, *, shots: bool = 
             "vs": (dims, np.where(rock, vp / math.sqrt(3), 0.0), _a("m s-1", "S velocity")),
             "rho": (dims, np.where(rock, 2300.0 / (1 + e), 0.0), _a("kg m-3", "density")),
             "rock_mask": (dims, f["rock"], _a("1", "rock mask")),
-            "volumetric_strain_clamped_count": (("throw",), np.zeros(f["throws"].size, np.int64),
-                                                _a("1", "clamped cells")),
+            "volumetric_strain_clamped_count": (
+                ("throw",),
+                np.zeros(f["throws"].size, np.int64),
+                _a("1", "clamped cells"),
+            ),
         },
         coords=grid_coords(f),
     )
-    paths.append(write_dataset(model, folder / "model.nc", stage="rockphys", scene=scene, realization=k,
-                               inputs=[paths[0]]))
+    paths.append(
+        write_dataset(model, folder / "model.nc", stage="rockphys", scene=scene, realization=k, inputs=[paths[0]])
+    )
     if shots:
-        paths.append(write_dataset(synthetic_shots(rng, k), folder / "shots.nc", stage="seismic",
-                                   scene=scene, realization=k))
+        paths.append(
+            write_dataset(synthetic_shots(rng, k), folder / "shots.nc", stage="seismic", scene=scene, realization=k)
+        )
     if dem:
         throws = np.concatenate([[0.0], f["throws"]])
         d = xr.Dataset(
             {
-                "broken_bonds_total": (("throw",), (5 * throws + k).astype(np.int64),
-                                       _a("1", "broken bonds so far")),
+                "broken_bonds_total": (("throw",), (5 * throws + k).astype(np.int64), _a("1", "broken bonds so far")),
                 "n_bonds_initial": ((), 1000, _a("1", "bonds in the settled packing")),
             },
             coords={"throw": ("throw", throws, _a("m", "vertical throw"))},
@@ -132,8 +136,7 @@ def write_realization(folder: Path, scene, k: int, dip: float, *, shots: bool = 
     return paths
 
 
-def synthetic_shots(rng: np.random.Generator, k: int, n_shot: int = 2, n_rec: int = 12, nt: int = 120
-                    ) -> xr.Dataset:
+def synthetic_shots(rng: np.random.Generator, k: int, n_shot: int = 2, n_rec: int = 12, nt: int = 120) -> xr.Dataset:
     """Shot gathers: a Ricker arrival whose time depends on the realization, plus noise."""
     t = np.arange(nt) * 2e-3
     rx = np.linspace(10.0, 230.0, n_rec)
@@ -196,9 +199,9 @@ def ensemble_ds(ensemble_files, scene4):
 def _masked_sample(rng, n=7, shape=(3, 5, 6)):
     a = rng.normal(size=(n, *shape))
     a[rng.random(a.shape) < 0.3] = np.nan  # cells rock in some realizations and not others
-    a[:, 0, 0, 0] = np.nan                 # never rock
-    a[1:, 0, 0, 1] = np.nan                # rock once: mean defined, std not
-    a[:, 0, 0, 2] = 4.25                   # constant
+    a[:, 0, 0, 0] = np.nan  # never rock
+    a[1:, 0, 0, 1] = np.nan  # rock once: mean defined, std not
+    a[:, 0, 0, 2] = 4.25  # constant
     return a
 
 
@@ -248,8 +251,7 @@ def test_trace_statistics_match_numpy():
     for s in range(2):
         for r in range(4):
             c = np.corrcoef(t[:, s, 0, r, :])
-            np.testing.assert_allclose(st["correlation_mean"][s, 0, r], c[np.triu_indices(5, 1)].mean(),
-                                       rtol=1e-12)
+            np.testing.assert_allclose(st["correlation_mean"][s, 0, r], c[np.triu_indices(5, 1)].mean(), rtol=1e-12)
         g = np.corrcoef(t[:, s, 0].reshape(5, -1))
         np.testing.assert_allclose(st["gather_correlation"][:, :, s, 0], g, rtol=1e-12, atol=1e-14)
 
@@ -303,8 +305,11 @@ def test_ensemble_fields_match_numpy_on_files(ensemble_ds, ensemble_files, scene
         zone = rock & ((shear > 0.05) | (np.abs(eps) > 0.02))
     np.testing.assert_allclose(ds["fault_zone_probability"].values, zone.mean(0))
     # SEM decay: at n = N it is the cell mean of the per-cell SEM
-    np.testing.assert_allclose(ds["vp_sem_domain_mean"].isel(n_realizations=-1).values,
-                               np.nanmean(ds["vp_sem"].values, axis=(1, 2)), rtol=1e-10)
+    np.testing.assert_allclose(
+        ds["vp_sem_domain_mean"].isel(n_realizations=-1).values,
+        np.nanmean(ds["vp_sem"].values, axis=(1, 2)),
+        rtol=1e-10,
+    )
     assert np.isnan(ds["vp_sem_domain_mean"].isel(n_realizations=0).values).all()
     # trace statistics
     traces = np.stack([xr.open_dataset(p)["traces"].values for p in ensemble_files if p.name == "shots.nc"])
@@ -322,12 +327,10 @@ def test_ensemble_metrics_recover_synthetic_truth(ensemble_ds, scene4):
     ds = ensemble_ds
     h = scene4.grid.spacing
     # dip of each realization's band (small 240 x 60 m grid): within 1.5 degrees
-    np.testing.assert_allclose(ds["fault_dip"].values, np.array(DIPS)[:, None] + 0 * ds["throw"].values,
-                               atol=1.5)
+    np.testing.assert_allclose(ds["fault_dip"].values, np.array(DIPS)[:, None] + 0 * ds["throw"].values, atol=1.5)
     # throw on the marker bands: within one grid spacing
     np.testing.assert_allclose(ds["fault_throw"].values, np.broadcast_to(ds["throw"].values, (4, 4)), atol=h)
-    np.testing.assert_allclose(ds["surface_throw"].values, np.broadcast_to(ds["throw"].values, (4, 4)),
-                               atol=1e-9)
+    np.testing.assert_allclose(ds["surface_throw"].values, np.broadcast_to(ds["throw"].values, (4, 4)), atol=1e-9)
     # width of a Gaussian band of amplitude A above the threshold: 2 sigma sqrt(2 ln(A / thr))
     amp = 0.1 + 0.03 * ds["throw"].values
     thr = scene4.ensemble.threshold_max_shear_strain
@@ -338,8 +341,16 @@ def test_ensemble_metrics_recover_synthetic_truth(ensemble_ds, scene4):
 def test_ensemble_attributes_are_cf(ensemble_ds):
     for name, var in list(ensemble_ds.data_vars.items()) + list(ensemble_ds.coords.items()):
         assert "units" in var.attrs and "long_name" in var.attrs, name
-    for name in ("vp_mean", "vp_std", "vp_quantile", "fault_zone_probability", "traces_std",
-                 "volumetric_strain_count", "fault_dip_mean", "rms_amplitude"):
+    for name in (
+        "vp_mean",
+        "vp_std",
+        "vp_quantile",
+        "fault_zone_probability",
+        "traces_std",
+        "volumetric_strain_count",
+        "fault_dip_mean",
+        "rms_amplitude",
+    ):
         assert "cell_methods" in ensemble_ds[name].attrs, name
     assert ensemble_ds["vp_mean"].attrs["cell_methods"].startswith("realization: mean")
 
@@ -349,8 +360,7 @@ def test_ensemble_attributes_are_cf(ensemble_ds):
 # ------------------------------------------------------------------------------------------
 
 
-def _band_field(dip, side, *, h=2.0, width=600.0, height=150.0, sigma=4.0, amplitude=0.3, seed=0,
-                distractors=True):
+def _band_field(dip, side, *, h=2.0, width=600.0, height=150.0, sigma=4.0, amplitude=0.3, seed=0, distractors=True):
     rng = np.random.default_rng(seed)
     x = np.arange(h / 2, width, h)
     z = np.arange(h / 2, height, h)
@@ -484,14 +494,20 @@ def test_throw_on_synthetic_markers(throw):
 
 def test_collect_groups_by_attributes_not_names(tmp_path, scene):
     paths = write_realization(tmp_path, scene, 1, 60.0, shots=False) + write_realization(
-        tmp_path, scene, 0, 60.0, shots=False)
+        tmp_path, scene, 0, 60.0, shots=False
+    )
     renamed = []
     for i, p in enumerate(paths):  # names say nothing
         q = tmp_path / f"file{i}.nc"
         p.rename(q)
         renamed.append(q)
-    packing = write_dataset(xr.Dataset({"x": ("particle", np.zeros(3), _a("m", "x"))}),
-                            tmp_path / "packing.nc", stage="pack", scene=scene, realization=0)
+    packing = write_dataset(
+        xr.Dataset({"x": ("particle", np.zeros(3), _a("m", "x"))}),
+        tmp_path / "packing.nc",
+        stage="pack",
+        scene=scene,
+        realization=0,
+    )
     groups = ensemble.collect_inputs([*renamed, packing])  # packing.nc is skipped
     assert [g.index for g in groups] == [0, 1]
     assert set(groups[0].files) == {"strain", "model", "dem"}
@@ -533,8 +549,13 @@ def _bad_cases(tmp_path, scene, files):
     wrong_units = xr.open_dataset(strain0).load()
     wrong_units["volumetric_strain"].attrs["units"] = "%"
     bad = write_dataset(wrong_units, tmp_path / "bad" / "strain.nc", stage="grid", scene=scene, realization=0)
-    packing = write_dataset(xr.Dataset({"x": ("particle", np.zeros(3), _a("m", "x"))}),
-                            tmp_path / "study.nc", stage="study", scene=scene, realization=0)
+    packing = write_dataset(
+        xr.Dataset({"x": ("particle", np.zeros(3), _a("m", "x"))}),
+        tmp_path / "study.nc",
+        stage="study",
+        scene=scene,
+        realization=0,
+    )
     model_only = [p for p in files if p.name == "model.nc"][:1]
     return {
         "missing": [str(tmp_path / "nope.nc")],
@@ -588,10 +609,11 @@ def test_real_grid_and_rockphys_outputs(tmp_path, scene):
         dem = gm.dem_dataset(throws, xs, zs, r, np.zeros(x.size, np.int32))
         d = tmp_path / f"r{k}"
         write_dataset(dem, d / "dem.nc", stage="fault", scene=scene, realization=k)
-        assert gm.main(["--scene", str(scene_path), "--input", str(d / "dem.nc"),
-                        "--out", str(d / "strain.nc")]) == 0
-        assert rockphys.main(["--scene", str(scene_path), "--input", str(d / "strain.nc"),
-                              "--out", str(d / "model.nc")]) == 0
+        assert gm.main(["--scene", str(scene_path), "--input", str(d / "dem.nc"), "--out", str(d / "strain.nc")]) == 0
+        assert (
+            rockphys.main(["--scene", str(scene_path), "--input", str(d / "strain.nc"), "--out", str(d / "model.nc")])
+            == 0
+        )
         files += [d / "strain.nc", d / "model.nc"]
     out = tmp_path / "ensemble.nc"
     assert ensemble.main(["--scene", str(scene_path), "--out", str(out), *map(str, files)]) == 0
@@ -600,8 +622,6 @@ def test_real_grid_and_rockphys_outputs(tmp_path, scene):
     assert np.isnan(ds["fault_dip"].values[:, ~moved]).all()  # throw 0: no band
     np.testing.assert_allclose(ds["fault_dip"].values[:, moved], np.array([[56.0] * 4, [64.0] * 4]), atol=1.0)
     h = scene.grid.spacing
-    np.testing.assert_allclose(ds["fault_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)),
-                               atol=h)
-    np.testing.assert_allclose(ds["surface_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)),
-                               atol=h / 2)
+    np.testing.assert_allclose(ds["fault_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)), atol=h)
+    np.testing.assert_allclose(ds["surface_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)), atol=h / 2)
     assert np.nanmin(ds["vp_mean"].values) > 1000.0  # no air fill in the rock statistics

@@ -1,4 +1,4 @@
-"""Stability at the extremes of the parameters (issue 7): each case either runs correctly or
+"""Stability at the extremes of the parameters: each case either runs correctly or
 refuses with a clear message; none gives a silent wrong result.
 
 | parameter                    | extreme                     | documented outcome                          |
@@ -82,8 +82,17 @@ def test_friction_extremes_on_an_incline(mu_s, mu_d, tan_theta, expected):
 def test_tangential_to_normal_stiffness_ratio(ratio):
     k = 7.8e9
     x, z = hex_lattice(8.0, 7.0, R)
-    eng = engine(x + 0.5, z, materials=[rock(k_tan=ratio * k)], boundaries=box_boundaries(9.0, 20.0, 0.3),
-                 gravity=G, friction=True, bonds=True, bond_range=0.05 * R, damping=0.0)
+    eng = engine(
+        x + 0.5,
+        z,
+        materials=[rock(k_tan=ratio * k)],
+        boundaries=box_boundaries(9.0, 20.0, 0.3),
+        gravity=G,
+        friction=True,
+        bonds=True,
+        bond_range=0.05 * R,
+        damping=0.0,
+    )
     # tau follows the stiffest spring
     assert eng.step_info.base == pytest.approx(math.sqrt(M / (k * max(1.0, ratio))), rel=1e-9)
     eng.form_bonds()
@@ -126,8 +135,15 @@ def test_radius_ratio_09_packs_and_runs():
 
     packing = pack.pack_discs(60.0, 30.0, 3.6, 4.0, seed=3)
     assert packing.radius.min() >= 1.8 - 1e-12 and packing.radius.max() <= 2.0 + 1e-12
-    eng = engine(packing.x, packing.z, radius=packing.radius, boundaries=box_boundaries(60.0, 60.0, 0.3),
-                 gravity=G, friction=True, damping=100.0)
+    eng = engine(
+        packing.x,
+        packing.z,
+        radius=packing.radius,
+        boundaries=box_boundaries(60.0, 60.0, 0.3),
+        gravity=G,
+        friction=True,
+        damping=100.0,
+    )
     eng.run(500)
     assert np.isfinite(eng.positions()).all()
 
@@ -138,8 +154,15 @@ def test_two_particles_pack_and_run():
 
     packing = pack.pack_discs(4.5, 2.5, 2.0, 2.2, seed=1)
     assert packing.radius.size == 2
-    eng = engine(packing.x, packing.z, radius=packing.radius, boundaries=box_boundaries(4.5, 10.0, 0.3),
-                 gravity=G, friction=True, damping=100.0)
+    eng = engine(
+        packing.x,
+        packing.z,
+        radius=packing.radius,
+        boundaries=box_boundaries(4.5, 10.0, 0.3),
+        gravity=G,
+        friction=True,
+        damping=100.0,
+    )
     eng.run(2000)
     x = eng.positions()
     assert np.isfinite(x).all() and (x[:, 1] > 0).all()
@@ -151,8 +174,16 @@ def test_a_million_particles_pack_and_step():
 
     packing = pack.pack_discs(1000.0, 1000.0, 0.65, 1.3, seed=1)
     assert packing.radius.size > 1_000_000
-    eng = engine(packing.x, packing.z, radius=packing.radius, boundaries=box_boundaries(1000.0, 2000.0, 0.3),
-                 gravity=G, friction=True, damping=100.0, skin=0.2 * 0.325)
+    eng = engine(
+        packing.x,
+        packing.z,
+        radius=packing.radius,
+        boundaries=box_boundaries(1000.0, 2000.0, 0.3),
+        gravity=G,
+        friction=True,
+        damping=100.0,
+        skin=0.2 * 0.325,
+    )
     eng.run(10)
     assert np.isfinite(eng.positions()).all()
 
@@ -179,7 +210,7 @@ def test_seismic_extreme_contrast_with_a_fluid_layer_is_stable():
         assert np.isfinite(tr).all()
         # the slow layer between a free surface (R = -1) and the stiff solid (R = 0.93) rings
         # for long, physically; an instability would grow: the envelope must not
-        windows = np.array_split(np.abs(tr[:, nt // 3:]), 4, axis=1)
+        windows = np.array_split(np.abs(tr[:, nt // 3 :]), 4, axis=1)
         peaks = [w.max() for w in windows]
         assert all(b <= 1.05 * a for a, b in zip(peaks[:-1], peaks[1:], strict=True)), (comp, peaks)
 

@@ -1,4 +1,4 @@
-"""Verification of the DEM contact law and integrator (DESIGN.md §4.1, §8; issue 3).
+"""Verification of the DEM contact law and integrator (docs/design.md §4.1, §8).
 
 Each test drives :class:`pipeline.fault.engine.DEMEngine` directly on CPU with a few discs
 whose motion is known analytically.
@@ -31,8 +31,9 @@ def engine(x, z, *, radius=R, materials=None, boundaries=None, **kw) -> DEMEngin
     rad = np.full(x.size, radius) if np.isscalar(radius) else np.asarray(radius, float)
     opts = {"gravity": 0.0, "damping": 0.0, "bonds": False, "friction": False, "skin": 0.2 * R}
     opts.update(kw)
-    return DEMEngine(x, z, rad, RHO * math.pi * rad**2, np.zeros(x.size, np.int32),
-                     materials or [rock()], boundaries, **opts)
+    return DEMEngine(
+        x, z, rad, RHO * math.pi * rad**2, np.zeros(x.size, np.int32), materials or [rock()], boundaries, **opts
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -117,8 +118,7 @@ def test_bond_attraction_and_breakage_at_exactly_r0():
     and permanent (no attraction when the gap closes again); overlap repels with K-."""
     r0 = 0.05 * R
     k_att, k_rep = 5.0e9, 7.8e9
-    eng = engine([0.0, 2 * R], [0.0, 0.0], bonds=True, bond_range=r0,
-                 materials=[rock(k_rep=k_rep, k_att=k_att)])
+    eng = engine([0.0, 2 * R], [0.0, 0.0], bonds=True, bond_range=r0, materials=[rock(k_rep=k_rep, k_att=k_att)])
     assert eng.form_bonds() == 1
     gap = r0 * (1 - 1e-6)
     eng.set_positions(np.array([[0.0, 0.0], [2 * R + gap, 0.0]]))
@@ -198,8 +198,16 @@ def test_tangential_history_survives_forced_neighbour_rebuilds():
     vel = rng.normal(0.0, 0.3, size=(x.size, 2))
 
     def run(force: bool) -> tuple[np.ndarray, dict]:
-        eng = engine(x + 0.5, z, boundaries=box_boundaries(9.0, 20.0, 0.3), gravity=9.81, friction=True,
-                     bonds=True, bond_range=0.05 * R, damping=100.0)
+        eng = engine(
+            x + 0.5,
+            z,
+            boundaries=box_boundaries(9.0, 20.0, 0.3),
+            gravity=9.81,
+            friction=True,
+            bonds=True,
+            bond_range=0.05 * R,
+            damping=100.0,
+        )
         eng.form_bonds()
         eng.set_velocities(vel)
         for _ in range(300):
@@ -319,9 +327,21 @@ def test_collision_between_two_materials_uses_the_harmonic_mean_stiffness():
     K_ab = 2 K_a K_b / (K_a + K_b) = 3 GPa, to 2 %."""
     ka, kb = 2e9, 6e9
     mats = [rock(ka, ka, ka), rock(kb, kb, kb)]
-    eng = DEMEngine(np.array([0.0, 2 * R + 0.002]), np.zeros(2), np.full(2, R), np.full(2, M),
-                    np.array([0, 1], np.int32), mats, None, gravity=0.0, damping=0.0, bonds=False,
-                    friction=False, dt_safety=0.02, skin=0.2 * R)
+    eng = DEMEngine(
+        np.array([0.0, 2 * R + 0.002]),
+        np.zeros(2),
+        np.full(2, R),
+        np.full(2, M),
+        np.array([0, 1], np.int32),
+        mats,
+        None,
+        gravity=0.0,
+        damping=0.0,
+        bonds=False,
+        friction=False,
+        dt_safety=0.02,
+        skin=0.2 * R,
+    )
     eng.set_velocities(np.array([[1.0, 0.0], [-1.0, 0.0]]))
     contact = 0
     for _ in range(400):

@@ -35,9 +35,21 @@ def need_cuda():
 def test_head_on_collision_on_cuda():
     k, rho, r = 7.8e9, 2500.0, 1.0
     m = rho * math.pi * r * r
-    eng = DEMEngine(np.array([0.0, 2.002]), np.zeros(2), np.full(2, r), np.full(2, m), np.zeros(2, np.int32),
-                    [ContactMaterial(k, k, k, 0.8, 0.3)], gravity=0.0, damping=0.0, bonds=False,
-                    dt_safety=0.02, skin=0.2, device="cuda", batch=1)
+    eng = DEMEngine(
+        np.array([0.0, 2.002]),
+        np.zeros(2),
+        np.full(2, r),
+        np.full(2, m),
+        np.zeros(2, np.int32),
+        [ContactMaterial(k, k, k, 0.8, 0.3)],
+        gravity=0.0,
+        damping=0.0,
+        bonds=False,
+        dt_safety=0.02,
+        skin=0.2,
+        device="cuda",
+        batch=1,
+    )
     eng.set_velocities(np.array([[1.0, 0.0], [-1.0, 0.0]]))
     ke0 = eng.kinetic_energy()
     contact = 0
@@ -86,9 +98,20 @@ def test_grid_stride_rebuild_kernels_give_identical_trajectories():
     k = 7.8e9
     out = []
     for blocks, force in ((0, False), (2, True)):
-        eng = DEMEngine(x + 0.5, z, np.ones(x.size), np.full(x.size, 2500 * math.pi), np.zeros(x.size, np.int32),
-                        [ContactMaterial(k, k, k, 0.8, 0.3)], box_boundaries(31.0, 40.0), bond_range=0.05,
-                        skin=0.2, device="cuda", batch=50, rebuild_blocks=blocks)
+        eng = DEMEngine(
+            x + 0.5,
+            z,
+            np.ones(x.size),
+            np.full(x.size, 2500 * math.pi),
+            np.zeros(x.size, np.int32),
+            [ContactMaterial(k, k, k, 0.8, 0.3)],
+            box_boundaries(31.0, 40.0),
+            bond_range=0.05,
+            skin=0.2,
+            device="cuda",
+            batch=50,
+            rebuild_blocks=blocks,
+        )
         eng.form_bonds()
         eng.set_velocities(vel)
         for _ in range(20):
@@ -114,9 +137,20 @@ def test_fast_graphs_with_rollback_match_safe_graphs_bit_for_bit():
     k = 7.8e9
     out, engines = [], []
     for fast in (False, True):
-        eng = DEMEngine(x + 0.5, z, np.ones(x.size), np.full(x.size, 2500 * math.pi), np.zeros(x.size, np.int32),
-                        [ContactMaterial(k, k, k, 0.8, 0.3)], box_boundaries(41.0, 60.0), bonds=False,
-                        skin=0.2, device="cuda", batch=50, fast_graphs=fast)
+        eng = DEMEngine(
+            x + 0.5,
+            z,
+            np.ones(x.size),
+            np.full(x.size, 2500 * math.pi),
+            np.zeros(x.size, np.int32),
+            [ContactMaterial(k, k, k, 0.8, 0.3)],
+            box_boundaries(41.0, 60.0),
+            bonds=False,
+            skin=0.2,
+            device="cuda",
+            batch=50,
+            fast_graphs=fast,
+        )
         eng.set_velocities(vel)
         eng.run(2000)
         out.append(eng.positions())

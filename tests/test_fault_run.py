@@ -38,15 +38,40 @@ def small_scene(scene_dict: dict, **numerics) -> dict:
     d["snapshots"]["throws"] = list(THROWS)
     d["fault"].update({"dip": 60.0, "dip_direction": "right", "direction": "normal", "rate": 2.0})
     d["particles"].update({"diameter_min": 2.0, "diameter_max": 4.0})
-    d["materials"] = {"rock": {**d["materials"][next(iter(d["materials"]))],
-                               "stiffness_repulsion": K_SOFT, "stiffness_attraction": K_SOFT,
-                               "stiffness_tangential": K_SOFT, "friction_static": 0.8, "friction_dynamic": 0.3,
-                               "particle_density": 2500.0}}
-    d["dem"].update({"gravity": 9.81, "damping": 100.0, "bond_range_factor": 0.05, "bonds": True,
-                     "friction": True, "wall_friction": 0.3})
-    d["numerics"].update({"dt_safety": 0.1, "mass_scaling": 1.0, "precision": "float64", "skin": 0.2,
-                          "neighbour_capacity": 16, "settle_ke_tolerance": 1e-3, "settle_max_time": 20.0,
-                          "checkpoint_every": 500, **numerics})
+    d["materials"] = {
+        "rock": {
+            **d["materials"][next(iter(d["materials"]))],
+            "stiffness_repulsion": K_SOFT,
+            "stiffness_attraction": K_SOFT,
+            "stiffness_tangential": K_SOFT,
+            "friction_static": 0.8,
+            "friction_dynamic": 0.3,
+            "particle_density": 2500.0,
+        }
+    }
+    d["dem"].update(
+        {
+            "gravity": 9.81,
+            "damping": 100.0,
+            "bond_range_factor": 0.05,
+            "bonds": True,
+            "friction": True,
+            "wall_friction": 0.3,
+        }
+    )
+    d["numerics"].update(
+        {
+            "dt_safety": 0.1,
+            "mass_scaling": 1.0,
+            "precision": "float64",
+            "skin": 0.2,
+            "neighbour_capacity": 16,
+            "settle_ke_tolerance": 1e-3,
+            "settle_max_time": 20.0,
+            "checkpoint_every": 500,
+            **numerics,
+        }
+    )
     d["grid"]["window"] = {"x_min": 0.0, "x_max": W, "z_min": 0.0, "z_max": H}
     if "acquisition" in d:
         d["acquisition"]["shots"] = {"first": 30.0, "last": 90.0, "count": 2}
@@ -64,8 +89,23 @@ def case(tmp_path, scene_dict):
     return scene, scene_path, packing
 
 
-DATA_VARS = ("x", "z", "vx", "vz", "broken_bonds", "broken_bonds_total", "kinetic_energy", "elastic_energy",
-             "time", "step", "wall_throw", "z_initial", "radius", "material", "layer")
+DATA_VARS = (
+    "x",
+    "z",
+    "vx",
+    "vz",
+    "broken_bonds",
+    "broken_bonds_total",
+    "kinetic_energy",
+    "elastic_energy",
+    "time",
+    "step",
+    "wall_throw",
+    "z_initial",
+    "radius",
+    "material",
+    "layer",
+)
 
 
 def same_data(a: Path, b: Path) -> bool:
@@ -77,8 +117,9 @@ def same_data(a: Path, b: Path) -> bool:
 
 def run_cli(*args: str, **kw) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "pipeline.fault", *args], capture_output=True, text=True,
-                          env=env, cwd=ROOT, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline.fault", *args], capture_output=True, text=True, env=env, cwd=ROOT, **kw
+    )
 
 
 def test_small_normal_fault_run(case, tmp_path):
@@ -89,8 +130,19 @@ def test_small_normal_fault_run(case, tmp_path):
     ds = xr.open_dataset(out)
     assert list(ds["throw"].values) == [0.0, *THROWS]
     assert ds["x"].dims == ("throw", "particle") and ds["x"].dtype == np.float64
-    for name in ("x", "z", "vx", "vz", "broken_bonds", "kinetic_energy", "elastic_energy", "gravitational_energy",
-                 "time", "step", "z_initial"):
+    for name in (
+        "x",
+        "z",
+        "vx",
+        "vz",
+        "broken_bonds",
+        "kinetic_energy",
+        "elastic_energy",
+        "gravitational_energy",
+        "time",
+        "step",
+        "z_initial",
+    ):
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
     assert ds.attrs["settle_steps"] > 0 and ds.attrs["settle_ke_ratio"] < 1e-3
     assert ds.attrs["n_bonds_initial"] > 2 * ds.sizes["particle"]
@@ -125,8 +177,13 @@ def test_deterministic_and_resume_after_sigkill_equals_uninterrupted(case, tmp_p
     out, ckpt = tmp_path / "dem.nc", tmp_path / "dem.ckpt.npz"
     args = ("--scene", str(scene_path), "--input", str(packing), "--out", str(out), "--checkpoint", str(ckpt))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline.fault", *args, "--resume"], env=env, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline.fault", *args, "--resume"],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     seen = 0
     while time.time() < deadline and proc.poll() is None:
@@ -229,6 +286,7 @@ def test_cli_device_auto_without_gpu_runs_on_cpu_and_bad_device_exits_2(case, tm
     assert driver._check_device("auto") == "cpu"
     with pytest.raises(driver.ConfigError, match="cuda:7"):
         driver._check_device("cuda:7")
-    res = run_cli("--scene", str(scene_path), "--input", str(packing), "--out", str(tmp_path / "d.nc"),
-                  "--device", "tpu")
+    res = run_cli(
+        "--scene", str(scene_path), "--input", str(packing), "--out", str(tmp_path / "d.nc"), "--device", "tpu"
+    )
     assert res.returncode == 2 and "--device tpu" in res.stderr and not (tmp_path / "d.nc").exists()

@@ -28,13 +28,16 @@ def packing():
 @pytest.fixture(scope="module")
 def small_scene(scene):
     """The default scene with a grid window around the synthetic packing (h = 2 m)."""
-    return scene.replace(**{
-        "domain.width": 120.0, "domain.height": 40.0,
-        "grid.window": {"x_min": -20.0, "x_max": 160.0, "z_min": -20.0, "z_max": 60.0},
-        "fault.x0": 60.0,
-        "acquisition.shots": {"first": 20.0, "last": 100.0, "count": 2},
-        "acquisition.receivers": {"first": 10.0, "last": 110.0, "spacing": 4.0, "depth": 2.0},
-    })
+    return scene.replace(
+        **{
+            "domain.width": 120.0,
+            "domain.height": 40.0,
+            "grid.window": {"x_min": -20.0, "x_max": 160.0, "z_min": -20.0, "z_max": 60.0},
+            "fault.x0": 60.0,
+            "acquisition.shots": {"first": 20.0, "last": 100.0, "count": 2},
+            "acquisition.receivers": {"first": 10.0, "last": 110.0, "spacing": 4.0, "depth": 2.0},
+        }
+    )
 
 
 def affine(x, z, f, c=(0.0, 0.0)):
@@ -62,6 +65,7 @@ def test_corner_area_matches_quadrature():
     # quadrature in theta (x = sin theta) removes the square-root end singularities
     rng = np.random.default_rng(0)
     for a, b in rng.uniform(-1.2, 1.2, (25, 2)):
+
         def column(th, b=b):
             s = np.cos(th)
             return max(min(b, s) + s, 0.0) * np.cos(th)
@@ -69,8 +73,7 @@ def test_corner_area_matches_quadrature():
         lo, hi = -np.pi / 2, np.arcsin(min(max(a, -1.0), 1.0))
         c = np.arcsin(np.sqrt(max(1 - b * b, 0.0)))
         kinks = [p for p in (-c, c) if lo < p < hi]
-        num = integrate.quad(column, lo, hi, points=kinks or None, epsabs=1e-15, limit=200)[0] \
-            if hi > lo else 0.0
+        num = integrate.quad(column, lo, hi, points=kinks or None, epsabs=1e-15, limit=200)[0] if hi > lo else 0.0
         assert sk.unit_disc_corner_area(a, b) == pytest.approx(num, abs=1e-13)
     assert sk.unit_disc_corner_area(1.0, 1.0) == pytest.approx(np.pi, rel=1e-15)
     assert sk.unit_disc_corner_area(0.0, 0.0) == pytest.approx(np.pi / 4, rel=1e-15)
@@ -78,15 +81,13 @@ def test_corner_area_matches_quadrature():
 
 def test_disc_cell_weights_exact_cases():
     # a disc centred on a grid node with cells larger than the disc: a quarter in each of 4
-    cell, area = sk.disc_cell_weights(np.array([4.0]), np.array([6.0]), np.array([0.7]),
-                                      0.0, 0.0, 2.0, 10, 10)
+    cell, area = sk.disc_cell_weights(np.array([4.0]), np.array([6.0]), np.array([0.7]), 0.0, 0.0, 2.0, 10, 10)
     got = area[0][cell[0] >= 0]
     assert got.size == 4
     np.testing.assert_allclose(got, np.pi * 0.49 / 4, rtol=1e-14)
     assert sorted(cell[0][cell[0] >= 0]) == [2 * 10 + 1, 2 * 10 + 2, 3 * 10 + 1, 3 * 10 + 2]
     # a disc centred on the grid's left edge keeps exactly the half inside the grid
-    cell, area = sk.disc_cell_weights(np.array([0.0]), np.array([5.0]), np.array([1.3]),
-                                      0.0, 0.0, 1.0, 10, 10)
+    cell, area = sk.disc_cell_weights(np.array([0.0]), np.array([5.0]), np.array([1.3]), 0.0, 0.0, 1.0, 10, 10)
     assert area.sum() == pytest.approx(np.pi * 1.3**2 / 2, rel=1e-14)
     assert (cell[area > 0] % 10 <= 1).all()
     # polydisperse discs on a fine grid: rows sum to pi R^2 to 1e-12
@@ -119,8 +120,12 @@ def test_disc_cell_weight_single_cell_quadrature():
             return np.arcsin(np.clip((x - xc) / r, -1.0, 1.0))
 
         t0, t1 = theta(ix * h), theta((ix + 1) * h)
-        kinks = [theta(xc + sgn * np.sqrt(r * r - (zl - zc) ** 2))
-                 for zl in (iz * h, (iz + 1) * h) if abs(zl - zc) < r for sgn in (-1, 1)]
+        kinks = [
+            theta(xc + sgn * np.sqrt(r * r - (zl - zc) ** 2))
+            for zl in (iz * h, (iz + 1) * h)
+            if abs(zl - zc) < r
+            for sgn in (-1, 1)
+        ]
         kinks = [p for p in kinks if t0 < p < t1]
         num = integrate.quad(chord, t0, t1, points=kinks or None, epsabs=1e-15, limit=200)[0]
         assert a == pytest.approx(num, abs=1e-13)
@@ -263,12 +268,16 @@ def test_tilted_slab_free_surface_mask(scene):
     slope, z0 = 0.25, 20.0
     keep = z + r <= z0 + slope * x
     x, z, r = x[keep], z[keep], r[keep]
-    sc = scene.replace(**{"domain.width": 80.0, "domain.height": 60.0,
-                          "grid.window": {"x_min": -10.0, "x_max": 100.0, "z_min": -4.0, "z_max": 60.0},
-                          "acquisition.shots": {"first": 20.0, "last": 60.0, "count": 2},
-                          "acquisition.receivers": {"first": 10.0, "last": 70.0, "spacing": 4.0,
-                                                    "depth": 2.0},
-                          "fault.x0": 40.0})
+    sc = scene.replace(
+        **{
+            "domain.width": 80.0,
+            "domain.height": 60.0,
+            "grid.window": {"x_min": -10.0, "x_max": 100.0, "z_min": -4.0, "z_max": 60.0},
+            "acquisition.shots": {"first": 20.0, "last": 60.0, "count": 2},
+            "acquisition.receivers": {"first": 10.0, "last": 70.0, "spacing": 4.0, "depth": 2.0},
+            "fault.x0": 40.0,
+        }
+    )
     ds = gm.compute_strain(dem_for(x, z, r, [(x, z)]), sc).isel(throw=-1)
     h = sc.grid.spacing
     xc, zc = ds["x"].values, ds["z"].values
@@ -297,12 +306,13 @@ def test_tilted_slab_free_surface_mask(scene):
 def test_material_and_marker_layers(packing, small_scene):
     x, z, r = packing
     mat = (z > 20.0).astype(np.int32)
-    sc = small_scene.replace(**{
-        "materials.soft": dict(small_scene.raw["materials"]["rock"]),
-        "layers": [{"material": "rock", "top": 20.0}, {"material": "soft", "top": 40.0}],
-    })
-    ds = gm.compute_strain(dem_for(x, z, r, [(x, z)], material=mat), sc,
-                           gm.StrainOptions(marker_bands=4)).isel(throw=0)
+    sc = small_scene.replace(
+        **{
+            "materials.soft": dict(small_scene.raw["materials"]["rock"]),
+            "layers": [{"material": "rock", "top": 20.0}, {"material": "soft", "top": 40.0}],
+        }
+    )
+    ds = gm.compute_strain(dem_for(x, z, r, [(x, z)], material=mat), sc, gm.StrainOptions(marker_bands=4)).isel(throw=0)
     zc = ds["z"].values
     rock = ds["rock_mask"].values == 1
     m = ds["material"].values
@@ -377,24 +387,27 @@ def test_entry_point_writes_contract(tmp_path, small_scene, packing):
     x, z, r = packing
     scene_file = tmp_path / "scene.yaml"
     scene_file.write_text(yaml.safe_dump(small_scene.raw))
-    dem = write_dem(tmp_path / "dem.nc", small_scene, x, z, r,
-                    [sk.fault_displacement(x, z, 60.0, 60.0, 4.0)])
+    dem = write_dem(tmp_path / "dem.nc", small_scene, x, z, r, [sk.fault_displacement(x, z, 60.0, 60.0, 4.0)])
     out = tmp_path / "strain.nc"
-    rc = gm.main(["--scene", str(scene_file), "--input", str(dem), "--out", str(out),
-                  "--plot", str(tmp_path / "plots")])
+    rc = gm.main(
+        ["--scene", str(scene_file), "--input", str(dem), "--out", str(out), "--plot", str(tmp_path / "plots")]
+    )
     assert rc == 0
-    ds = read_dataset(out, {
-        "volumetric_strain": VarSpec("1", ("throw", "z", "x"), allow_nan=True),
-        "max_shear_strain": VarSpec("1", ("throw", "z", "x"), allow_nan=True),
-        "solid_fraction": VarSpec("1", ("throw", "z", "x")),
-        "material": VarSpec("1", ("throw", "z", "x")),
-        "marker_layer": VarSpec("1", ("throw", "z", "x")),
-        "rock_mask": VarSpec("1", ("throw", "z", "x")),
-        "free_surface": VarSpec("m", ("throw", "x"), allow_nan=True),
-        "throw": VarSpec("m", ("throw",)),
-        "x": VarSpec("m", ("x",)),
-        "z": VarSpec("m", ("z",)),
-    })
+    ds = read_dataset(
+        out,
+        {
+            "volumetric_strain": VarSpec("1", ("throw", "z", "x"), allow_nan=True),
+            "max_shear_strain": VarSpec("1", ("throw", "z", "x"), allow_nan=True),
+            "solid_fraction": VarSpec("1", ("throw", "z", "x")),
+            "material": VarSpec("1", ("throw", "z", "x")),
+            "marker_layer": VarSpec("1", ("throw", "z", "x")),
+            "rock_mask": VarSpec("1", ("throw", "z", "x")),
+            "free_surface": VarSpec("m", ("throw", "x"), allow_nan=True),
+            "throw": VarSpec("m", ("throw",)),
+            "x": VarSpec("m", ("x",)),
+            "z": VarSpec("m", ("z",)),
+        },
+    )
     for name, var in list(ds.data_vars.items()) + list(ds.coords.items()):
         assert "units" in var.attrs and "long_name" in var.attrs, name
     assert ds.attrs["stage"] == "grid" and ds.attrs["realization"] == 0
@@ -420,8 +433,7 @@ def test_entry_point_refuses_bad_input(tmp_path, small_scene, packing, capsys):
     assert "radius" in err and "dem.nc" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
     # a reference throw that is not 0 is refused too
-    ds = dem_for(x, z, r, [(x, z)]).assign_coords(throw=("throw", [1.0, 2.0], {"units": "m",
-                                                                               "long_name": "t"}))
+    ds = dem_for(x, z, r, [(x, z)]).assign_coords(throw=("throw", [1.0, 2.0], {"units": "m", "long_name": "t"}))
     write_dataset(ds, tmp_path / "dem2.nc", stage="fault")
     rc = gm.main(["--scene", str(scene_file), "--input", str(tmp_path / "dem2.nc"), "--out", str(out)])
     assert rc == 2 and "throw" in capsys.readouterr().err
@@ -430,8 +442,7 @@ def test_entry_point_refuses_bad_input(tmp_path, small_scene, packing, capsys):
 
 def test_band_statistic_from_dem_file(tmp_path, small_scene):
     x, z, r = sk.hexagonal_packing(120.0, 40.0, 2.0, 0.8, 1.0, seed=2)
-    dem = write_dem(tmp_path / "dem.nc", small_scene, x, z, r,
-                    [sk.fault_displacement(x, z, 60.0, 60.0, 4.0)])
+    dem = write_dem(tmp_path / "dem.nc", small_scene, x, z, r, [sk.fault_displacement(x, z, 60.0, 60.0, 4.0)])
     stat = gm.fault_band_statistic_from_dem(dem, small_scene)
     assert stat["throw"] == 4.0
     assert stat["ratio_volumetric"] > 1e6 and stat["ratio_shear"] > 1e6

@@ -68,18 +68,15 @@ def _check_self_contained(index: Path) -> list[str]:
 def test_report_builds_and_references_only_existing_local_figures(tmp_path, small_ensemble):
     scene3, scene_path, ens_path, files = small_ensemble
     out = tmp_path / "report"
-    rc = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out),
-                      *map(str, files)])
+    rc = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out), *map(str, files)])
     assert rc == 0
     index = out / "index.html"
     local = _check_self_contained(index)
-    expected = {f"{stem}.png" for stem in report.FIGURES
-                if stem not in ("dip_vs_friction", "friction_strain_panels")}
+    expected = {f"{stem}.png" for stem in report.FIGURES if stem not in ("dip_vs_friction", "friction_strain_panels")}
     assert set(local) == expected  # every figure but the cross-scene one, each referenced
     assert {p.name for p in out.iterdir()} == expected | {"index.html"}
     page = index.read_text()
-    for must in ("Provenance", "seed", scene3.sha256, "sha256", "numpy", "ensemble.nc",
-                 "fault_dip", "realization 0"):
+    for must in ("Provenance", "seed", scene3.sha256, "sha256", "numpy", "ensemble.nc", "fault_dip", "realization 0"):
         assert must in page, must
     for p in files:  # input checksums listed
         assert p.name in page
@@ -89,8 +86,7 @@ def test_report_builds_and_references_only_existing_local_figures(tmp_path, smal
 def test_report_without_files_uses_recorded_paths_and_compare(tmp_path, small_ensemble, scene):
     _, scene_path, ens_path, _ = small_ensemble
     # another scene with a smaller dynamic friction (a flatter synthetic fault)
-    flat = scene.replace(**{"name": "flatter", "materials.rock.friction_dynamic": 0.1,
-                            "realizations.seeds": [1, 2]})
+    flat = scene.replace(**{"name": "flatter", "materials.rock.friction_dynamic": 0.1, "realizations.seeds": [1, 2]})
     flat_path = tmp_path / "flat.yaml"
     flat_path.write_text(flat.to_yaml())
     flat_files = [p for k in range(2) for p in write_realization(tmp_path, flat, k, 45.0 + k, shots=False)]
@@ -102,8 +98,9 @@ def test_report_without_files_uses_recorded_paths_and_compare(tmp_path, small_en
     out.mkdir()
     (out / "index.html").write_text("old report")
     (out / "stale.png").write_bytes(b"old figure")
-    rc = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out),
-                      "--compare", str(flat_ens)])
+    rc = report.main(
+        ["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out), "--compare", str(flat_ens)]
+    )
     assert rc == 0
     assert not (out / "stale.png").exists()  # a previous report is replaced as a whole
     local = _check_self_contained(out / "index.html")
@@ -115,8 +112,12 @@ def test_strain_only_ensemble_and_report(tmp_path, scene):
     scene2 = scene.replace(**{"realizations.seeds": [1, 2]})
     path = tmp_path / "s.yaml"
     path.write_text(scene2.to_yaml())
-    files = [p for k in range(2) for p in write_realization(tmp_path, scene2, k, 60.0, shots=False, dem=False)
-             if p.name == "strain.nc"]
+    files = [
+        p
+        for k in range(2)
+        for p in write_realization(tmp_path, scene2, k, 60.0, shots=False, dem=False)
+        if p.name == "strain.nc"
+    ]
     ens_path = tmp_path / "ensemble.nc"
     assert ensemble.main(["--scene", str(path), "--out", str(ens_path), *map(str, files)]) == 0
     e = xr.open_dataset(ens_path)
@@ -177,13 +178,25 @@ def test_report_includes_study_tables_and_pareto_figures(tmp_path, small_ensembl
     )
     study_path = write_dataset(study, tmp_path / "study.nc", stage="study")
     out = tmp_path / "report"
-    rc = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out", str(out),
-                      "--study", str(study_path), *map(str, files)])
+    rc = report.main(
+        [
+            "--scene",
+            str(scene_path),
+            "--input",
+            str(ens_path),
+            "--out",
+            str(out),
+            "--study",
+            str(study_path),
+            *map(str, files),
+        ]
+    )
     assert rc == 0
     local = _check_self_contained(out / "index.html")
     assert "study_toy_pareto_dt_safety.png" in local
     page = (out / "index.html").read_text()
     assert "Speed against accuracy" in page and "dt_safety=0.3" in page
-    not_a_study = report.main(["--scene", str(scene_path), "--input", str(ens_path), "--out",
-                               str(tmp_path / "r2"), "--study", str(ens_path)])
+    not_a_study = report.main(
+        ["--scene", str(scene_path), "--input", str(ens_path), "--out", str(tmp_path / "r2"), "--study", str(ens_path)]
+    )
     assert not_a_study == 2 and not (tmp_path / "r2").exists()

@@ -93,10 +93,12 @@ def test_density_gardner():
 def two_material_scene(scene):
     rock = dict(scene.raw["materials"]["rock"])
     soft = {**rock, "vp0": 2000.0, "rho0": 2000.0}
-    return scene.replace(**{
-        "materials": {"rock": rock, "soft": soft},
-        "layers": [{"material": "rock", "top": 30.0}, {"material": "soft", "top": 60.0}],
-    })
+    return scene.replace(
+        **{
+            "materials": {"rock": rock, "soft": soft},
+            "layers": [{"material": "rock", "top": 30.0}, {"material": "soft", "top": 60.0}],
+        }
+    )
 
 
 def synthetic_strain(nt=2, nz=6, nx=5):
@@ -126,8 +128,7 @@ def strain_dataset(eps, mat, mask, names="rock soft"):
             "max_shear_strain": (dims, np.abs(eps), {"units": "1", "long_name": "max shear strain"}),
             "solid_fraction": (dims, np.full(eps.shape, 0.85), {"units": "1", "long_name": "solid fraction"}),
             "material": (dims, mat, {"units": "1", "long_name": "material"}),
-            "marker_layer": (dims, np.where(mask == 1, 0, -1).astype(np.int32),
-                             {"units": "1", "long_name": "marker"}),
+            "marker_layer": (dims, np.where(mask == 1, 0, -1).astype(np.int32), {"units": "1", "long_name": "marker"}),
             "rock_mask": (dims, mask, {"units": "1", "long_name": "rock mask"}),
             "free_surface": (("throw", "x"), np.full((nt, nx), 10.0), {"units": "m", "long_name": "fs"}),
         },
@@ -167,11 +168,14 @@ def test_model_fields_per_material_with_counts(two_material_scene):
     assert ds["vp"].attrs["units"] == "m s-1" and ds["rho"].attrs["units"] == "kg m-3"
 
 
-@pytest.mark.parametrize(("fill", "expected"), [
-    ("air", (0.0, 0.0, 0.0)),
-    ("water", (1500.0, 0.0, 1000.0)),
-    ("rock", (2000.0, 2000.0 / np.sqrt(3.0), 2000.0)),  # the top layer is "soft"
-])
+@pytest.mark.parametrize(
+    ("fill", "expected"),
+    [
+        ("air", (0.0, 0.0, 0.0)),
+        ("water", (1500.0, 0.0, 1000.0)),
+        ("rock", (2000.0, 2000.0 / np.sqrt(3.0), 2000.0)),  # the top layer is "soft"
+    ],
+)
 def test_masked_cells_stay_masked_and_are_filled(two_material_scene, fill, expected):
     sc = two_material_scene.replace(**{"rockphys.fill_above_surface": fill})
     eps, mat, mask = synthetic_strain()
@@ -188,8 +192,7 @@ def test_masked_cells_stay_masked_and_are_filled(two_material_scene, fill, expec
 
 
 def test_gardner_density_option(two_material_scene):
-    sc = two_material_scene.replace(**{"rockphys.density_law": "gardner",
-                                       "rockphys.fill_above_surface": "rock"})
+    sc = two_material_scene.replace(**{"rockphys.density_law": "gardner", "rockphys.fill_above_surface": "rock"})
     eps, mat, mask = synthetic_strain()
     ds = rp.compute_model(strain_dataset(eps, mat, mask), sc)
     rock = mask == 1
@@ -219,17 +222,19 @@ def test_entry_point_on_synthetic_strain_file(tmp_path, two_material_scene):
     scene_file.write_text(yaml.safe_dump(two_material_scene.raw))
     eps, mat, mask = synthetic_strain()
     strain = tmp_path / "strain.nc"
-    write_dataset(strain_dataset(eps, mat, mask), strain, stage="grid", scene=two_material_scene,
-                  realization=1)
+    write_dataset(strain_dataset(eps, mat, mask), strain, stage="grid", scene=two_material_scene, realization=1)
     out = tmp_path / "model.nc"
     assert rp.main(["--scene", str(scene_file), "--input", str(strain), "--out", str(out)]) == 0
-    ds = read_dataset(out, {
-        "vp": rp.VarSpec("m s-1", ("throw", "z", "x")),
-        "vs": rp.VarSpec("m s-1", ("throw", "z", "x")),
-        "rho": rp.VarSpec("kg m-3", ("throw", "z", "x")),
-        "rock_mask": rp.VarSpec("1", ("throw", "z", "x")),
-        "volumetric_strain_clamped_count": rp.VarSpec("count", ("throw",)),
-    })
+    ds = read_dataset(
+        out,
+        {
+            "vp": rp.VarSpec("m s-1", ("throw", "z", "x")),
+            "vs": rp.VarSpec("m s-1", ("throw", "z", "x")),
+            "rho": rp.VarSpec("kg m-3", ("throw", "z", "x")),
+            "rock_mask": rp.VarSpec("1", ("throw", "z", "x")),
+            "volumetric_strain_clamped_count": rp.VarSpec("count", ("throw",)),
+        },
+    )
     assert ds.attrs["stage"] == "rockphys" and ds.attrs["realization"] == 1
     assert ds.attrs["clamped_cells"] == 3
     assert "strain.nc sha256:" in ds.attrs["inputs"]

@@ -88,8 +88,13 @@ def test_shipped_studies_validate():
 
 
 def test_study_refusals_name_the_key(tmp_path):
-    base = {"name": "s", "scene": str(ROOT / "config" / "config.yaml"), "seeds": [1, 2],
-            "reference": {}, "knobs": {"dt": {"settings": [{"numerics.dt_safety": -1.0}]}}}
+    base = {
+        "name": "s",
+        "scene": str(ROOT / "config" / "config.yaml"),
+        "seeds": [1, 2],
+        "reference": {},
+        "knobs": {"dt": {"settings": [{"numerics.dt_safety": -1.0}]}},
+    }
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(base))
     with pytest.raises(ConfigError, match=r"knobs\.dt\.settings\.0.*numerics\.dt_safety"):
@@ -124,12 +129,21 @@ def test_tiny_sweep_end_to_end(tmp_path, scene_dict):
     scene_file.write_text(yaml.safe_dump(tiny_scene(scene_dict)))
     scene_from_dict(yaml.safe_load(scene_file.read_text()))
     study_file = tmp_path / "study.yaml"
-    study_file.write_text(yaml.safe_dump({
-        "name": "tiny_dt", "scene": "tiny.yaml", "seeds": [1, 2], "upto": "model",
-        "reference": {"numerics.dt_safety": 0.1},
-        "knobs": {"dt_safety": {"settings": [{"numerics.dt_safety": 0.2}]},
-                  "grid_spacing": {"settings": [{"grid.spacing": 4.0}]}},
-    }))
+    study_file.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiny_dt",
+                "scene": "tiny.yaml",
+                "seeds": [1, 2],
+                "upto": "model",
+                "reference": {"numerics.dt_safety": 0.1},
+                "knobs": {
+                    "dt_safety": {"settings": [{"numerics.dt_safety": 0.2}]},
+                    "grid_spacing": {"settings": [{"grid.spacing": 4.0}]},
+                },
+            }
+        )
+    )
     study = load_study(study_file)
     ds = run_study(study, tmp_path / "work")
     assert list(ds["knob"].values) == ["reference", "dt_safety", "grid_spacing"]

@@ -20,9 +20,22 @@ def planned_jobs(tmp_path: Path, scene_dict: dict) -> dict[str, int]:
     scene_file = tmp_path / "scene.yaml"
     scene_file.write_text(yaml.safe_dump(scene_dict))
     proc = subprocess.run(
-        [*SNAKEMAKE, "-n", "--cores", "2", "-s", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
-         "--configfile", str(scene_file)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+        [
+            *SNAKEMAKE,
+            "-n",
+            "--cores",
+            "2",
+            "-s",
+            str(ROOT / "Snakefile"),
+            "--directory",
+            str(tmp_path),
+            "--configfile",
+            str(scene_file),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     table = proc.stdout.split("Job stats:")[1].split("\n\n")[0] if "Job stats:" in proc.stdout else ""
@@ -59,9 +72,24 @@ def test_realizations_each_get_a_chain(tmp_path, scene_dict):
 
 def test_dry_run_default_scene_plans_chain(tmp_path):
     # in a scratch directory: results of an earlier real run must not make this a no-op
-    proc = subprocess.run([*SNAKEMAKE, "-n", "--cores", "2", "-s", str(ROOT / "Snakefile"),
-                           "--directory", str(tmp_path), "--configfile", str(ROOT / "config" / "config.yaml")],
-                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    proc = subprocess.run(
+        [
+            *SNAKEMAKE,
+            "-n",
+            "--cores",
+            "2",
+            "-s",
+            str(ROOT / "Snakefile"),
+            "--directory",
+            str(tmp_path),
+            "--configfile",
+            str(ROOT / "config" / "config.yaml"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for rule in ("scene", "pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
         assert re.search(rf"^{rule}\s+\d+$", proc.stdout, re.M), rule
@@ -72,9 +100,20 @@ def test_bad_scene_refused_with_key(tmp_path, scene_dict):
     scene_file = tmp_path / "scene.yaml"
     scene_file.write_text(yaml.safe_dump(scene_dict))
     proc = subprocess.run(
-        [*SNAKEMAKE, "-n", "-s", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
-         "--configfile", str(scene_file)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+        [
+            *SNAKEMAKE,
+            "-n",
+            "-s",
+            str(ROOT / "Snakefile"),
+            "--directory",
+            str(tmp_path),
+            "--configfile",
+            str(scene_file),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
     )
     assert proc.returncode != 0
     assert "dip" in proc.stdout + proc.stderr
@@ -84,6 +123,9 @@ def test_bad_scene_refused_with_key(tmp_path, scene_dict):
 def test_lint_only_asks_for_environments():
     proc = subprocess.run([*SNAKEMAKE, "--lint"], capture_output=True, text=True, cwd=ROOT, timeout=300)
     advice = [line for line in (proc.stdout + proc.stderr).splitlines() if line.strip().startswith("*")]
-    unexpected = [a for a in advice if "conda" not in a.lower() and "container" not in a.lower()
-                  and "environment" not in a.lower()]
+    unexpected = [
+        a
+        for a in advice
+        if "conda" not in a.lower() and "container" not in a.lower() and "environment" not in a.lower()
+    ]
     assert unexpected == [], "\n".join(advice)

@@ -1,4 +1,4 @@
-"""Rigid boundary segments with prescribed motion (DESIGN.md §4.1, Boundaries).
+"""Rigid boundary segments with prescribed motion (docs/design.md §4.1, Boundaries).
 
 A segment's end points move linearly with the fault slip ``s`` (metres along the fault):
 ``p0(s) = a0 + b0 s`` and ``p1(s) = a1 + b1 s``; the material of the segment moves with
@@ -94,8 +94,7 @@ def _mirror(seg: Segment, width: float) -> Segment:
     def vx(p: Vec) -> Vec:
         return (-p[0], p[1])
 
-    return Segment(seg.name, px(seg.a0), vx(seg.b0), px(seg.a1), vx(seg.b1), vx(seg.w),
-                   seg.skip_start, seg.skip_end)
+    return Segment(seg.name, px(seg.a0), vx(seg.b0), px(seg.a1), vx(seg.b1), vx(seg.w), seg.skip_start, seg.skip_end)
 
 
 def fault_boundaries(
@@ -164,16 +163,16 @@ def fault_boundaries(
         Segment("footwall_base", (0.0, 0.0), zero, (x0, 0.0), zero, skip_end=not normal),
         # from (x0, 0) to the hanging-wall base corner; its length grows with the slip:
         # normal, the exposed footwall face (fixed); reverse, the hanging-wall face (moving)
-        Segment("fault_plane", (x0, 0.0), zero, (x0, 0.0), u, zero if normal else u,
-                skip_start=normal, skip_end=not normal),
+        Segment(
+            "fault_plane", (x0, 0.0), zero, (x0, 0.0), u, zero if normal else u, skip_start=normal, skip_end=not normal
+        ),
         Segment("hangingwall_base", (x0, 0.0), u, (width, 0.0), u, u, skip_start=normal),
         Segment("right_wall", (width, 0.0), u, (width, top), u, u),
     ]
     if dip_direction == "left":
         segs = [_mirror(s, width) for s in segs]
         names = {"left_wall": "right_wall", "right_wall": "left_wall"}
-        segs = [Segment(names.get(s.name, s.name), s.a0, s.b0, s.a1, s.b1, s.w, s.skip_start,
-                        s.skip_end) for s in segs]
+        segs = [Segment(names.get(s.name, s.name), s.a0, s.b0, s.a1, s.b1, s.w, s.skip_start, s.skip_end) for s in segs]
     return Boundaries(tuple(segs), rate=rate, friction_static=friction, friction_dynamic=friction)
 
 

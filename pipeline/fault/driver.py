@@ -1,6 +1,6 @@
 """The faulting stage: settle, bond, fault, snapshot (``python -m pipeline.fault``).
 
-Recipe (DESIGN.md §3, §4.1; docs/contracts.md, dem.nc):
+Recipe (docs/design.md §3, §4.1; docs/contracts.md, dem.nc):
 
 1. read ``packing.nc`` (x, z, radius, mass, material, layer) and the scene;
 2. build the engine: contact law per material pair, the fault's rigid boundaries, the time
@@ -92,26 +92,45 @@ def build_engine(scene: Scene, packing: xr.Dataset, device: str = "cpu") -> DEME
     max_throw = max(scene.snapshots.throws)
     r_min = scene.particles.radius_min
     mats = [
-        ContactMaterial(m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential,
-                        m.friction_static, m.friction_dynamic)
+        ContactMaterial(
+            m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential, m.friction_static, m.friction_dynamic
+        )
         for m in scene.materials.values()
     ]
     bounds = fault_boundaries(
-        scene.domain.width, scene.domain.height, fault.x0, fault.dip, fault.dip_direction,
-        fault.direction, rate=fault.rate, friction=scene.dem.wall_friction,
+        scene.domain.width,
+        scene.domain.height,
+        fault.x0,
+        fault.dip,
+        fault.dip_direction,
+        fault.direction,
+        rate=fault.rate,
+        friction=scene.dem.wall_friction,
         wall_height=2.0 * scene.domain.height + max_throw,
     )
     num = scene.numerics
     try:
         return DEMEngine(
-            packing["x"].values, packing["z"].values, packing["radius"].values, packing["mass"].values,
-            packing["material"].values.astype(np.int32), mats, bounds,
-            gravity=scene.dem.gravity, damping=scene.dem.damping,
+            packing["x"].values,
+            packing["z"].values,
+            packing["radius"].values,
+            packing["mass"].values,
+            packing["material"].values.astype(np.int32),
+            mats,
+            bounds,
+            gravity=scene.dem.gravity,
+            damping=scene.dem.damping,
             bond_range=scene.bond_range if scene.dem.bonds else 0.0,
-            bonds=scene.dem.bonds, friction=scene.dem.friction, dt_safety=num.dt_safety,
-            mass_scaling=num.mass_scaling, precision=num.precision, skin=num.skin * r_min,
-            neighbour_capacity=num.neighbour_capacity, max_slip=fault.slip_for_throw(max_throw),
-            device=device, batch=CHUNK,
+            bonds=scene.dem.bonds,
+            friction=scene.dem.friction,
+            dt_safety=num.dt_safety,
+            mass_scaling=num.mass_scaling,
+            precision=num.precision,
+            skin=num.skin * r_min,
+            neighbour_capacity=num.neighbour_capacity,
+            max_slip=fault.slip_for_throw(max_throw),
+            device=device,
+            batch=CHUNK,
         )
     except DEMError as exc:
         if "stability bound" in str(exc):
@@ -128,8 +147,9 @@ class _Progress:
             with contextlib.suppress(ImportError):
                 from tqdm import tqdm
 
-                self.bar = tqdm(total=total, desc=desc, unit="step", unit_scale=True, file=sys.stderr,
-                                dynamic_ncols=True)
+                self.bar = tqdm(
+                    total=total, desc=desc, unit="step", unit_scale=True, file=sys.stderr, dynamic_ncols=True
+                )
 
     def update(self, steps: int, **postfix: str) -> None:
         if self.bar is not None:
@@ -156,8 +176,7 @@ class FaultRun:
         Identifies the inputs; a checkpoint with another key is not resumed.
     """
 
-    def __init__(self, scene: Scene, packing: xr.Dataset, device: str, checkpoint: Path | None,
-                 key: str) -> None:
+    def __init__(self, scene: Scene, packing: xr.Dataset, device: str, checkpoint: Path | None, key: str) -> None:
         self.scene = scene
         self.packing = packing
         self.engine = build_engine(scene, packing, device)
@@ -185,9 +204,14 @@ class FaultRun:
             return
         state = {f"engine/{k}": v for k, v in self.engine.get_state().items()}
         meta = {
-            "version": CHECKPOINT_VERSION, "key": self.key, "phase": self.phase,
-            "settle_steps": self.settle_steps, "settle_ke": self.settle_ke, "n_bonds": self.n_bonds,
-            "wall_settle": self.wall["settle"], "wall_fault": self.wall["fault"],
+            "version": CHECKPOINT_VERSION,
+            "key": self.key,
+            "phase": self.phase,
+            "settle_steps": self.settle_steps,
+            "settle_ke": self.settle_ke,
+            "n_bonds": self.n_bonds,
+            "wall_settle": self.wall["settle"],
+            "wall_fault": self.wall["fault"],
             "n_snapshots": len(self.snapshots),
         }
         for key, val in meta.items():
@@ -219,7 +243,7 @@ class FaultRun:
         if int(files.get("meta/version", -1)) != CHECKPOINT_VERSION or str(files.get("meta/key")) != self.key:
             log.warning("checkpoint %s is from other inputs; starting afresh", self.checkpoint)
             return False
-        self.engine.set_state({k[len("engine/"):]: v for k, v in files.items() if k.startswith("engine/")})
+        self.engine.set_state({k[len("engine/") :]: v for k, v in files.items() if k.startswith("engine/")})
         self.phase = str(files["meta/phase"])
         self.settle_steps = int(files["meta/settle_steps"])
         self.settle_ke = float(files["meta/settle_ke"])
@@ -228,7 +252,7 @@ class FaultRun:
         self.snapshots = []
         for i in range(int(files["meta/n_snapshots"])):
             prefix = f"snap{i}/"
-            snap = {k[len(prefix):]: v for k, v in files.items() if k.startswith(prefix)}
+            snap = {k[len(prefix) :]: v for k, v in files.items() if k.startswith(prefix)}
             self.snapshots.append(snap)
         self.last_checkpoint = self.engine.steps_done
         log.info("resumed from %s at step %d (%s)", self.checkpoint, self.engine.steps_done, self.phase)
@@ -271,18 +295,29 @@ class FaultRun:
             self._chunk(CHUNK, moving=False)
             bar.update(CHUNK, ke=f"{ratio:.2e}")
         bar.close()
-        log.info("settled after %d steps (%.3g s), KE = %.4g J/m", self.settle_steps,
-                 self.settle_steps * self.tau, self.settle_ke)
+        log.info(
+            "settled after %d steps (%.3g s), KE = %.4g J/m",
+            self.settle_steps,
+            self.settle_steps * self.tau,
+            self.settle_ke,
+        )
 
     def _snapshot(self, throw: float) -> dict[str, np.ndarray | float | int]:
         eng = self.engine
         pos = eng.positions()
         vel = eng.velocities()
         return {
-            "throw": float(throw), "x": pos[:, 0], "z": pos[:, 1], "vx": vel[:, 0], "vz": vel[:, 1],
-            "broken": eng.broken_bonds().astype(np.int32), "ke": eng.kinetic_energy(),
-            "ee": eng.elastic_energy(), "ge": eng.gravitational_energy(),
-            "time": eng.fault_steps * self.tau, "step": eng.steps_done,
+            "throw": float(throw),
+            "x": pos[:, 0],
+            "z": pos[:, 1],
+            "vx": vel[:, 0],
+            "vz": vel[:, 1],
+            "broken": eng.broken_bonds().astype(np.int32),
+            "ke": eng.kinetic_energy(),
+            "ee": eng.elastic_energy(),
+            "ge": eng.gravitational_energy(),
+            "time": eng.fault_steps * self.tau,
+            "step": eng.steps_done,
             "wall_throw": eng.slip * math.sin(math.radians(self.scene.fault.dip)),
         }
 
@@ -311,9 +346,14 @@ class FaultRun:
                 bar.update(m, throw=f"{wall_throw:.2f} m")
             self.snapshots.append(self._snapshot(throw))
             wall = self.wall["fault"]
-            log.info("throw %.3g m reached at step %d (%d broken bonds; %.1f s, %.3g particle-steps/s)",
-                     throw, eng.steps_done, int(self.snapshots[-1]["broken"].sum()) // 2, wall,
-                     eng.n * eng.fault_steps / wall if wall > 0 else 0.0)
+            log.info(
+                "throw %.3g m reached at step %d (%d broken bonds; %.1f s, %.3g particle-steps/s)",
+                throw,
+                eng.steps_done,
+                int(self.snapshots[-1]["broken"].sum()) // 2,
+                wall,
+                eng.n * eng.fault_steps / wall if wall > 0 else 0.0,
+            )
         bar.close()
         self.phase = "done"
 
@@ -350,47 +390,80 @@ class FaultRun:
         ds = xr.Dataset(
             {
                 "x": (tp, stack("x"), {"units": "m", "long_name": "disc centre x"}),
-                "z": (tp, stack("z"), {"units": "m", "long_name": "disc centre height above the base",
-                                       "positive": "up"}),
+                "z": (
+                    tp,
+                    stack("z"),
+                    {"units": "m", "long_name": "disc centre height above the base", "positive": "up"},
+                ),
                 "vx": (tp, stack("vx"), {"units": "m s-1", "long_name": "disc velocity x"}),
                 "vz": (tp, stack("vz"), {"units": "m s-1", "long_name": "disc velocity z (up)"}),
                 "broken_bonds": (tp, broken, {"units": "1", "long_name": "bonds of the disc broken so far"}),
-                "broken_bonds_total": ("throw", broken.sum(axis=1).astype(np.int64) // 2,
-                                       {"units": "1", "long_name": "bonds broken so far (pairs)"}),
+                "broken_bonds_total": (
+                    "throw",
+                    broken.sum(axis=1).astype(np.int64) // 2,
+                    {"units": "1", "long_name": "bonds broken so far (pairs)"},
+                ),
                 "kinetic_energy": ("throw", scalars("ke"), {"units": "J m-1", "long_name": "kinetic energy"}),
-                "elastic_energy": ("throw", scalars("ee"),
-                                   {"units": "J m-1", "long_name": "energy stored in contact springs"}),
-                "gravitational_energy": ("throw", scalars("ge"),
-                                         {"units": "J m-1", "long_name": "potential energy m g z above the base"}),
+                "elastic_energy": (
+                    "throw",
+                    scalars("ee"),
+                    {"units": "J m-1", "long_name": "energy stored in contact springs"},
+                ),
+                "gravitational_energy": (
+                    "throw",
+                    scalars("ge"),
+                    {"units": "J m-1", "long_name": "potential energy m g z above the base"},
+                ),
                 "time": ("throw", scalars("time"), {"units": "s", "long_name": "time since faulting began"}),
                 "step": ("throw", scalars("step", np.int64), {"units": "1", "long_name": "time step index"}),
-                "wall_throw": ("throw", scalars("wall_throw"),
-                               {"units": "m", "long_name": "vertical throw of the hanging-wall boundary"}),
+                "wall_throw": (
+                    "throw",
+                    scalars("wall_throw"),
+                    {"units": "m", "long_name": "vertical throw of the hanging-wall boundary"},
+                ),
                 "radius": ("particle", pk["radius"].values, {"units": "m", "long_name": "disc radius"}),
-                "mass": ("particle", pk["mass"].values,
-                         {"units": "kg m-1", "long_name": "disc mass per metre of thickness"}),
+                "mass": (
+                    "particle",
+                    pk["mass"].values,
+                    {"units": "kg m-1", "long_name": "disc mass per metre of thickness"},
+                ),
                 "material": ("particle", pk["material"].values.astype(np.int32), mat_attrs),
                 "layer": ("particle", pk["layer"].values.astype(np.int32), layer_attrs),
-                "z_initial": ("particle", stack("z")[0],
-                              {"units": "m", "long_name": "height in the settled reference", "positive": "up"}),
+                "z_initial": (
+                    "particle",
+                    stack("z")[0],
+                    {"units": "m", "long_name": "height in the settled reference", "positive": "up"},
+                ),
             },
             coords={"throw": ("throw", scalars("throw"), {"units": "m", "long_name": "vertical fault throw"})},
         )
         fault_steps = int(scalars("step", np.int64)[-1]) - int(scalars("step", np.int64)[0])
         wall_total = self.wall["settle"] + self.wall["fault"]
         info = eng.step_info
-        ds.attrs.update({
-            "timestep": self.tau, "stability_bound": info.tau_max, "dt_safety": info.tau / info.base,
-            "steps_total": int(eng.steps_done), "settle_steps": int(self.settle_steps),
-            "fault_steps": fault_steps, "settle_time": self.settle_steps * self.tau,
-            "settle_kinetic_energy": self.settle_ke, "settle_ke_ratio": self.settle_ke / self.ref_energy,
-            "n_bonds_initial": int(self.n_bonds), "bonds_total": int(self.n_bonds),
-            "bond_range": eng.r0, "n_particles": int(eng.n), "precision": eng.precision,
-            "wall_time_settle": self.wall["settle"], "wall_time_fault": self.wall["fault"],
-            "wall_time_total": wall_total,
-            "particle_steps_per_second": eng.n * eng.steps_done / wall_total if wall_total > 0 else 0.0,
-            "device": str(eng.device), "material_names": " ".join(self.scene.material_names),
-        })
+        ds.attrs.update(
+            {
+                "timestep": self.tau,
+                "stability_bound": info.tau_max,
+                "dt_safety": info.tau / info.base,
+                "steps_total": int(eng.steps_done),
+                "settle_steps": int(self.settle_steps),
+                "fault_steps": fault_steps,
+                "settle_time": self.settle_steps * self.tau,
+                "settle_kinetic_energy": self.settle_ke,
+                "settle_ke_ratio": self.settle_ke / self.ref_energy,
+                "n_bonds_initial": int(self.n_bonds),
+                "bonds_total": int(self.n_bonds),
+                "bond_range": eng.r0,
+                "n_particles": int(eng.n),
+                "precision": eng.precision,
+                "wall_time_settle": self.wall["settle"],
+                "wall_time_fault": self.wall["fault"],
+                "wall_time_total": wall_total,
+                "particle_steps_per_second": eng.n * eng.steps_done / wall_total if wall_total > 0 else 0.0,
+                "device": str(eng.device),
+                "material_names": " ".join(self.scene.material_names),
+            }
+        )
         return ds
 
 
@@ -431,9 +504,15 @@ def run_fault(
         runner.load_checkpoint()
     runner.run()
     realization = packing.attrs.get("realization")  # provenance carried down the chain
-    path = write_dataset(runner.dataset(), out_path, stage="fault", scene=scene, inputs=[input_path],
-                         realization=None if realization is None else int(realization),
-                         seed=int(packing.attrs["seed"]) if "seed" in packing.attrs else None)
+    path = write_dataset(
+        runner.dataset(),
+        out_path,
+        stage="fault",
+        scene=scene,
+        inputs=[input_path],
+        realization=None if realization is None else int(realization),
+        seed=int(packing.attrs["seed"]) if "seed" in packing.attrs else None,
+    )
     with contextlib.suppress(FileNotFoundError):
         ckpt.unlink()
     return path
@@ -474,8 +553,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
 
     def run(args: argparse.Namespace) -> None:
-        run_fault(args.scene, args.input, args.out, device=args.device, resume=args.resume,
-                  checkpoint=args.checkpoint)
+        run_fault(args.scene, args.input, args.out, device=args.device, resume=args.resume, checkpoint=args.checkpoint)
 
     return stage_entry(run, parser, argv)
 

@@ -1,4 +1,4 @@
-"""The DEM engine: device state of a disc assembly and its time stepping (DESIGN.md §4.1).
+"""The DEM engine: device state of a disc assembly and its time stepping (docs/design.md §4.1).
 
 :class:`DEMEngine` owns every device array (positions, velocities, forces, neighbour slots
 with their contact history and bond states, boundary segments, flags) and advances them
@@ -208,8 +208,15 @@ class DEMEngine:
         self.gravity = float(gravity)
         self.damping = float(damping)
         self.slot_major = self.device.is_cuda
-        self.kern = K.make_kernels(precision, gravity != 0.0, self.bonds_on, self.friction_on, damping != 0.0,
-                                   self.slot_major, len(materials) == 1)
+        self.kern = K.make_kernels(
+            precision,
+            gravity != 0.0,
+            self.bonds_on,
+            self.friction_on,
+            damping != 0.0,
+            self.slot_major,
+            len(materials) == 1,
+        )
         self.np_real = np.float64 if precision == "float64" else np.float32
         self.r0 = float(bond_range)
         self.skin = float(skin)
@@ -357,11 +364,31 @@ class DEMEngine:
         bnd = self.boundaries
         step_limit = real(0.1 * float(self.radius_np.min()))
         integrate = [
-            a["x"], a["v"], a["f"], a["inv_mass"], a["x_ref"], tau, real(0.5 * self.skin), step_limit,
-            int(moving), real(bnd.rate * self.tau), real(bnd.rate),
-            a["wall_a0"], a["wall_b0"], a["wall_a1"], a["wall_b1"], a["wall_w"],
-            a["wall_p0"], a["wall_p1"], a["wall_u"], real(bnd.speed_per_slip), self.n_wall,
-            a["clock"], a["slip"], a["flags"], n,
+            a["x"],
+            a["v"],
+            a["f"],
+            a["inv_mass"],
+            a["x_ref"],
+            tau,
+            real(0.5 * self.skin),
+            step_limit,
+            int(moving),
+            real(bnd.rate * self.tau),
+            real(bnd.rate),
+            a["wall_a0"],
+            a["wall_b0"],
+            a["wall_a1"],
+            a["wall_b1"],
+            a["wall_w"],
+            a["wall_p0"],
+            a["wall_p1"],
+            a["wall_u"],
+            real(bnd.speed_per_slip),
+            self.n_wall,
+            a["clock"],
+            a["slip"],
+            a["flags"],
+            n,
         ]
         return [("integrate", k.integrate, n + 1, integrate)] + self._rebuild_force_launches()
 
@@ -372,15 +399,63 @@ class DEMEngine:
         origin = vec(float(self.origin[0]), float(self.origin[1]))
         inv_cell = real(1.0 / self.cell_size)
         cells = [origin, inv_cell, self.ncx, self.ncz, self.cell_cap, a["cell_count"], a["cell_items"]]
-        build = [a["flags"], a["x"], a["radius"], real(self.reach), *cells,
-                 a["nbr"], a["nbr_count"], a["hist"], a["bond"], a["s_nbr"], a["s_hist"], a["s_bond"],
-                 a["x_ref"], a["wall_p0"], a["wall_p1"], a["wall_mask"], a["wall_hist"], real(self.skin),
-                 self.n_wall, a["slip"], self.cap, n]
-        forces = [a["x"], a["v"], a["radius"], a["material"], a["weight"], a["nbr"], a["nbr_count"],
-                  a["hist"], a["bond"], a["broken"], a["k_rep"], a["k_att"], a["k_tan"], a["mu_s"],
-                  a["mu_d"], self.n_mat, a["wall_mask"], a["wall_p0"], a["wall_p1"], a["wall_u"],
-                  a["wall_flag"], a["wall_hist"], real(bnd.friction_static), real(bnd.friction_dynamic),
-                  real(self.r0), real(self.damping), real(self.tau), a["flags"], a["f"], self.cap, n]
+        build = [
+            a["flags"],
+            a["x"],
+            a["radius"],
+            real(self.reach),
+            *cells,
+            a["nbr"],
+            a["nbr_count"],
+            a["hist"],
+            a["bond"],
+            a["s_nbr"],
+            a["s_hist"],
+            a["s_bond"],
+            a["x_ref"],
+            a["wall_p0"],
+            a["wall_p1"],
+            a["wall_mask"],
+            a["wall_hist"],
+            real(self.skin),
+            self.n_wall,
+            a["slip"],
+            self.cap,
+            n,
+        ]
+        forces = [
+            a["x"],
+            a["v"],
+            a["radius"],
+            a["material"],
+            a["weight"],
+            a["nbr"],
+            a["nbr_count"],
+            a["hist"],
+            a["bond"],
+            a["broken"],
+            a["k_rep"],
+            a["k_att"],
+            a["k_tan"],
+            a["mu_s"],
+            a["mu_d"],
+            self.n_mat,
+            a["wall_mask"],
+            a["wall_p0"],
+            a["wall_p1"],
+            a["wall_u"],
+            a["wall_flag"],
+            a["wall_hist"],
+            real(bnd.friction_static),
+            real(bnd.friction_dynamic),
+            real(self.r0),
+            real(self.damping),
+            real(self.tau),
+            a["flags"],
+            a["f"],
+            self.cap,
+            n,
+        ]
         return [
             ("clear", k.clear_cells, self.ncx * self.ncz, [a["flags"], a["cell_count"]]),
             ("bin", k.bin_particles, n, [a["flags"], a["x"], *cells[:5], a["cell_count"], a["cell_items"]]),
@@ -391,8 +466,7 @@ class DEMEngine:
     def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
         for name, kernel, dim, args in items:
             blocks = self.rebuild_blocks if name in ("clear", "bin", "build") else 0
-            wp.launch(kernel, dim=dim, inputs=args, device=self.device, block_dim=self.block_dim,
-                      max_blocks=blocks)
+            wp.launch(kernel, dim=dim, inputs=args, device=self.device, block_dim=self.block_dim, max_blocks=blocks)
 
     def _rebuild_and_forces(self) -> None:
         self._launch(self._rebuild_force_launches())
@@ -459,8 +533,10 @@ class DEMEngine:
         # Launches are recorded once and replayed (no argument packing per step).
         cmds = self._cpu_cmds.get(bool(moving))
         if cmds is None:
-            cmds = [wp.launch(kernel, dim=dim, inputs=args, device=self.device, record_cmd=True)
-                    for _name, kernel, dim, args in items]
+            cmds = [
+                wp.launch(kernel, dim=dim, inputs=args, device=self.device, record_cmd=True)
+                for _name, kernel, dim, args in items
+            ]
             self._cpu_cmds[bool(moving)] = cmds
         flags = self._a["flags"].numpy()
         integ, rebuild, forces = cmds[0], cmds[1:4], cmds[4]
@@ -523,8 +599,7 @@ class DEMEngine:
             self._graphs[key] = graph
         return graph
 
-    _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock",
-               "slip")
+    _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock", "slip")
 
     def force_rebuild(self) -> None:
         """Request a neighbour rebuild at the next step (tests; history must survive)."""
@@ -535,9 +610,21 @@ class DEMEngine:
         if not self.bonds_on:
             return 0
         a = self._a
-        wp.launch(self.kern.form_bonds, dim=self.n,
-                  inputs=[a["x"], a["radius"], a["nbr"], a["nbr_count"], a["bond"], self.kern.real(self.r0),
-                          self.cap, self.n], device=self.device)
+        wp.launch(
+            self.kern.form_bonds,
+            dim=self.n,
+            inputs=[
+                a["x"],
+                a["radius"],
+                a["nbr"],
+                a["nbr_count"],
+                a["bond"],
+                self.kern.real(self.r0),
+                self.cap,
+                self.n,
+            ],
+            device=self.device,
+        )
         return self.bond_count()
 
     # ------------------------------------------------------------------ state
@@ -640,11 +727,33 @@ class DEMEngine:
     def elastic_energy(self) -> float:
         """Energy stored in the contact springs (normal and tangential) [J/m]."""
         a = self._a
-        wp.launch(self.kern.potential_energy, dim=self.n,
-                  inputs=[a["x"], a["radius"], a["material"], a["nbr"], a["nbr_count"], a["hist"], a["bond"],
-                          a["k_rep"], a["k_att"], a["k_tan"], self.n_mat, a["wall_mask"], a["wall_p0"],
-                          a["wall_p1"], a["wall_flag"], a["wall_hist"], self.kern.real(self.r0), a["energy"],
-                          self.cap, self.n], device=self.device)
+        wp.launch(
+            self.kern.potential_energy,
+            dim=self.n,
+            inputs=[
+                a["x"],
+                a["radius"],
+                a["material"],
+                a["nbr"],
+                a["nbr_count"],
+                a["hist"],
+                a["bond"],
+                a["k_rep"],
+                a["k_att"],
+                a["k_tan"],
+                self.n_mat,
+                a["wall_mask"],
+                a["wall_p0"],
+                a["wall_p1"],
+                a["wall_flag"],
+                a["wall_hist"],
+                self.kern.real(self.r0),
+                a["energy"],
+                self.cap,
+                self.n,
+            ],
+            device=self.device,
+        )
         return float(np.sum(a["energy"].numpy().astype(np.float64)))
 
     def gravitational_energy(self) -> float:
@@ -653,8 +762,25 @@ class DEMEngine:
         return float(np.sum(self._mass * self.gravity * z))
 
     _SLOT_ARRAYS = ("nbr", "hist", "bond")
-    _STATE = ("x", "v", "f", "x_ref", "nbr", "nbr_count", "hist", "bond", "broken", "wall_mask",
-              "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock", "slip", "flags")
+    _STATE = (
+        "x",
+        "v",
+        "f",
+        "x_ref",
+        "nbr",
+        "nbr_count",
+        "hist",
+        "bond",
+        "broken",
+        "wall_mask",
+        "wall_hist",
+        "wall_p0",
+        "wall_p1",
+        "wall_u",
+        "clock",
+        "slip",
+        "flags",
+    )
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue bit-identically (for checkpoints)."""

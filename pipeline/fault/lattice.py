@@ -68,9 +68,12 @@ def lattice_packing(
     material = (layer % len(material_names)).astype(np.int32)
     rad = np.full(n, radius)
     mass = density * math.pi * rad**2
-    mat_attrs = {"units": "1", "long_name": "material index",
-                 "flag_values": np.arange(len(material_names), dtype=np.int32),
-                 "flag_meanings": " ".join(material_names)}
+    mat_attrs = {
+        "units": "1",
+        "long_name": "material index",
+        "flag_values": np.arange(len(material_names), dtype=np.int32),
+        "flag_meanings": " ".join(material_names),
+    }
     return xr.Dataset(
         {
             "x": ("particle", x, {"units": "m", "long_name": "disc centre x"}),
@@ -104,8 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     radius = args.radius or scene.particles.radius_min
     tops = tuple(layer.top for layer in scene.layers)
     names = scene.material_names
-    ds = lattice_packing(scene.domain.width, scene.domain.height, radius,
-                         scene.materials[names[0]].particle_density, tops, names)
+    ds = lattice_packing(
+        scene.domain.width, scene.domain.height, radius, scene.materials[names[0]].particle_density, tops, names
+    )
     mat_of_layer = np.array([layer.material_index for layer in scene.layers], np.int32)
     ds["material"].values[:] = mat_of_layer[ds["layer"].values]
     dens = np.array([scene.materials[n].particle_density for n in names])

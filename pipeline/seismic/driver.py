@@ -338,8 +338,9 @@ def run(args: argparse.Namespace) -> Path:
             realization = int(model_attrs.attrs["realization"])
         if "seed" in model_attrs.attrs and realization == model_attrs.attrs.get("realization"):
             seed = int(model_attrs.attrs["seed"])
-    out = write_dataset(ds, args.out, stage="seismic", scene=scene, realization=realization, seed=seed,
-                        inputs=[args.input])
+    out = write_dataset(
+        ds, args.out, stage="seismic", scene=scene, realization=realization, seed=seed, inputs=[args.input]
+    )
     if args.segy:
         from pipeline.seismic.segy import write_segy
 

@@ -1,7 +1,7 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 title: Speed-against-accuracy study
 description: >
-  A sweep of the knobs that buy speed with accuracy (DESIGN.md §6) on one scene, each
+  A sweep of the knobs that buy speed with accuracy (docs/design.md §6) on one scene, each
   setting against the finest (reference) setting of the same scene, with several seeds
   per setting. Overrides are dotted scene keys (e.g. numerics.dt_safety).
 type: object
