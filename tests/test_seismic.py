@@ -201,6 +201,38 @@ def test_flat_interface_reflection_time_sign_amplitude(c2, rho2, t_tol):
     assert abs(refl[k] / ref[kr] - 1) < 0.10
 
 
+@pytest.mark.parametrize(("rho1", "rho2"), [(2000.0, 1000.0), (1000.0, 3000.0)])
+def test_density_contrast_normal_incidence_reflection(rho1, rho2):
+    """Density-only contrast (2000 m/s both sides) halfway between nodes (depth 81 m, on the
+    velocity nodes that average it), receiver beside the source at 40 m: the reflection
+    (two-layer minus homogeneous trace) is R x the image-source field, R = (Z2 - Z1)/(Z2 + Z1)
+    (-1/3 and +1/2). With equal velocities R does not depend on the angle, so the image
+    source accounts for the geometric spreading exactly. Peak amplitude within 1 % of R
+    (measured -0.3 %) and waveform misfit below 1 % (measured 0.3 %, with b = 1/mean(rho)
+    at the velocity nodes; the arithmetic mean of 1/rho gives 3.7 % and 1.8 %, its
+    reflection arriving 0.4 ms early for R = -1/3)."""
+    dx, so, size, zi = 2.0, 4, 160.0, 81.0
+    dt = choose_dt(dx, C, so)
+    nt = int(0.12 / dt) + 1
+    n = int(size / dx) + 1
+    lay = GridLayout.build(n, n, dx, 0.0, 0.0, 40.0, "absorbing", so)
+    depth = lay.origin[1] + dx * np.arange(lay.shape[1])
+    below = np.broadcast_to(depth > zi, lay.shape)
+    src, rec = (80.0, 40.0), np.array([[80.0, 40.0]])
+    w = ricker(np.arange(nt) * dt, F0)
+    solver = Solver("acoustic", lay, so, dt, nt, C, F0, 1)
+    traces = []
+    for r2 in (rho1, rho2):
+        solver.set_model(np.full(lay.shape, C), None, np.where(below, r2, rho1))
+        traces.append(solver.shot(src, rec, w)["pressure"][0])
+    refl = traces[1] - traces[0]
+    R = (rho2 - rho1) / (rho2 + rho1)
+    ref = R * acoustic_green_2d(2 * (zi - src[1]), C, w, dt)
+    k = np.argmax(np.abs(refl))
+    assert abs(refl[k] / ref[np.argmax(np.abs(ref))] - 1) < 1e-2
+    assert misfit(refl, ref) < 1e-2
+
+
 @pytest.mark.parametrize("physics", ["acoustic", "elastic"])
 def test_absorbing_boundary_reflection_level(physics):
     """C-PML of 10 nodes (20 m, 0.5 lambda_P at the peak): boundary reflection below 2e-4
@@ -295,18 +327,19 @@ def _vacuum_layer_solver(physics, dx, comps, air=20.0):
 
 def test_acoustic_vacuum_layer_is_a_pressure_release_surface():
     """Air cells (vacuum: zero K and buoyancy) above rock, dx 2 m, so4: a pressure-release
-    surface at the last air node (depth 18 m when rock starts at 20 m): pressure = G(r) -
-    G(r_image) within 5 % (measured 1.6 % at 20 m, 3.3 % at 4 m below the surface; the flat
-    image method reaches 0.4 %: the vacuum's zero extension is lower order at the surface)."""
+    surface on the first rock node (depth 20 m, the top edge of the rock, as the flat surface
+    row), imaged like the flat surface: pressure = G(r) - G(r_image) within 1 % (the flat
+    image method's figure; the vacuum's plain zero extension, with the surface on the last
+    air node, gave 1.6 % at 20 m and 3.3 % at 4 m below the surface)."""
     solver, w, dt = _vacuum_layer_solver("acoustic", 2.0, ("pressure",))
     zs = 40.0
     out = solver.shot((50.0, zs), np.array([[150.0, zs], [150.0, 24.0]]), w)["pressure"]
-    surface = 18.0
+    surface = 20.0
     for i, d in enumerate((zs, 24.0)):
         ref = acoustic_green_2d(np.hypot(100.0, d - zs), C, w, dt) - acoustic_green_2d(
             np.hypot(100.0, d + zs - 2 * surface), C, w, dt
         )
-        assert misfit(out[i], ref) < 5e-2
+        assert misfit(out[i], ref) < 1e-2
 
 
 def test_elastic_vacuum_layer_rayleigh_wave_speed():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,8 @@ import xarray as xr
 import yaml
 from devito import configuration
 
-from pipeline.seismic.driver import main
-from pipeline.seismic.model import resample_model
+from pipeline.seismic.driver import main, simulate
+from pipeline.seismic.model import FDModel, resample_model
 from pipeline.seismic.plot import plot_gather
 from pipeline.seismic.segy import COORD_SCALAR, segy_paths
 
@@ -184,3 +185,46 @@ def test_resample_model_piecewise_and_surface():
     # a node on a cell edge takes the cell below it: node depth 2 m is the second cell row
     cells = ds["vp"].values[::-1]  # top row first
     assert fdm.vp[30, 2] == cells[1, 15]
+
+
+@dataclass(frozen=True)
+class _Survey:
+    """The acquisition fields :func:`simulate` reads (the default scene's, on a short record)."""
+
+    shot_x: tuple = (40.0,)
+    source_depth: float = 2.0
+    receiver_x: tuple = (40.0, 60.0, 80.0, 120.0)
+    receiver_depth: float = 2.0
+    peak_frequency: float = 40.0
+    record_length: float = 0.06
+    components: tuple = ("pressure",)
+    physics: str = "acoustic"
+    dx: float = 1.0
+    space_order: int = 4
+    min_points_per_wavelength: float = 6.0
+    absorbing_width: float = 20.0
+    top: str = "free_surface"
+
+
+@pytest.mark.parametrize("physics", ["acoustic", "elastic"])
+def test_survey_under_air_equals_survey_without_air(physics):
+    """A survey 2 m below the rock surface under 12 m of air (the subsided hanging wall of the
+    default scene) records the direct wave and its surface ghost (one pulse at this depth)
+    as the same survey 2 m below a flat free surface without air: peak amplitude within 1 %
+    and peak time within one sample on every trace (measured: equal to float32 rounding,
+    acoustic; 0.3 % and 0 samples, elastic). Sources and receivers measured from the last
+    air node instead gave 2.1 times the amplitude."""
+    survey, nx, rock, air = _Survey(physics=physics), 161, 41, 12
+    traces, depths = [], []
+    for n_air in (0, air):
+        vp = np.full((nx, rock + n_air), 3000.0)
+        rho = np.full(vp.shape, 2300.0)
+        vp[:, :n_air] = rho[:, :n_air] = 0.0
+        fdm = FDModel(vp, vp / np.sqrt(3.0), rho, 0.0, 0.0, 1.0, (1.0, 1.0))
+        result = simulate(fdm, survey, vmax=3750.0)
+        traces.append(result["traces"][0, 0])
+        depths.append((result["source_depth"][0], result["receiver_depth"]))
+    assert depths[1][0] == depths[0][0] + air and np.allclose(depths[1][1], depths[0][1] + air)
+    for flat, under_air in zip(*traces, strict=True):
+        assert abs(np.abs(under_air).max() / np.abs(flat).max() - 1) < 1e-2
+        assert abs(int(np.argmax(np.abs(under_air))) - int(np.argmax(np.abs(flat)))) <= 1

@@ -9,7 +9,7 @@ Physics
 -------
 Acoustic, variable density (first-order velocity-pressure form)::
 
-    v_t = -b grad p                 b = 1/rho (arithmetic mean at velocity nodes)
+    v_t = -b grad p                 b = 1/mean(rho) at the velocity nodes
     p_t = -K div v + c^2 W(t) delta  K = rho c^2,  W = int w dt
 
 which in a homogeneous medium is ``(1/c^2) p_tt - lap p = w delta``.
@@ -42,6 +42,13 @@ Free surface (flat, at the grid row ``j0``, depth 0): image method. Acoustic: ``
 ``s_zz = 0`` at ``j0``, ``s_zz`` and ``s_xz`` odd about it, velocities above computed from the
 imaged stresses, and at ``j0`` itself ``s_xx`` from ``4 mu (lam + mu)/(lam + 2 mu) dvx/dx``
 (the exact consequence of ``s_zz = 0``).
+
+Surface under vacuum (acoustic): the medium's nodes next to vacuum are pressure-release
+nodes (``K = 0``, so ``p = 0``: the surface lies on the rock's top node, as the flat
+surface's row ``j0``), and where a column is open to the sky the flat image method is
+applied to it through image tables (``p`` odd and ``v_z`` even about the column's first rock
+node; Devito indirect indexing): a flat surface under air then gives the flat free
+surface's wavefield, not the lower-order one of the vacuum's zero extension.
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from devito import (
+    Dimension,
     Eq,
     Function,
     Grid,
@@ -158,6 +166,7 @@ class FieldSet:
     memory: dict = field(default_factory=dict)
     src: SparseTimeFunction | None = None
     recs: dict = field(default_factory=dict)
+    images: dict = field(default_factory=dict)
 
     def zero(self) -> None:
         """Reset wavefields and PML memory variables to zero (before each shot)."""
@@ -184,6 +193,23 @@ def _pml_coefficients(grid: Grid) -> dict:
                 stag = dim if loc == "h" else None
                 out[name] = Function(name=name, grid=grid, dimensions=(dim,), shape=(n,), staggered=stag, space_order=0)
     return out
+
+
+def _image_table(grid: Grid, field_name: str, capacity: int) -> dict:
+    """Integer node indices and sign of an image table: ``f[dst] = sign * f[src]`` per entry."""
+    n = Dimension(name=f"n_{field_name}img")
+    out = {}
+    for part, dtype in (("dx", np.int32), ("dz", np.int32), ("sx", np.int32), ("sz", np.int32), ("sign", np.float32)):
+        name = f"img_{field_name}_{part}"
+        out[part] = Function(name=name, dimensions=(n,), shape=(capacity,), dtype=dtype, space_order=0)
+    out["dim"] = n
+    return out
+
+
+def _image_eqs(fld, t, table: dict) -> list:
+    n = table["dim"]
+    dst = fld[t + 1, table["dx"][n], table["dz"][n]]
+    return [Eq(dst, table["sign"][n] * fld[t + 1, table["sx"][n], table["sz"][n]])]
 
 
 def _sparse(grid: Grid, name: str, npoint: int, nt: int) -> SparseTimeFunction:
@@ -259,6 +285,7 @@ def acoustic_equations(
     components: tuple[str, ...],
     free_surface_row: int | None,
     pml_widths: tuple[int, int] | None = None,
+    vacuum_images: int = 0,
 ) -> tuple[FieldSet, list]:
     """Build the acoustic variable-density fields and update equations.
 
@@ -279,12 +306,19 @@ def acoustic_equations(
     pml_widths : (int, int) or None
         C-PML widths in nodes (sides/bottom, top) for :func:`pml_regions`; None: memory
         variables over the whole grid.
+    vacuum_images : int
+        Capacity of the image tables of surfaces under vacuum (0: none). After each
+        velocity update ``vz[dst] = sign * vz[src]`` and after each pressure update
+        ``p[dst] = sign * p[src]`` for every entry of ``fieldset.images['vz']`` and
+        ``fieldset.images['p']`` (integer node indices ``dx, dz, sx, sz`` and ``sign``):
+        the image method of the flat surface applied column by column to a surface under
+        vacuum (entries that are not needed copy a node onto itself).
 
     Returns
     -------
     fieldset : FieldSet
         Fields, coefficients (``K``, ``bx``, ``bz``, ``c2`` and the C-PML ``pml_*``), the
-        source (``src``: data is ``W_{n+1/2}``) and receivers.
+        source (``src``: data is ``W_{n+1/2}``), receivers and the image tables.
     equations : list
         Equations for :class:`devito.Operator`, in execution order.
     """
@@ -329,6 +363,9 @@ def acoustic_equations(
     if free_surface_row is not None:
         j0 = free_surface_row
         eqs += [Eq(vz[t + 1, x, j0 - 1 - k], vz[t + 1, x, j0 + k]) for k in range(so // 2 + 1)]
+    if vacuum_images:
+        fs.images = {"vz": _image_table(grid, "vz", vacuum_images), "p": _image_table(grid, "p", vacuum_images)}
+        eqs += _image_eqs(vz, t, fs.images["vz"])
     dvx = vx.forward.dx(x0=x)
     dvz = vz.forward.dz(x0=z)
 
@@ -347,6 +384,8 @@ def acoustic_equations(
         j0 = free_surface_row
         eqs += [Eq(p[t + 1, x, j0], 0.0)]
         eqs += [Eq(p[t + 1, x, j0 - k], -p[t + 1, x, j0 + k]) for k in range(1, so // 2 + 2)]
+    if vacuum_images:
+        eqs += _image_eqs(p, t, fs.images["p"])
     exprs = {"pressure": p, "vx": 0.5 * (vx + vx.forward), "vz": 0.5 * (vz + vz.forward)}
     for comp in components:
         rec = _sparse(grid, f"rec_{comp}", nrec, nt)

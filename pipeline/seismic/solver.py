@@ -35,6 +35,8 @@ __all__ = [
     "check_dispersion",
     "GridLayout",
     "Solver",
+    "vacuum_boundary_nodes",
+    "vacuum_image_entries",
 ]
 
 #: Courant number ``vmax dt / h`` of the critical dt of Devito's seismic models in 2D
@@ -249,21 +251,98 @@ def _harmonic4(mu: np.ndarray) -> np.ndarray:
 
 
 def _mean_x(b: np.ndarray) -> np.ndarray:
-    """Buoyancy at (i + 1/2, j): mean of the two nodes, or the non-vacuum one's if one is 0."""
+    """Buoyancy at (i + 1/2, j): 1/mean(rho) of the two nodes, or the non-vacuum one's if one is 0."""
     bp = np.pad(b, ((0, 1), (0, 0)), mode="edge")
     return _pair_mean(bp[:-1], bp[1:])
 
 
 def _mean_z(b: np.ndarray) -> np.ndarray:
-    """Buoyancy at (i, j + 1/2): mean of the two nodes, or the non-vacuum one's if one is 0."""
+    """Buoyancy at (i, j + 1/2): 1/mean(rho) of the two nodes, or the non-vacuum one's if one is 0."""
     bp = np.pad(b, ((0, 0), (0, 1)), mode="edge")
     return _pair_mean(bp[:, :-1], bp[:, 1:])
 
 
+def vacuum_boundary_nodes(air: np.ndarray) -> np.ndarray:
+    """Non-vacuum nodes with a vacuum node above, below, left or right of them.
+
+    Parameters
+    ----------
+    air : ndarray of bool, shape (nx, nz)
+        Vacuum nodes.
+
+    Returns
+    -------
+    ndarray of bool
+        The medium's outermost nodes along a vacuum: the acoustic solver's pressure-release
+        nodes (``p = 0``), where a flat surface would have its image-method row.
+    """
+    air = np.asarray(air, dtype=bool)
+    near = np.zeros_like(air)
+    near[:, 1:] |= air[:, :-1]
+    near[:, :-1] |= air[:, 1:]
+    near[1:] |= air[:-1]
+    near[:-1] |= air[1:]
+    return near & ~air
+
+
 def _pair_mean(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
-    # next to vacuum the velocity node belongs to the medium: averaging with b = 0 would
-    # halve its buoyancy and move the pressure-release surface off the first air node
-    return np.where((b1 > 0) & (b2 > 0), 0.5 * (b1 + b2), np.maximum(b1, b2))
+    """Buoyancy between two nodes: ``1 / mean(rho) = 2 b1 b2 / (b1 + b2)``.
+
+    The density, not its inverse, is averaged along the velocity component (Graves 1996;
+    Moczo et al. 2002): ``rho dv/dt = -dp/dx`` integrated over the cell around the velocity
+    node weights ``rho``. Next to vacuum (``b = 0``) the velocity node belongs to the
+    medium and takes its buoyancy.
+    """
+    both = (b1 > 0) & (b2 > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        harmonic = 2.0 * b1 * b2 / np.where(both, b1 + b2, 1.0)
+    return np.where(both, harmonic, np.maximum(b1, b2))
+
+
+def vacuum_image_entries(air: np.ndarray, space_order: int, top_row: int) -> dict[str, np.ndarray]:
+    """Image-method entries of the acoustic surfaces under vacuum, column by column.
+
+    A column is open to the sky when it is vacuum from ``top_row`` down to its first medium
+    node ``s`` (the surface node, ``p = 0``); there ``p`` is odd about ``s`` and ``v_z`` even
+    (``p[s - k] = -p[s + k]``, ``k = 1 .. so/2 + 1``; ``v_z[s - 1 - k] = v_z[s + k]``,
+    ``k = 0 .. so/2``; ``v_z[j]`` sits at ``j + 1/2``), exactly as at the flat free surface.
+    An image whose mirror node is vacuum (a medium thinner than the stencil) is 0. Vacuum
+    under an overhang keeps the plain zero extension.
+
+    Parameters
+    ----------
+    air : ndarray of bool, shape (nx, nz)
+        Vacuum nodes of the full grid.
+    space_order : int
+        Stencil order.
+    top_row : int
+        First row of the columns that counts as sky (the flat free-surface row, or 0).
+
+    Returns
+    -------
+    dict
+        ``'p'`` and ``'vz'``: int arrays of shape ``(n, 5)``: destination x, z, source x, z
+        and sign (+1, -1 or 0).
+    """
+    air = np.asarray(air, dtype=bool)
+    nx, nz = air.shape
+    half = space_order // 2
+    rock = ~air
+    below = air[:, top_row:]
+    first = np.where(rock[:, top_row:].any(axis=1), rock[:, top_row:].argmax(axis=1), below.shape[1]) + top_row
+    columns = np.flatnonzero((first > top_row) & (first < nz))
+    p_rows, v_rows = [], []
+    for i in columns:
+        s = int(first[i])
+        for k in range(1, half + 2):
+            if s - k >= 0:
+                ok = s + k < nz and rock[i, s + k]
+                p_rows.append((i, s - k, i, min(s + k, nz - 1), -1 if ok else 0))
+        for k in range(half + 1):
+            if s - 1 - k >= 0:
+                ok = s + k < nz and rock[i, s + k]
+                v_rows.append((i, s - 1 - k, i, min(s + k, nz - 1), 1 if ok else 0))
+    return {name: np.array(rows, dtype=np.int64).reshape(-1, 5) for name, rows in (("p", p_rows), ("vz", v_rows))}
 
 
 class Solver:
@@ -358,8 +437,16 @@ class Solver:
         )
         widths = (layout.npml, layout.npml if layout.top == "absorbing" else 0) if pml_subdomains else None
         if physics == "acoustic":
+            self.image_capacity = nx * (space_order // 2 + 2)
             self.fields, self._eqs = acoustic_equations(
-                self.grid, space_order, self.nt, self.nrec, self.components, layout.free_surface_row, widths
+                self.grid,
+                space_order,
+                self.nt,
+                self.nrec,
+                self.components,
+                layout.free_surface_row,
+                widths,
+                vacuum_images=self.image_capacity,
             )
         else:
             self.fields, self._eqs = elastic_equations(
@@ -440,7 +527,13 @@ class Solver:
             kappa = rho_s * c2
             if j0 is not None:
                 kappa[:, : j0 + 1] = 0.0
+            # pressure release on the rock's own boundary nodes, as on the flat surface row
+            # j0 (and as the elastic solver's free-surface nodes): the surface lies at the top
+            # edge of the rock cells, where the driver measures source and receiver depths,
+            # not one node out in the vacuum
+            kappa[vacuum_boundary_nodes(air)] = 0.0
             c["K"].data[:] = kappa
+            self._set_images(air)
             return
         mu = np.where(air, 0.0, rho_s * vs**2)
         lam = rho_s * c2 - 2.0 * mu
@@ -503,6 +596,26 @@ class Solver:
         c["d13"].data[:] = d13
         c["d33"].data[:] = d33
         c["muxz"].data[:] = muxz
+
+    def _set_images(self, air: np.ndarray) -> None:
+        """Fill the acoustic image tables for the vacuum surfaces of a model."""
+        top = self.layout.free_surface_row or 0
+        entries = vacuum_image_entries(air, self.space_order, top)
+        # unused entries copy a node onto itself: one that no entry writes, the deepest
+        # node of the first column (bottom absorbing layer)
+        idle = (0, air.shape[1] - 1)
+        for name, rows in entries.items():
+            if len(rows) > self.image_capacity:
+                raise ValueError(f"{len(rows)} {name} image nodes exceed the solver's {self.image_capacity}")
+            if len(rows) and ((rows[:, 0] == idle[0]) & (rows[:, 1] == idle[1])).any():
+                raise ValueError("the grid's bottom-left node is vacuum under a surface")
+            table = self.fields.images[name]
+            full = np.empty((self.image_capacity, 5), dtype=np.int64)
+            full[:] = (idle[0], idle[1], idle[0], idle[1], 1)
+            full[: len(rows)] = rows
+            for col, part in enumerate(("dx", "dz", "sx", "sz", "sign")):
+                table[part].data[:] = full[:, col]
+        self.image_nodes = {name: len(rows) for name, rows in entries.items()}
 
     # -- shots ----------------------------------------------------------------------------
     def source_signal(self, wavelet: np.ndarray) -> np.ndarray:
