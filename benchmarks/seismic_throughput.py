@@ -1,18 +1,29 @@
-"""Throughput of the seismic solvers: grid-point updates per second and compile times.
+"""Throughput of the seismic solvers, and the stage's cost per shot on the default chain.
 
-Prints JSON: for acoustic and elastic at space orders 4 and 8 with 1 and 2 OpenMP threads
-(1 thread = plain C, no OpenMP): grid points x time steps per second of a shot (whole grid,
-absorbing layers included; one elastic update = all five fields), the Operator's lowering
-time (symbolic -> C, paid by every new process), and the JIT compile+load time cold (fresh
-Devito cache directory) and cached (second process, same cache). Each configuration runs
-in its own subprocess so that caches and thread pools do not leak between measurements; the
-throughput is the best of 3 shots in each of the two processes. The 1-minute load average
-before each measurement is reported: other processes on the cores distort the figures,
-OpenMP ones above all (a descheduled thread stalls its team at every barrier).
+Prints JSON with two parts.
 
-    python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2]
-"""
+``results``: for acoustic and elastic at space orders 4 and 8 and each thread count (1 = plain
+C, no OpenMP; more: OpenMP): grid points x time steps per second of a shot (whole grid,
+absorbing layers included; one elastic update = all five fields), from Devito's reported
+operator time (``gpts_per_s``) and from the wall time around ``apply`` (``gpts_per_s_wall``);
+the Operator's lowering time (symbolic -> C) and JIT compile+load time in a first process
+(fresh Devito and operator caches), and the time a second process takes to get the same
+Operator from the stage's operator cache (``second_process_load_seconds``). Each configuration runs in its own subprocesses so
+that caches and thread pools do not leak between measurements; the throughput is the best
+of 3 shots. The 1-minute load average before each measurement is reported: other processes
+on the cores distort the figures, OpenMP ones above all.
 
+``chain`` (``--chain``): the seismic stage as the workflow runs it, one ``python -m
+pipeline.seismic`` process per realization, on the default scene (config/config.yaml) and a
+model.nc of its domain (12 m throw, air over the hanging wall; or ``--model``), with a fresh
+operator cache: the first realization builds the Operator, the others load it. Per shot:
+Devito's operator time, the stage time (shots.nc ``stage_seconds``: from the stage's entry
+to the file write, after the interpreter has imported its modules) and the process wall
+time; ``stage_to_operator_ratio`` and ``process_to_operator_ratio`` of the realizations
+after the first.
+
+    python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2] [--chain]
+    python benchmarks/seismic_throughput.py --chain --no-sweep     # the chain figures only
 from __future__ import annotations
 
 import argparse
@@ -36,29 +47,27 @@ def worker(physics: str, so: int, threads: int, size: int, steps: int) -> dict:
     configuration["log-level"] = "ERROR"
     sys.path.insert(0, str(ROOT))
     from pipeline.seismic.analytic import ricker
+    from pipeline.seismic.opcache import OperatorCache
     from pipeline.seismic.solver import GridLayout, Solver, choose_dt
+
+    cache = OperatorCache(Path(os.environ["TMPDIR"]) / "operators")
 
     dx, vp, f0 = 2.0, 3000.0, 25.0
     top = "free_surface"
     lay = GridLayout.build(size, size, dx, 0.0, 0.0, 40.0, top, so)
     dt = choose_dt(dx, vp, so)
-    solver = Solver(physics, lay, so, dt, steps + 1, vp, f0, 100, ("pressure",), nthreads=threads)
+    solver = Solver(physics, lay, so, dt, steps + 1, vp, f0, 100, ("pressure",), nthreads=threads, cache=cache)
     vs = np.full(lay.shape, vp / np.sqrt(3.0)) if physics == "elastic" else None
     solver.set_model(np.full(lay.shape, vp), vs, np.full(lay.shape, 2300.0))
-    t0 = time.perf_counter()
-    op = solver.operator
-    lowering = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    op.cfunction  # noqa: B018 - JIT compile (or load from the cache) and dlopen
-    jit = time.perf_counter() - t0
+    solver.operator  # noqa: B018 - lower, JIT compile (or load from Devito's cache), store in the cache
     w = ricker(np.arange(steps + 1) * dt, f0)
     recs = np.column_stack([np.linspace(10.0, (size - 10) * dx, 100), np.full(100, 4.0)])
-    runs = []
+    runs, ops = [], []
     for _ in range(3):
         t0 = time.perf_counter()
         solver.shot((size * dx / 2, 10.0), recs, w)
         runs.append(time.perf_counter() - t0)
-    run = min(runs)
+        ops.append(solver.last_operator_seconds)
     updates = solver.grid_points * (steps + 1)  # the Operator runs time 0 .. nt - 1
     return {
         "physics": physics,
@@ -66,10 +75,106 @@ def worker(physics: str, so: int, threads: int, size: int, steps: int) -> dict:
         "threads": threads,
         "grid": list(lay.shape),
         "steps": steps,
-        "gpts_per_s": updates / run,
-        "run_seconds": run,
-        "lowering_seconds": lowering,
-        "jit_seconds": jit,
+        "gpts_per_s": updates / min(ops),
+        "gpts_per_s_wall": updates / min(runs),
+        "operator_seconds": min(ops),
+        "run_seconds": min(runs),
+        "lowering_seconds": solver.build_seconds,
+        "jit_seconds": solver.compile_seconds,
+        "operator_source": solver.operator_source,
+        "operator_cache_load_seconds": solver.cache_load_seconds,
+    }
+
+
+def default_chain_model(path: Path, scene) -> Path:
+    """A model.nc of the scene's domain: its largest throw on the scene's fault, air over the
+    dropped hanging wall, the top layer's vp0 and rho0, a 12 m wide fault zone at 0.87 vp0."""
+    import numpy as np
+    import xarray as xr
+
+    w, h, hc = scene.domain.width, scene.domain.height, scene.grid.spacing
+    rock = scene.materials[scene.layers[-1].material]
+    throw = max(scene.snapshots.throws)
+    x, z = np.arange(hc / 2, w, hc), np.arange(hc / 2, h, hc)
+    X, Z = np.meshgrid(x, z)
+    xf = scene.fault.x0 + Z / np.tan(np.radians(scene.fault.dip))
+    solid = Z < np.where(X > xf, h - throw, h)
+    vp = np.where(solid, np.where(np.abs(X - xf) < 6.0, 0.87, 1.0) * rock.vp0, 0.0)[None]
+    rho = np.where(solid, rock.rho0, 0.0)[None]
+    dims = ("throw", "z", "x")
+    xr.Dataset(
+        {
+            "vp": (dims, vp, {"units": "m s-1", "long_name": "P-wave velocity"}),
+            "vs": (dims, vp / np.sqrt(3.0), {"units": "m s-1", "long_name": "S-wave velocity"}),
+            "rho": (dims, rho, {"units": "kg m-3", "long_name": "bulk density"}),
+        },
+        coords={
+            "throw": ("throw", [throw], {"units": "m", "long_name": "throw"}),
+            "z": ("z", z, {"units": "m", "long_name": "height above the model base"}),
+            "x": ("x", x, {"units": "m", "long_name": "x"}),
+        },
+    ).to_netcdf(path)
+    return path
+
+
+def chain(model: str | None, realizations: int, threads: int, timeout: float) -> dict:
+    """The stage as the workflow runs it: one process per realization, a fresh operator cache."""
+    import xarray as xr
+
+    sys.path.insert(0, str(ROOT))
+    from pipeline.config import load_scene
+
+    scene_path = ROOT / "config" / "config.yaml"
+    scene = load_scene(scene_path)
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="seismic-chain-") as tmp:
+        tmp = Path(tmp)
+        model_path = Path(model) if model else default_chain_model(tmp / "model.nc", scene)
+        env = dict(
+            os.environ,
+            TMPDIR=str(tmp),
+            FAULTDEM_OPERATOR_CACHE=str(tmp / "operators"),
+            PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+            OMP_NUM_THREADS=str(threads),
+        )
+        for k in range(realizations):
+            out = tmp / f"shots{k}.nc"
+            cmd = [sys.executable, "-m", "pipeline.seismic", "--scene", str(scene_path), "--input", str(model_path)]
+            cmd += ["--out", str(out), "--threads", str(threads), "--realization", str(k)]
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+            wall = time.perf_counter() - t0
+            if proc.returncode:
+                return {"error": (proc.stderr.strip().splitlines() or ["failed"])[-1]}
+            with xr.open_dataset(out) as ds:
+                a, shots = ds.attrs, ds.sizes["shot"]
+            runs.append(
+                {
+                    "realization": k,
+                    "operator_source": a["operator_source"],
+                    "shots": shots,
+                    "operator_seconds_per_shot": a["operator_seconds"] / shots,
+                    "stage_seconds_per_shot": a["stage_seconds"] / shots,
+                    "process_seconds_per_shot": wall / shots,
+                    "build_seconds": a["operator_build_seconds"],
+                    "compile_seconds": a["operator_compile_seconds"],
+                    "cache_load_seconds": a["operator_cache_load_seconds"],
+                    "grid_point_updates": a["grid_point_updates"],
+                    "mgpts_per_s_operator": a["grid_point_updates"] / a["operator_seconds"] / 1e6,
+                }
+            )
+    warm = runs[1:] or runs
+    op = sum(r["operator_seconds_per_shot"] for r in warm)
+    return {
+        "scene": str(scene_path.relative_to(ROOT)),
+        "model": model or "synthetic: the scene's fault at its largest throw",
+        "threads": threads,
+        "realizations": runs,
+        "stage_to_operator_ratio": round(sum(r["stage_seconds_per_shot"] for r in warm) / op, 3),
+        "process_to_operator_ratio": round(sum(r["process_seconds_per_shot"] for r in warm) / op, 3),
+        "first_realization_stage_to_operator_ratio": round(
+            runs[0]["stage_seconds_per_shot"] / runs[0]["operator_seconds_per_shot"], 3
+        ),
     }
 
 
@@ -93,6 +198,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--orders", default="4,8")
     parser.add_argument("--physics", default="acoustic,elastic")
     parser.add_argument("--timeout", type=float, default=600.0, help="per-measurement limit [s]")
+    parser.add_argument("--chain", action="store_true", help="also time the stage on the default chain")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the throughput sweep")
+    parser.add_argument("--model", help="model.nc for --chain (default: a synthetic one of the scene)")
+    parser.add_argument("--realizations", type=int, default=3, help="stage processes of --chain")
+    parser.add_argument("--chain-threads", type=int, default=1, help="OpenMP threads of --chain")
     parser.add_argument(
         "--worker", nargs=5, metavar=("PHYSICS", "SO", "THREADS", "SIZE", "STEPS"), help=argparse.SUPPRESS
     )
@@ -104,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     import devito
 
     results = []
-    for physics in args.physics.split(","):
+    sweep = [] if args.no_sweep else args.physics.split(",")
+    for physics in sweep:
         for so in (int(s) for s in args.orders.split(",")):
             for threads in (int(t) for t in args.threads.split(",")):
                 wargs = [physics, str(so), str(threads), str(args.size), str(args.steps)]
@@ -125,11 +236,14 @@ def main(argv: list[str] | None = None) -> int:
                         steps=cold["steps"],
                         gpts_per_s=max(cold["gpts_per_s"], cached["gpts_per_s"]),
                         mgpts_per_s=round(max(cold["gpts_per_s"], cached["gpts_per_s"]) / 1e6, 2),
-                        compile_cold_seconds=round(cold["lowering_seconds"] + cold["jit_seconds"], 3),
-                        compile_cached_seconds=round(cached["lowering_seconds"] + cached["jit_seconds"], 3),
-                        lowering_seconds=round(cached["lowering_seconds"], 3),
+                        mgpts_per_s_wall=round(max(cold["gpts_per_s_wall"], cached["gpts_per_s_wall"]) / 1e6, 2),
+                        lowering_seconds=round(cold["lowering_seconds"], 3),
                         jit_cold_seconds=round(cold["jit_seconds"], 3),
-                        jit_cached_seconds=round(cached["jit_seconds"], 3),
+                        compile_cold_seconds=round(cold["lowering_seconds"] + cold["jit_seconds"], 3),
+                        second_process_operator=cached["operator_source"],
+                        second_process_load_seconds=round(
+                            cached["operator_cache_load_seconds"] + cached["lowering_seconds"] + cached["jit_seconds"], 3
+                        ),
                     )
                 results.append(entry)
                 print(json.dumps(entry), file=sys.stderr, flush=True)
@@ -144,6 +258,8 @@ def main(argv: list[str] | None = None) -> int:
         },
         "results": results,
     }
+    if args.chain:
+        report["chain"] = chain(args.model, args.realizations, args.chain_threads, args.timeout)
     print(json.dumps(report, indent=2))
     return 0
 

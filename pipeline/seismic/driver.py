@@ -24,6 +24,7 @@ import xarray as xr
 
 from pipeline.seismic.analytic import ricker, ricker_upper_frequency, zero_dc
 from pipeline.seismic.model import FDModel, resample_model
+from pipeline.seismic.opcache import OperatorCache
 from pipeline.seismic.solver import (
     DispersionError,
     GridLayout,
@@ -113,6 +114,7 @@ def simulate(
     allow_coarse: bool = False,
     shot_x: Sequence[float] | None = None,
     vmax: float | None = None,
+    cache: OperatorCache | None = None,
 ) -> dict:
     """Run every shot of an acquisition on one FD model with one solver.
 
@@ -132,12 +134,16 @@ def simulate(
         Velocity that fixes dt and the C-PML (default: the model's largest Vp); the driver
         passes :func:`scene_vmax` so that every realization uses the same dt. A model faster
         than it raises ValueError.
+    cache : OperatorCache, optional
+        On-disk Operator cache for a solver this process has not built yet.
 
     Returns
     -------
     dict
         ``traces`` (shot, component, receiver, time), geometry, ``wavelet``, ``time`` and
-        ``settings`` (solver parameters and timings).
+        ``settings`` (solver parameters and timings: ``operator_seconds``, Devito's run time
+        of the shots; ``wall_seconds``, from solver set-up to the last shot, with the
+        build/compile/cache load of a new solver, recorded apart).
 
     Raises
     ------
@@ -166,22 +172,34 @@ def simulate(
     r_depth = fdm.surface_depth(rx) + acq.receiver_depth
     comps = tuple(acq.components)
     key = (physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads)
+    t_start = time.perf_counter()
     solver = _SOLVERS.get(key)
+    reused = solver is not None
     if solver is None:  # one solver (one Operator) per configuration and process
-        solver = _SOLVERS[key] = Solver(physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads)
+        solver = _SOLVERS[key] = Solver(
+            physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads, cache=cache
+        )
+    op_before = solver.operator_seconds
     solver.set_model(layout.pad(fdm.vp), layout.pad(fdm.vs), layout.pad(fdm.rho))
     time_axis = dt * np.arange(nt)
     wavelet = zero_dc(ricker(time_axis, f0), dt, f0)
     traces = np.zeros((sx.size, len(comps), rx.size, nt), dtype=np.float32)
     rec_xz = np.column_stack([rx, r_depth])
-    t_start = time.perf_counter()
     for k in range(sx.size):
         t0 = time.perf_counter()
         out = solver.shot((sx[k], s_depth[k]), rec_xz, wavelet)
         for c, comp in enumerate(comps):
             traces[k, c] = out[comp]
-        log.info("shot %d/%d at x = %.1f m: %.2f s", k + 1, sx.size, sx[k], time.perf_counter() - t0)
+        log.info(
+            "shot %d/%d at x = %.1f m: %.2f s (operator %.3f s)",
+            k + 1,
+            sx.size,
+            sx[k],
+            time.perf_counter() - t0,
+            solver.last_operator_seconds,
+        )
     wall = time.perf_counter() - t_start
+    operator_seconds = solver.operator_seconds - op_before
     nx, nz = layout.shape
     settings = {
         "physics": physics,
@@ -217,7 +235,12 @@ def simulate(
         "model_spacing": f"{fdm.model_spacing[0]:g} {fdm.model_spacing[1]:g}",
         "resampled": int(not np.allclose(fdm.model_spacing, fdm.dx)),
         "nthreads": nthreads,
-        "operator_build_seconds": float(solver.build_seconds or 0.0),
+        # the solver's one-off costs are paid by the first model that uses it in a process
+        "operator_source": "in-process" if reused else solver.operator_source,
+        "operator_build_seconds": 0.0 if reused else solver.build_seconds,
+        "operator_compile_seconds": 0.0 if reused else solver.compile_seconds,
+        "operator_cache_load_seconds": 0.0 if reused else solver.cache_load_seconds,
+        "operator_seconds": operator_seconds,
         "wall_seconds": wall,
         "grid_point_updates": float(nx * nz) * nt * sx.size,
         "source_depth_nominal": float(acq.source_depth),
@@ -301,6 +324,7 @@ def shots_dataset(result: dict, throw: float | None = None) -> xr.Dataset:
 
 def run(args: argparse.Namespace) -> Path:
     """Do the stage's work for parsed arguments (see :func:`main`)."""
+    stage_start = time.perf_counter()
     from devito import configuration
 
     from pipeline.config import ConfigError, load_scene
@@ -326,11 +350,20 @@ def run(args: argparse.Namespace) -> Path:
         raise InputError(f"{args.input}: {exc}") from None
     nthreads = args.threads or int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
     try:
-        result = simulate(fdm, acq, nthreads=nthreads, allow_coarse=args.allow_coarse, vmax=scene_vmax(scene))
+        result = simulate(
+            fdm,
+            acq,
+            nthreads=nthreads,
+            allow_coarse=args.allow_coarse,
+            vmax=scene_vmax(scene),
+            cache=OperatorCache.default(),
+        )
     except DispersionError as exc:
         raise ConfigError(f"acquisition.dx: {exc}") from None
     except ValueError as exc:
         raise ConfigError(f"acquisition: {exc}") from None
+    # everything of this stage but writing the file (import of the stage's modules included)
+    result["settings"]["stage_seconds"] = time.perf_counter() - stage_start
     ds = shots_dataset(result, throw)
     realization, seed = getattr(args, "realization", None), None
     with xr.open_dataset(args.input) as model_attrs:  # provenance carried down the chain
@@ -347,15 +380,22 @@ def run(args: argparse.Namespace) -> Path:
         write_segy(ds, args.segy)
     s = result["settings"]
     log.info(
-        "%s so%d dx=%g m dt=%.3g s nt=%d, %d shots, %.1f s, %.3g Mpt/s -> %s",
+        "%s so%d dx=%g m dt=%.3g s nt=%d, %d shots: operator %.2f s (%.3g Mpt/s, %d thread(s)), "
+        "operator %s (build %.2f s, compile %.2f s, cache load %.2f s), stage %.2f s -> %s",
         s["physics"],
         s["space_order"],
         s["dx"],
         s["dt"],
         s["nt"],
         len(result["source_x"]),
-        s["wall_seconds"],
-        s["grid_point_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,
+        s["operator_seconds"],
+        s["grid_point_updates"] / max(s["operator_seconds"], 1e-9) / 1e6,
+        s["nthreads"],
+        s["operator_source"],
+        s["operator_build_seconds"],
+        s["operator_compile_seconds"],
+        s["operator_cache_load_seconds"],
+        s["stage_seconds"],
         out,
     )
     return out

@@ -9,6 +9,7 @@ cache also spares a later process the C compilation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -18,6 +19,7 @@ import numpy as np
 from devito import Grid, Operator, SpaceDimension
 
 from pipeline.seismic.analytic import ricker_upper_frequency
+from pipeline.seismic.opcache import OperatorCache
 from pipeline.seismic.operators import (
     FieldSet,
     acoustic_equations,
@@ -379,6 +381,12 @@ class Solver:
         Update the C-PML memory variables only inside the absorbing strips (Devito
         SubDomains): 2-10 % faster per step on 2D grids but 2-3x longer to compile;
         default False: over the whole grid (one loop nest).
+    cache : OperatorCache, optional
+        On-disk cache of built Operators: a solver with the same defining parameters in a
+        later process loads its fields and compiled Operator instead of building them
+        (``operator_source`` says which happened). Timings: ``build_seconds``,
+        ``compile_seconds``, ``cache_load_seconds``, and ``operator_seconds`` (Devito's
+        reported run time, summed over shots).
     """
 
     def __init__(
@@ -396,6 +404,7 @@ class Solver:
         nthreads: int = 1,
         pml_reflection: float = 1e-4,
         pml_subdomains: bool = False,
+        cache: OperatorCache | None = None,
     ) -> None:
         if physics not in ("acoustic", "elastic"):
             raise ValueError(f"physics must be 'acoustic' or 'elastic', not {physics!r}")
@@ -426,8 +435,43 @@ class Solver:
         self.source = source
         self.nthreads = int(nthreads)
         self.pml_reflection = pml_reflection
-        dims = (SpaceDimension(name="x"), SpaceDimension(name="z"))
         nx, nz = layout.shape
+        self.image_capacity = nx * (space_order // 2 + 2) if physics == "acoustic" else 0
+        self.build_seconds = 0.0  # lowering the equations to C (0 when loaded from the cache)
+        self.compile_seconds = 0.0  # JIT compile, or load from Devito's JIT cache, and dlopen
+        self.cache_load_seconds = 0.0
+        self.cache_store_seconds = 0.0
+        self.operator_seconds = 0.0  # Devito's reported run time, summed over shots
+        self.last_operator_seconds = 0.0
+        self.operator_source = "built"
+        self.model_vmax: float | None = None
+        self._operator: Operator | None = None
+        self._cache = cache
+        self._cache_key = None
+        if cache is not None:
+            self._cache_key = cache.key(
+                {
+                    "physics": physics,
+                    "layout": dataclasses.asdict(layout),
+                    "space_order": space_order,
+                    "nt": self.nt,
+                    "nrec": self.nrec,
+                    "components": list(self.components),
+                    "source": source,
+                    "language": self.language,
+                    "pml_subdomains": bool(pml_subdomains),
+                    "image_capacity": self.image_capacity,
+                }
+            )
+            hit = cache.load(self._cache_key)
+            if hit is not None:
+                (self.fields, self._operator), self.cache_load_seconds = hit
+                self.grid = self.fields.grid
+                self._eqs = None
+                self.operator_source = "cache"
+                self._set_pml()
+                return
+        dims = (SpaceDimension(name="x"), SpaceDimension(name="z"))
         self.grid = Grid(
             shape=(nx, nz),
             extent=((nx - 1) * layout.dx, (nz - 1) * layout.dx),
@@ -437,7 +481,6 @@ class Solver:
         )
         widths = (layout.npml, layout.npml if layout.top == "absorbing" else 0) if pml_subdomains else None
         if physics == "acoustic":
-            self.image_capacity = nx * (space_order // 2 + 2)
             self.fields, self._eqs = acoustic_equations(
                 self.grid,
                 space_order,
@@ -459,20 +502,27 @@ class Solver:
                 source=source,
                 pml_widths=widths,
             )
-        self._operator: Operator | None = None
-        self.build_seconds: float | None = None
-        self.model_vmax: float | None = None
         self._set_pml()
 
     # -- operator -------------------------------------------------------------------------
     @property
+    def language(self) -> str:
+        """Devito language of the generated code: ``C`` for one thread, else ``openmp``."""
+        return "openmp" if self.nthreads > 1 else "C"
+
+    @property
     def operator(self) -> Operator:
-        """The Devito Operator, built on first use and then reused."""
+        """The Devito Operator: from the cache, or built and compiled on first use (then stored)."""
         if self._operator is None:
             start = time.perf_counter()
-            language = "openmp" if self.nthreads > 1 else "C"
-            self._operator = Operator(self._eqs, language=language, name=f"{self.physics}_so{self.space_order}")
+            op = Operator(self._eqs, language=self.language, name=f"{self.physics}_so{self.space_order}")
             self.build_seconds = time.perf_counter() - start
+            start = time.perf_counter()
+            op.cfunction  # noqa: B018 - JIT compile (or load from Devito's cache) and dlopen
+            self.compile_seconds = time.perf_counter() - start
+            self._operator = op
+            if self._cache is not None:
+                self.cache_store_seconds = self._cache.store(self._cache_key, (self.fields, op))
         return self._operator
 
     def _set_pml(self) -> None:
@@ -662,7 +712,10 @@ class Solver:
         if self.nthreads > 1:
             kwargs["nthreads"] = self.nthreads
         op = self.operator
-        op.apply(**kwargs)
+        summary = op.apply(**kwargs)
+        vanilla = getattr(summary, "globals", {}).get("vanilla")
+        self.last_operator_seconds = float(vanilla.time if vanilla else sum(e.time for e in summary.values()))
+        self.operator_seconds += self.last_operator_seconds
         out = {comp: np.array(rec.data, dtype=float).T.copy() for comp, rec in fs.recs.items()}
         for comp, arr in out.items():
             if not np.isfinite(arr).all():

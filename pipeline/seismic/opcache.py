@@ -1,0 +1,135 @@
+"""On-disk cache of built Devito Operators, shared by the processes of one user.
+
+Building a solver's Operator (lowering the symbolic equations to C) costs seconds of CPU in
+every new process, several times the Operator's own run time on the default scene; Devito's
+JIT cache only spares the C compilation. A built Operator pickles together with its fields
+(Devito carries the compiled shared object in the pickle), so a later process with the same
+defining parameters loads it instead of building it.
+
+The key is a hash of everything that shapes the generated code: the solver's parameters
+(physics, grid layout, space order, time steps, receivers, components, source, language,
+C-PML layout, image-table size), the Devito version, its compiler/platform settings and the
+source of the modules that write the equations (so an edited equation never meets a stale
+Operator). Entries are written to a temporary file and renamed (atomic on POSIX); a file
+that cannot be read is logged and rebuilt.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import pickle
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger("pipeline.seismic")
+
+__all__ = ["CACHE_ENV", "OperatorCache"]
+
+#: Environment variable naming the cache directory; ``off`` disables the cache.
+CACHE_ENV = "FAULTDEM_OPERATOR_CACHE"
+
+_SOURCES = ("operators.py", "solver.py")
+
+
+def _source_digest() -> str:
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in _SOURCES:
+        h.update((here / name).read_bytes())
+    return h.hexdigest()
+
+
+class OperatorCache:
+    """A directory of pickled ``(FieldSet, Operator)`` pairs keyed by their defining parameters.
+
+    Parameters
+    ----------
+    directory : str or Path
+        Where the entries live; created (mode 0700) on first store.
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+
+    @classmethod
+    def default(cls) -> OperatorCache | None:
+        """The cache named by ``FAULTDEM_OPERATOR_CACHE``, else one per user in the temp dir.
+
+        Returns None when the variable is ``off`` (or empty).
+        """
+        value = os.environ.get(CACHE_ENV)
+        if value is not None and value.strip().lower() in ("", "off", "0", "false", "no"):
+            return None
+        if value:
+            return cls(value)
+        uid = os.getuid() if hasattr(os, "getuid") else 0
+        return cls(Path(tempfile.gettempdir()) / f"faultdem-operators-uid{uid}")
+
+    @staticmethod
+    def key(params: dict[str, Any]) -> str:
+        """Hash of the defining parameters, the Devito version and settings, and the equations' source."""
+        import devito
+        from devito import configuration
+
+        settings = {k: str(configuration[k]) for k in ("compiler", "platform", "opt", "language")}
+        blob = json.dumps(
+            {"params": params, "devito": devito.__version__, "settings": settings, "source": _source_digest()},
+            sort_keys=True,
+            default=str,
+        )
+        return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+    def _path(self, key: str) -> Path:
+        return self.directory / f"{key}.pkl"
+
+    def _trusted(self) -> bool:
+        # a pickle runs code when loaded: only read a directory that is ours and not
+        # writable by others
+        try:
+            st = self.directory.stat()
+        except FileNotFoundError:
+            return False
+        own = not hasattr(os, "getuid") or st.st_uid == os.getuid()
+        if not own or st.st_mode & 0o022:
+            log.warning("operator cache %s is not private to this user: not used", self.directory)
+            return False
+        return True
+
+    def load(self, key: str) -> tuple[Any, float] | None:
+        """The cached object and its load time [s], or None (absent or unreadable)."""
+        path = self._path(key)
+        if not self._trusted() or not path.is_file():
+            return None
+        start = time.perf_counter()
+        try:
+            with open(path, "rb") as fh:
+                obj = pickle.load(fh)
+        except Exception as exc:  # corrupt or written by an incompatible version: rebuild
+            log.warning("operator cache entry %s unreadable (%s): rebuilding it", path.name, exc)
+            return None
+        return obj, time.perf_counter() - start
+
+    def store(self, key: str, obj: Any) -> float:
+        """Write an entry atomically; return the time taken [s] (0 when it could not be written)."""
+        start = time.perf_counter()
+        try:
+            self.directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+            if not self._trusted():
+                return 0.0
+            fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=f".{key}.", suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+                os.replace(tmp, self._path(key))
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+        except (OSError, pickle.PicklingError, TypeError, AttributeError) as exc:
+            log.warning("operator cache %s: entry not written (%s)", self.directory, exc)
+            return 0.0
+        return time.perf_counter() - start
