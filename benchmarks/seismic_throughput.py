@@ -8,10 +8,11 @@ absorbing layers included; one elastic update = all five fields), from Devito's 
 operator time (``gpts_per_s``) and from the wall time around ``apply`` (``gpts_per_s_wall``);
 the Operator's lowering time (symbolic -> C) and JIT compile+load time in a first process
 (fresh Devito and operator caches), and the time a second process takes to get the same
-Operator from the stage's operator cache (``second_process_load_seconds``). Each configuration runs in its own subprocesses so
-that caches and thread pools do not leak between measurements; the throughput is the best
-of 3 shots. The 1-minute load average before each measurement is reported: other processes
-on the cores distort the figures, OpenMP ones above all.
+Operator from the stage's operator cache (``second_process_load_seconds``). Each
+configuration runs in its own subprocesses so that caches and thread pools do not leak
+between measurements; the throughput is the best of 3 shots. The 1-minute load average
+before each measurement is reported: other processes on the cores distort the figures,
+OpenMP ones above all.
 
 ``chain`` (``--chain``): the seismic stage as the workflow runs it, one ``python -m
 pipeline.seismic`` process per realization, on the default scene (config/config.yaml) and a
@@ -24,6 +25,8 @@ after the first.
 
     python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2] [--chain]
     python benchmarks/seismic_throughput.py --chain --no-sweep     # the chain figures only
+"""
+
 from __future__ import annotations
 
 import argparse
@@ -242,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                         compile_cold_seconds=round(cold["lowering_seconds"] + cold["jit_seconds"], 3),
                         second_process_operator=cached["operator_source"],
                         second_process_load_seconds=round(
-                            cached["operator_cache_load_seconds"] + cached["lowering_seconds"] + cached["jit_seconds"], 3
+                            cached["operator_cache_load_seconds"] + cached["lowering_seconds"] + cached["jit_seconds"],
+                            3,
                         ),
                     )
                 results.append(entry)
