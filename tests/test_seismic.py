@@ -16,6 +16,7 @@ from pipeline.seismic.analytic import (
     elastic_force_velocity_2d,
     ricker,
 )
+from pipeline.seismic.opcache import OperatorCache
 from pipeline.seismic.solver import (
     DEVITO_COURANT,
     DispersionError,
@@ -431,6 +432,36 @@ def test_solver_reuses_one_operator_across_shots_and_models():
     faster = solver.shot((30.0, 10.0), recs, w)["pressure"]
     assert solver.operator is op
     assert not np.allclose(faster, first)
+
+
+def test_operator_cache_serves_a_new_solver(tmp_path, caplog):
+    """A second solver with the same defining parameters loads the built Operator and its
+    fields from the on-disk cache (no lowering, no compile) and gives bit-identical traces;
+    other parameters miss; an unreadable entry is logged and rebuilt."""
+    lay = GridLayout.build(31, 31, 2.0, 0.0, 0.0, 10.0, "free_surface", 4)
+    dt = choose_dt(2.0, C, 4)
+    w = ricker(np.arange(120) * dt, F0)
+    recs = np.array([[50.0, 4.0], [10.0, 40.0]])
+    cache = OperatorCache(tmp_path / "ops")
+
+    def traces(nrec=2):
+        solver = Solver("acoustic", lay, 4, dt, 120, C, F0, nrec, cache=cache)
+        solver.set_model(np.full(lay.shape, C), None, np.full(lay.shape, 2000.0))
+        return solver, solver.shot((30.0, 10.0), recs[:nrec], w)["pressure"]
+
+    built, first = traces()
+    assert built.operator_source == "built" and built.build_seconds > 0 and len(list(cache.directory.iterdir())) == 1
+    loaded, again = traces()
+    assert loaded.operator_source == "cache" and loaded.build_seconds == 0 and loaded.compile_seconds == 0
+    np.testing.assert_array_equal(first, again)
+    assert loaded.operator_seconds > 0
+    other, _ = traces(nrec=1)
+    assert other.operator_source == "built"
+    for entry in cache.directory.glob("*.pkl"):
+        entry.write_bytes(b"not a pickle")
+    rebuilt, third = traces()
+    assert rebuilt.operator_source == "built" and "unreadable" in caplog.text
+    np.testing.assert_array_equal(first, third)
 
 
 @pytest.mark.parametrize(("physics", "top"), [("acoustic", "absorbing"), ("elastic", "free_surface")])

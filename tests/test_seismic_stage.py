@@ -53,6 +53,12 @@ def fault_model(throws=(0.0, 6.0, 12.0)) -> xr.Dataset:
     )
 
 
+@pytest.fixture(autouse=True)
+def _operator_cache(tmp_path_factory, monkeypatch):
+    """The stage's on-disk operator cache in a directory of this test session."""
+    monkeypatch.setenv("FAULTDEM_OPERATOR_CACHE", str(tmp_path_factory.getbasetemp() / "operators"))
+
+
 @pytest.fixture()
 def model_path(tmp_path) -> Path:
     path = tmp_path / "model.nc"
@@ -85,6 +91,12 @@ def test_stage_writes_shots_and_segy_round_trip(tmp_path, scene_dict, model_path
     assert ds.attrs["dt"] == pytest.approx(112e-6) and ds.attrs["dt_vmax"] == 3750.0 and ds.attrs["vp_max"] == 3000.0
     assert ds.attrs["space_order"] == 4
     assert ds.attrs["resampled"] == 1  # 2 m model cells onto the 1 m FD grid
+    # Devito's operator time apart from the one-off costs and the stage's own time
+    a = ds.attrs
+    assert 0 < a["operator_seconds"] <= a["wall_seconds"] <= a["stage_seconds"]
+    assert a["operator_source"] in ("built", "cache", "in-process")
+    for name in ("operator_build_seconds", "operator_compile_seconds", "operator_cache_load_seconds"):
+        assert a[name] >= 0
     np.testing.assert_allclose(ds["source_x"], [60.0, 180.0])
     # footwall shot 2 m below the initial surface, hanging-wall shot 2 m below the dropped one
     np.testing.assert_allclose(ds["source_depth"], [2.0, 14.0])

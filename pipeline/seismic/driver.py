@@ -6,8 +6,15 @@ scene's ``acquisition.dx`` over the region of interest (the model window), check
 largest velocity, build one solver, run every shot with it, write ``shots.nc``.
 
 Sources and receivers sit ``source_depth`` / ``receivers.depth`` below the *local* free
-surface (the first non-air node of their column), so a survey follows the fault scarp; where
-nothing has subsided that is the nominal depth below the initial surface.
+surface (the first non-air node of their column, where both solvers put the surface: the
+acoustic ``p = 0`` node, the elastic free-surface node, like the flat surface row), so a
+survey follows the fault scarp; where nothing has subsided that is the nominal depth below
+the initial surface.
+
+Cost: a solver is built once per configuration and process, and an on-disk operator cache
+(:mod:`pipeline.seismic.opcache`) lets a later process load the built Operator instead of
+lowering it again. ``shots.nc`` records Devito's operator time apart from the build, compile,
+cache-load and stage times; the logged throughput uses the operator time.
 """
 
 from __future__ import annotations
@@ -38,24 +45,23 @@ log = logging.getLogger("pipeline.seismic")
 
 __all__ = ["main", "run", "select_model", "scene_vmax", "simulate", "shots_dataset"]
 
-#: Largest factor of the paper's quadratic law: Vp(e = -1) = 1.25 Vp0.
-VP_LAW_MAX_FACTOR = 1.25
-
 _SOLVERS: dict[tuple, Solver] = {}
 
 
 def scene_vmax(scene) -> float:
     """Upper bound of Vp over every realization of a scene [m/s].
 
-    ``1.25 * max(vp0)`` (the quadratic law's maximum, at eps_v = -1), and the fill above the
-    surface (water 1500 m/s; rock: the top layer's vp0). dt is fixed from this bound, so all
-    realizations of a scene share dt, the time axis and one compiled Operator.
+    Asked of the rock-physics stage's own law and fill (:mod:`pipeline.rockphys`): the
+    largest Vp of the P-velocity law over its strain range for every material (the paper's
+    quadratic law: ``1.25 vp0`` at ``e = -1``) and the fill above the surface (water
+    1500 m/s; rock: the top layer's vp0). dt is fixed from this bound, so all realizations
+    of a scene share dt, the time axis and one compiled Operator.
     """
-    v = VP_LAW_MAX_FACTOR * max(m.vp0 for m in scene.materials.values())
-    fill = scene.rockphys.fill_above_surface
-    if fill == "water":
-        v = max(v, 1500.0)
-    return float(v)
+    from pipeline.rockphys import STRAIN_LIMITS, fill_values, vp_paper_quadratic
+
+    strain = np.linspace(STRAIN_LIMITS[0], STRAIN_LIMITS[1], 2001)  # both ends included
+    v = max(float(np.max(vp_paper_quadratic(strain, m.vp0))) for m in scene.materials.values())
+    return float(max(v, fill_values(scene)[0]))
 
 
 MODEL_SPEC = {"vp": ("m s-1",), "vs": ("m s-1",), "rho": ("kg m-3",)}
@@ -226,8 +232,10 @@ def simulate(
         "free_surface_method": "image method (acoustic); stress imaging (elastic)"
         if acq.top == "free_surface"
         else "none",
-        "air_treatment": "vacuum (zero buoyancy and moduli) in nodes with vp <= 0 or rho <= 0; "
-        "elastic: top rock node of each column treated as a free-surface node",
+        "air_treatment": "vacuum (zero buoyancy and moduli) in nodes with vp <= 0 or rho <= 0; the free "
+        "surface on the rock nodes next to vacuum (acoustic: p = 0 there and the image method in "
+        "columns open to the sky; elastic: free-surface nodes)",
+        "buoyancy_averaging": "1/mean(rho) of the two nodes at each velocity node",
         "source_type": solver.source,
         "grid_shape": f"{nx} {nz}",
         "region_of_interest": f"x {layout.x0:g} to {layout.x0 + (layout.nx_roi - 1) * fdm.dx:g} m, "
