@@ -17,11 +17,12 @@ OpenMP ones above all.
 ``chain`` (``--chain``): the seismic stage as the workflow runs it, one ``python -m
 pipeline.seismic`` process per realization, on the default scene (config/config.yaml) and a
 model.nc of its domain (12 m throw, air over the hanging wall; or ``--model``), with a fresh
-operator cache: the first realization builds the Operator, the others load it. Per shot:
+operator cache: a first process builds the Operator (the ``cold_cache_*`` ratios), then one
+process per realization (``--realizations``, default 2: the default scene's) loads it. Per shot:
 Devito's operator time, the stage time (shots.nc ``stage_seconds``: from the stage's entry
 to the file write, after the interpreter has imported its modules) and the process wall
-time; ``stage_to_operator_ratio`` and ``process_to_operator_ratio`` of the realizations
-after the first.
+time; ``stage_to_operator_ratio`` and ``process_to_operator_ratio`` over the realizations
+with a warm cache (the workflow's steady state: the cache outlives a run).
 
     python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2] [--chain]
     python benchmarks/seismic_throughput.py --chain --no-sweep     # the chain figures only
@@ -140,10 +141,11 @@ def chain(model: str | None, realizations: int, threads: int, timeout: float) ->
             PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
             OMP_NUM_THREADS=str(threads),
         )
-        for k in range(realizations):
+        seeds = len(scene.realizations.seeds)
+        for k in range(realizations + 1):  # a first process fills the cache
             out = tmp / f"shots{k}.nc"
             cmd = [sys.executable, "-m", "pipeline.seismic", "--scene", str(scene_path), "--input", str(model_path)]
-            cmd += ["--out", str(out), "--threads", str(threads), "--realization", str(k)]
+            cmd += ["--out", str(out), "--threads", str(threads), "--realization", str(max(k - 1, 0) % seeds)]
             t0 = time.perf_counter()
             proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
             wall = time.perf_counter() - t0
@@ -153,7 +155,7 @@ def chain(model: str | None, realizations: int, threads: int, timeout: float) ->
                 a, shots = ds.attrs, ds.sizes["shot"]
             runs.append(
                 {
-                    "realization": k,
+                    "process": "fills the cache" if k == 0 else f"realization {k - 1}",
                     "operator_source": a["operator_source"],
                     "shots": shots,
                     "operator_seconds_per_shot": a["operator_seconds"] / shots,
@@ -175,8 +177,11 @@ def chain(model: str | None, realizations: int, threads: int, timeout: float) ->
         "realizations": runs,
         "stage_to_operator_ratio": round(sum(r["stage_seconds_per_shot"] for r in warm) / op, 3),
         "process_to_operator_ratio": round(sum(r["process_seconds_per_shot"] for r in warm) / op, 3),
-        "first_realization_stage_to_operator_ratio": round(
+        "cold_cache_stage_to_operator_ratio": round(
             runs[0]["stage_seconds_per_shot"] / runs[0]["operator_seconds_per_shot"], 3
+        ),
+        "cold_cache_process_to_operator_ratio": round(
+            runs[0]["process_seconds_per_shot"] / runs[0]["operator_seconds_per_shot"], 3
         ),
     }
 
@@ -204,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--chain", action="store_true", help="also time the stage on the default chain")
     parser.add_argument("--no-sweep", action="store_true", help="skip the throughput sweep")
     parser.add_argument("--model", help="model.nc for --chain (default: a synthetic one of the scene)")
-    parser.add_argument("--realizations", type=int, default=3, help="stage processes of --chain")
+    parser.add_argument("--realizations", type=int, default=2, help="warm-cache stage processes of --chain")
     parser.add_argument("--chain-threads", type=int, default=1, help="OpenMP threads of --chain")
     parser.add_argument(
         "--worker", nargs=5, metavar=("PHYSICS", "SO", "THREADS", "SIZE", "STEPS"), help=argparse.SUPPRESS
