@@ -268,7 +268,10 @@ def main(argv: list[str] | None = None) -> int:
         "results": results,
     }
     if args.chain:
-        report["chain"] = chain(args.model, args.realizations, args.chain_threads, args.timeout)
+        try:
+            report["chain"] = chain(args.model, args.realizations, args.chain_threads, args.timeout)
+        except ImportError as exc:  # the stage's I/O libraries are not installed here
+            report["chain"] = {"error": f"{type(exc).__name__}: {exc}"}
     print(json.dumps(report, indent=2))
     return 0
 

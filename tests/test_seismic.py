@@ -211,7 +211,7 @@ def test_density_contrast_normal_incidence_reflection(rho1, rho2):
     source accounts for the geometric spreading exactly. Peak amplitude within 1 % of R
     (measured -0.3 %) and waveform misfit below 1 % (measured 0.3 %, with b = 1/mean(rho)
     at the velocity nodes; the arithmetic mean of 1/rho gives 3.7 % and 1.8 %, its
-    reflection arriving 0.4 ms early for R = -1/3)."""
+    reflection peak one sample, 0.42 ms, early for R = -1/3)."""
     dx, so, size, zi = 2.0, 4, 160.0, 81.0
     dt = choose_dt(dx, C, so)
     nt = int(0.12 / dt) + 1
