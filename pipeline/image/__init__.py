@@ -1,0 +1,8 @@
+"""Image stage: acoustic reverse-time migration of shots.nc with Devito.
+
+Modules: :mod:`~pipeline.image.operators` (Devito equations), :mod:`~pipeline.image.solver`
+(:class:`~pipeline.image.solver.Migrator`, cached Operators), :mod:`~pipeline.image.driver`
+(migration model, data conditioning, ``main(argv)``), :mod:`~pipeline.image.ensemble`
+(statistics and fault metrics of the images of an ensemble), :mod:`~pipeline.image.plot`
+(report panels).
+"""

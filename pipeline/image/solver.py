@@ -1,0 +1,364 @@
+"""Reverse-time migration solver: three cached Devito Operators over one set of fields.
+
+A :class:`Migrator` fixes what shapes the generated code (grid, space order, number of time
+samples, receivers, storage factor, threads) and ``dt``; models (:meth:`Migrator.set_model`)
+and shot geometry only change data. Operators: ``forward`` (source wavefield, stored every
+``factor`` steps, source illumination, receivers), ``adjoint`` (receiver wavefield run
+backwards, imaging condition) and ``demigration`` (reflectivity modelling, the transpose of
+the imaging; built only when used). Equations: :mod:`pipeline.image.operators`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from devito import Grid, Operator, SpaceDimension
+
+from pipeline.image.operators import (
+    adjoint_equations,
+    build_fields,
+    demigration_equations,
+    forward_equations,
+    sponge_profile,
+)
+from pipeline.seismic.analytic import ricker_upper_frequency
+from pipeline.seismic.solver import GridLayout, critical_dt
+
+__all__ = ["SNAPSHOT_OVERSAMPLING", "snapshot_factor", "storage_bytes", "fill_air", "Migrator"]
+
+#: The stored source wavefield samples the product u_s v (band up to 2 f_max, f_max = 2.5 f0)
+#: this many times faster than its Nyquist rate: the zero-lag sum over stored steps equals
+#: the sum over all steps for band-limited fields once the rate exceeds 2 f_max.
+SNAPSHOT_OVERSAMPLING = 2.0
+
+
+def snapshot_factor(dt: float, f0: float) -> int:
+    """Steps between stored source-wavefield snapshots.
+
+    Parameters
+    ----------
+    dt : float
+        Time step [s].
+    f0 : float
+        Ricker peak frequency [Hz].
+
+    Returns
+    -------
+    int
+        ``max(1, floor(1 / (2 * SNAPSHOT_OVERSAMPLING * f_max * dt)))`` with ``f_max = 2.5 f0``:
+        a snapshot rate of ``2 * SNAPSHOT_OVERSAMPLING * f_max``.
+    """
+    fmax = ricker_upper_frequency(f0)
+    return max(1, int(math.floor(1.0 / (2.0 * SNAPSHOT_OVERSAMPLING * fmax * dt) + 1e-9)))
+
+
+def storage_bytes(shape: tuple[int, int], nt: int, factor: int) -> int:
+    """Bytes of the stored source wavefield (float32, ``(nt - 1) // factor + 1`` snapshots)."""
+    return int(((nt - 1) // factor + 1) * shape[0] * shape[1] * 4)
+
+
+def fill_air(values: np.ndarray, air: np.ndarray) -> np.ndarray:
+    """Give every vacuum node the value of the first non-vacuum node below it in its column.
+
+    The wavefield is held at zero in vacuum (mask); the filled buoyancy sets the half nodes
+    between rock and vacuum to the rock's value (as the seismic stage does), and filled
+    moduli keep the update weights finite. Columns of vacuum only take the mean rock value.
+    """
+    out = np.array(values, dtype=float)
+    rock = ~air
+    if not rock.any():
+        raise ValueError("the migration model holds no rock or fluid")
+    mean = float(out[rock].mean())
+    for i in range(out.shape[0]):
+        col = rock[i]
+        if not col.any():
+            out[i] = mean
+            continue
+        first = int(np.argmax(col))
+        out[i, :first] = out[i, first]
+        below = np.where(col, np.arange(col.size), col.size)
+        # vacuum below rock (none in a faulted cover; kept general): the next rock node below
+        nxt = np.minimum.accumulate(below[::-1])[::-1]
+        holes = ~col & (np.arange(col.size) > first)
+        if holes.any():
+            idx = np.where(nxt[holes] < col.size, nxt[holes], first)
+            out[i, holes] = out[i, idx]
+    return out
+
+
+class Migrator:
+    """2D acoustic reverse-time migration with cached Devito Operators.
+
+    Parameters
+    ----------
+    layout : pipeline.seismic.solver.GridLayout
+        Grid, region of interest, absorbing layers and top boundary (the seismic stage's).
+    space_order : int
+        Order of the staggered first derivatives (even).
+    dt : float
+        Time step [s] (the data's sample interval).
+    nt : int
+        Time samples.
+    vmax : float
+        Largest velocity any migration model may have [m/s] (stability and sponge).
+    nrec : int
+        Receivers per shot.
+    factor : int
+        Steps between stored source-wavefield snapshots (1: every step).
+    nthreads : int
+        OpenMP threads; 1 builds plain C.
+    sponge_reflection : float
+        Target reflection coefficient of the sponge layers.
+    """
+
+    def __init__(
+        self,
+        layout: GridLayout,
+        space_order: int,
+        dt: float,
+        nt: int,
+        vmax: float,
+        nrec: int,
+        factor: int = 1,
+        nthreads: int = 1,
+        sponge_reflection: float = 1e-3,
+    ) -> None:
+        if space_order % 2 or space_order < 2:
+            raise ValueError(f"space_order must be even and >= 2, not {space_order}")
+        if factor < 1:
+            raise ValueError(f"factor must be >= 1, not {factor}")
+        limit = critical_dt(layout.dx, vmax, space_order)
+        if dt > limit:
+            raise ValueError(
+                f"dt = {dt:.4g} s exceeds the stability limit {limit:.4g} s "
+                f"(dx = {layout.dx:g} m, vmax = {vmax:g} m/s, space order {space_order})"
+            )
+        self.layout = layout
+        self.space_order = int(space_order)
+        self.dt = float(dt)
+        self.nt = int(nt)
+        self.vmax = float(vmax)
+        self.nrec = int(nrec)
+        self.factor = int(factor)
+        self.nthreads = int(nthreads)
+        self.sponge_reflection = float(sponge_reflection)
+        nx, nz = layout.shape
+        dims = (SpaceDimension(name="x"), SpaceDimension(name="z"))
+        self.grid = Grid(
+            shape=(nx, nz),
+            extent=((nx - 1) * layout.dx, (nz - 1) * layout.dx),
+            origin=layout.origin,
+            dimensions=dims,
+            dtype=np.float32,
+        )
+        self.fields = build_fields(self.grid, self.space_order, self.nt, self.nrec, self.factor)
+        self._ops: dict[str, Operator] = {}
+        self.build_seconds: dict[str, float] = {}
+        self.model_vmax: float | None = None
+        self.buoyancy: np.ndarray | None = None
+        self.steps = 0  # time steps run (all operators), for the cost
+
+    # -- operators ------------------------------------------------------------------------
+    def operator(self, name: str) -> Operator:
+        """The Devito Operator ``forward``, ``adjoint`` or ``demigration``, built on first use."""
+        if name not in self._ops:
+            j0 = self.layout.free_surface_row
+            builders = {
+                "forward": lambda: forward_equations(self.fields, j0, record=True),
+                "adjoint": lambda: adjoint_equations(self.fields, j0),
+                "demigration": lambda: demigration_equations(self.fields, j0),
+            }
+            start = time.perf_counter()
+            language = "openmp" if self.nthreads > 1 else "C"
+            self._ops[name] = Operator(builders[name](), language=language, name=f"rtm_{name}_so{self.space_order}")
+            self.build_seconds[name] = time.perf_counter() - start
+        return self._ops[name]
+
+    def _apply(self, name: str) -> None:
+        kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
+        if self.nthreads > 1:
+            kwargs["nthreads"] = self.nthreads
+        self.operator(name).apply(**kwargs)
+        self.steps += self.nt
+
+    # -- model ----------------------------------------------------------------------------
+    def set_model(self, vp: np.ndarray, rho: np.ndarray) -> None:
+        """Load a migration model given on the full grid (see :meth:`GridLayout.pad`).
+
+        Nodes with ``vp <= 0`` or ``rho <= 0`` are vacuum (the wavefield is held at zero).
+
+        Raises
+        ------
+        ValueError
+            Wrong shape, NaN, or a velocity above ``vmax``.
+        """
+        lay = self.layout
+        shape = lay.shape
+        vp = np.asarray(vp, dtype=float)
+        rho = np.asarray(rho, dtype=float)
+        for name, arr in (("vp", vp), ("rho", rho)):
+            if arr.shape != shape:
+                raise ValueError(f"{name} has shape {arr.shape}, the grid is {shape}")
+            if not np.isfinite(arr).all():
+                raise ValueError(f"{name} holds NaN or inf")
+        air = (vp <= 0) | (rho <= 0)
+        vmax = float(vp[~air].max()) if (~air).any() else 0.0
+        if vmax > self.vmax * (1 + 1e-6):
+            raise ValueError(f"migration model vp max {vmax:g} m/s exceeds the solver's vmax {self.vmax:g} m/s")
+        self.model_vmax = vmax
+        vp_f = fill_air(vp, air)
+        rho_f = fill_air(rho, air)
+        j0 = lay.free_surface_row
+        if j0 is not None:
+            # the image method needs the medium mirrored about the surface row (the folded
+            # operator is then symmetric); the rows above it are overwritten whatever they held
+            k = np.arange(1, j0 + 1)
+            vp_f[:, j0 - k] = vp_f[:, j0 + k]
+            rho_f[:, j0 - k] = rho_f[:, j0 + k]
+        b = 1.0 / rho_f
+        kappa = rho_f * vp_f**2
+        nx, nz = shape
+        z_lo = lay.npml if lay.top == "absorbing" else 0
+        damp = sponge_profile(nx, lay.npml, lay.npml, lay.dx, self.vmax, self.sponge_reflection)[:, None]
+        damp = damp + sponge_profile(nz, z_lo, lay.npml, lay.dx, self.vmax, self.sponge_reflection)[None, :]
+        dt = self.dt
+        denom = 1.0 + 0.5 * damp * dt
+        c = self.fields.coeffs
+        c["c1"].data[:] = 2.0 / denom
+        c["c2"].data[:] = -(1.0 - 0.5 * damp * dt) / denom
+        c["inj"].data[:] = kappa * dt**2 / denom
+        mask = (~air).astype(float)
+        if j0 is not None:
+            mask[:, : j0 + 1] = 0.0  # the image rows and the surface row are set by the image method
+        c["mask"].data[:] = mask
+        # buoyancy of the half nodes i + 1/2 (j + 1/2): arithmetic mean of the two nodes
+        bp = np.pad(b, ((0, 1), (0, 1)), mode="edge")
+        bx = 0.5 * (bp[:-1, :-1] + bp[1:, :-1])
+        bz = 0.5 * (bp[:-1, :-1] + bp[:-1, 1:])
+        h = self.space_order
+        for name, arr in (("bx", bx), ("bz", bz)):
+            c[name].data_with_halo[:] = np.pad(arr, h, mode="edge")
+        self.buoyancy = b
+
+    # -- runs -----------------------------------------------------------------------------
+    def reset_images(self) -> None:
+        """Zero the stacked image and the source illumination."""
+        for f in self.fields.images.values():
+            f.data[:] = 0.0
+
+    def _set_source(self, source_xz: Sequence[float], signal: np.ndarray) -> None:
+        signal = np.asarray(signal, dtype=float)
+        if signal.shape != (self.nt,):
+            raise ValueError(f"source signal has {signal.shape} samples, the solver {self.nt}")
+        src = self.fields.sparse["src"]
+        src.coordinates.data[:] = np.asarray(source_xz, dtype=float).reshape(1, 2)
+        src.data[:] = signal[:, None]
+
+    def _set_receivers(self, receivers_xz: np.ndarray, data: np.ndarray | None = None) -> None:
+        rec_xz = np.asarray(receivers_xz, dtype=float).reshape(-1, 2)
+        if rec_xz.shape[0] != self.nrec:
+            raise ValueError(f"{rec_xz.shape[0]} receivers given, the solver was built for {self.nrec}")
+        rec = self.fields.sparse["rec"]
+        rec.coordinates.data[:] = rec_xz
+        rec.data[:] = 0.0 if data is None else np.asarray(data, dtype=float).T
+
+    def point_source(self, source_xz: Sequence[float], wavelet: np.ndarray) -> np.ndarray:
+        """Signal ``q[n] = b_s w[n] / dx^2`` of a point source of the seismic stage's convention.
+
+        The seismic stage's pressure solves ``(1/K) p_tt - div(b grad p) = b w delta``; ``b_s``
+        is the buoyancy of the node nearest to the source.
+        """
+        lay = self.layout
+        ox, oz = lay.origin
+        i = int(round((source_xz[0] - ox) / lay.dx))
+        j = int(round((source_xz[1] - oz) / lay.dx))
+        return self.buoyancy[i, j] * np.asarray(wavelet, dtype=float) / lay.dx**2
+
+    def forward(self, source_xz: Sequence[float], signal: np.ndarray, receivers_xz: np.ndarray | None = None):
+        """Source wavefield of one shot: stored, illumination accumulated.
+
+        Parameters
+        ----------
+        source_xz : (float, float)
+            Source (x, depth) [m].
+        signal : ndarray, shape (nt,)
+            ``q[n]`` (see :meth:`point_source`).
+        receivers_xz : ndarray, optional
+            Receivers to record at (the forward modelling operator).
+
+        Returns
+        -------
+        ndarray, shape (nrec, nt)
+            The recorded field (zeros without receivers).
+        """
+        if self.model_vmax is None:
+            raise RuntimeError("set_model() first")
+        self.fields.wavefields["u"].data_with_halo[:] = 0.0
+        self._set_source(source_xz, signal)
+        self._set_receivers(np.zeros((self.nrec, 2)) + np.asarray(source_xz) if receivers_xz is None else receivers_xz)
+        self._apply("forward")
+        return np.array(self.fields.sparse["rec"].data, dtype=float).T.copy()
+
+    def adjoint(self, receivers_xz: np.ndarray, data: np.ndarray, source_xz: Sequence[float] | None = None):
+        """Adjoint wavefield of one shot's data; the imaging condition adds to the image.
+
+        Parameters
+        ----------
+        receivers_xz : ndarray, shape (nrec, 2)
+            Receiver positions [m].
+        data : ndarray, shape (nrec, nt)
+            Traces injected as the adjoint source.
+        source_xz : (float, float), optional
+            Where to sample the adjoint wavefield (the adjoint of the forward modelling).
+
+        Returns
+        -------
+        ndarray, shape (nt,)
+            The adjoint wavefield at ``source_xz`` (zeros at the grid origin without it).
+        """
+        if self.model_vmax is None:
+            raise RuntimeError("set_model() first")
+        data = np.asarray(data, dtype=float)
+        if data.shape != (self.nrec, self.nt):
+            raise ValueError(f"data has shape {data.shape}, expected {(self.nrec, self.nt)}")
+        self.fields.wavefields["v"].data_with_halo[:] = 0.0
+        self._set_receivers(receivers_xz, data)
+        srca = self.fields.sparse["srca"]
+        srca.coordinates.data[:] = np.asarray(self.layout.origin if source_xz is None else source_xz).reshape(1, 2)
+        srca.data[:] = 0.0
+        self._apply("adjoint")
+        return np.array(srca.data[:, 0], dtype=float)
+
+    def demigrate(self, reflectivity: np.ndarray, receivers_xz: np.ndarray) -> np.ndarray:
+        """Data scattered by ``reflectivity`` (full grid) off the stored source wavefield.
+
+        Call :meth:`forward` first. Overwrites the image (it holds the reflectivity).
+
+        Returns
+        -------
+        ndarray, shape (nrec, nt)
+        """
+        self.fields.images["image"].data[:] = np.asarray(reflectivity, dtype=float)
+        self.fields.wavefields["du"].data_with_halo[:] = 0.0
+        self._set_receivers(receivers_xz)
+        self._apply("demigration")
+        return np.array(self.fields.sparse["rec"].data, dtype=float).T.copy()
+
+    @property
+    def image(self) -> np.ndarray:
+        """The stacked cross-correlation image on the full grid (copy)."""
+        return np.array(self.fields.images["image"].data, dtype=float)
+
+    @property
+    def illumination(self) -> np.ndarray:
+        """The stacked source illumination ``sum f dt u_s^2`` on the full grid (copy)."""
+        return np.array(self.fields.images["illum"].data, dtype=float)
+
+    @property
+    def grid_points(self) -> int:
+        """Nodes updated per time step."""
+        nx, nz = self.layout.shape
+        return nx * nz
