@@ -24,7 +24,7 @@ import yaml
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
 
 #: Products a scene may request, in chain order.
-PRODUCTS = ("packing", "dem", "strain", "model", "shots", "ensemble", "report")
+PRODUCTS = ("packing", "dem", "strain", "model", "shots", "image", "ensemble", "report")
 
 
 class ConfigError(ValueError):
@@ -175,6 +175,18 @@ class Acquisition:
 
 
 @dataclass(frozen=True)
+class Image:
+    """Reverse-time migration settings (stage ``image``; see the schema's ``image`` section)."""
+
+    migration_velocity: str
+    smoothing_length: float
+    laplacian_filter: bool
+    illumination_epsilon: float
+    direct_wave_mute: bool
+    memory_limit: float
+
+
+@dataclass(frozen=True)
 class Realizations:
     seeds: tuple[int, ...]
 
@@ -206,6 +218,7 @@ class Scene:
     realizations: Realizations
     ensemble: Ensemble
     outputs: tuple[str, ...]
+    image: Image
     raw: dict[str, Any] = dataclasses.field(repr=False, compare=False)
 
     @property
@@ -395,6 +408,8 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
     )
     wants_shots = "shots" in raw["outputs"]
     _check(not wants_shots or "acquisition" in raw, "acquisition", "required when outputs include 'shots'")
+    wants_image = "image" in raw["outputs"]
+    _check(not wants_image or "acquisition" in raw, "acquisition", "required when outputs include 'image'")
     if "acquisition" in raw:
         a = raw["acquisition"]
         _check("shots" in a, "acquisition.shots", "is required")
@@ -498,6 +513,7 @@ def _build(raw: dict[str, Any]) -> Scene:
             ens["fault_zone_threshold"]["volumetric_strain"],
         ),
         outputs=tuple(p for p in PRODUCTS if p in raw["outputs"]),
+        image=Image(**raw["image"]),
         raw=raw,
     )
 

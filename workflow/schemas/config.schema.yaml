@@ -174,6 +174,18 @@ properties:
       min_points_per_wavelength: {$ref: "#/$defs/positive", default: 6.0}
       absorbing_width: {$ref: "#/$defs/nonnegative", default: 40.0}
       top: {enum: [free_surface, absorbing], default: free_surface}
+  image:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: reverse-time migration of the shots (stage `image`, output `image`)
+    properties:
+      migration_velocity: {enum: [smoothed, undeformed], default: smoothed, description: "smoothed: the true model smoothed over smoothing_length; undeformed: vp0 and rho0 of each layer"}
+      smoothing_length: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 10.0, description: "Gaussian sigma of the smoothed migration model [m] (slowness and density)"}
+      laplacian_filter: {type: boolean, default: true, description: "apply -laplacian to the stacked image (suppresses low-wavenumber backscattering noise)"}
+      illumination_epsilon: {type: number, minimum: 0, maximum: 1, default: 0.01, description: "image / (illumination + epsilon * max illumination)"}
+      direct_wave_mute: {type: boolean, default: true, description: "zero the data before the direct arrival has passed (distance / v_source + 1.5 / f0, then a 0.5 / f0 cosine taper)"}
+      memory_limit: {type: number, exclusiveMinimum: 0, maximum: 1.0e6, default: 2048.0, description: "largest stored source wavefield [MiB]; larger setups are refused with the estimate"}
   realizations:
     type: object
     additionalProperties: false
@@ -204,4 +216,4 @@ properties:
     type: array
     minItems: 1
     uniqueItems: true
-    items: {enum: [packing, dem, strain, model, shots, ensemble, report]}
+    items: {enum: [packing, dem, strain, model, shots, image, ensemble, report]}
