@@ -4,7 +4,8 @@ Recipe: read the shots (pressure component, geometry, wavelet, dt) and the model
 shots' throw; build the migration model on the seismic stage's FD grid (the undeformed
 layers' vp0 and rho0, or the true model smoothed over ``image.smoothing_length``); mute the
 direct wave; for every shot run the source wavefield forward (stored every few steps),
-the data backwards, and add the zero-lag cross-correlation to the stack; divide by the
+the data backwards, and add the zero-lag cross-correlation of the source wavefield with the time-differentiated data's
+to the stack (:func:`phase_filter`); divide by the
 stacked source illumination, optionally apply a Laplacian filter; write ``image.nc`` over
 the region of interest with depth below the initial free surface as ``z``.
 
@@ -37,6 +38,7 @@ __all__ = [
     "mute_direct_wave",
     "laplacian_filter",
     "migrate",
+    "phase_filter",
     "migrator_for",
     "read_shots",
     "image_dataset",
@@ -45,9 +47,9 @@ __all__ = [
 ]
 
 #: The direct wave is muted until ``distance / v + MUTE_PERIODS / f0`` (a Ricker peaking at
-#: ``1/f0`` has fallen below 1 % of its peak by ``1.5/f0``), then tapered in over
+#: ``1/f0`` stays below 4 % of its peak after ``1.75/f0``), then tapered in over
 #: ``MUTE_TAPER_PERIODS / f0``.
-MUTE_PERIODS = 1.5
+MUTE_PERIODS = 1.75
 MUTE_TAPER_PERIODS = 0.5
 
 _SHOTS_SPEC = {
@@ -136,6 +138,23 @@ def mute_direct_wave(
     return np.asarray(traces, dtype=float) * 0.5 * (1.0 - np.cos(np.pi * ramp))
 
 
+def phase_filter(traces: np.ndarray, dt: float, f0: float) -> np.ndarray:
+    """``-(1 / (2 pi f0)) d/dt`` of the traces (spectral, zero-padded to twice the length).
+
+    The zero-lag cross-correlation of the 2D wavefields images an impedance step with a
+    90-degree phase rotation (antisymmetric about the step: measured in tests/test_image.py);
+    the time derivative of the data turns it into a symmetric peak at the step with the sign
+    of its reflection coefficient. The ``1 / (2 pi f0)`` keeps the data's scale at the peak
+    frequency.
+    """
+    traces = np.asarray(traces, dtype=float)
+    nt = traces.shape[-1]
+    n = 2 * nt
+    omega = 2.0 * np.pi * np.fft.rfftfreq(n, dt)
+    spec = np.fft.rfft(traces, n=n, axis=-1) * (-1j * omega / (2.0 * np.pi * f0))
+    return np.fft.irfft(spec, n=n, axis=-1)[..., :nt]
+
+
 def laplacian_filter(image: np.ndarray, dx: float) -> np.ndarray:
     """``-laplacian`` of an image (second-order, zero outside): removes its low wavenumbers.
 
@@ -220,7 +239,7 @@ def migrate(
     muted = 0
     for k in indices:
         t0 = time.perf_counter()
-        data = traces[k]
+        data = phase_filter(traces[k], dt, f0)
         if settings.direct_wave_mute:
             i = int(round((sx[k] - lay.origin[0]) / lay.dx))
             j = int(round((sd[k] - lay.origin[1]) / lay.dx))
@@ -251,6 +270,7 @@ def migrate(
         "laplacian_filter": int(bool(settings.laplacian_filter)),
         "laplacian_filter_order": "before the illumination division, 5-point -laplacian",
         "illumination_epsilon": float(settings.illumination_epsilon),
+        "data_filter": "-(1 / (2 pi f0)) d/dt (the image of an impedance step peaks at the step)",
         "direct_wave_mute": int(bool(settings.direct_wave_mute)),
         "mute_rule": f"0 before distance / v_source + {MUTE_PERIODS:g} / f0, cosine taper over "
         f"{MUTE_TAPER_PERIODS:g} / f0",

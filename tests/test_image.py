@@ -1,0 +1,251 @@
+"""Image stage: adjoint tests of the migration operators, reflector and diffractor imaging, CLI.
+
+Synthetic data come from the stage's own two-way modelling operator (``Migrator.forward``
+with receivers) in a model with sharp contrasts; the images are made in the smooth or
+constant background, as reverse-time migration is used (docs/design.md §8).
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import xarray as xr
+from devito import configuration
+
+from pipeline.image.driver import migrate, migrator_for, mute_direct_wave
+from pipeline.image.solver import snapshot_factor, storage_bytes
+from pipeline.seismic.analytic import ricker, zero_dc
+from pipeline.seismic.model import FDModel
+from pipeline.seismic.solver import GridLayout, choose_dt
+
+configuration["log-level"] = "WARNING"
+
+DX = 2.0
+NX, NZ = 121, 81  # region of interest: x 0..240 m, depth 0..160 m
+SO = 4
+F0 = 30.0
+V0, V1 = 2000.0, 2600.0  # background and the faster medium of the reflectors
+VMAX = V1
+RECORD = 0.2
+NREC = 60  # every 4 m from 2 to 238 m
+SHOT_X = (60.0, 100.0, 140.0, 180.0)
+DEPTH_SR = 4.0  # source and receiver depth [m]
+SETTINGS = SimpleNamespace(
+    migration_velocity="undeformed",
+    smoothing_length=10.0,
+    laplacian_filter=True,
+    illumination_epsilon=0.01,
+    direct_wave_mute=True,
+    memory_limit=256.0,
+)
+
+
+def layout() -> GridLayout:
+    return GridLayout.build(NX, NZ, DX, 0.0, 0.0, 30.0, "free_surface", SO)
+
+
+def time_setup() -> tuple[float, int]:
+    dt = choose_dt(DX, VMAX, SO)
+    return dt, int(round(RECORD / dt)) + 1
+
+
+@pytest.fixture(scope="module")
+def migrator():
+    dt, nt = time_setup()
+    return migrator_for(layout(), SO, dt, nt, VMAX, NREC, snapshot_factor(dt, F0))
+
+
+def model(vp: np.ndarray) -> FDModel:
+    return FDModel(vp, vp / np.sqrt(3), np.full(vp.shape, 2000.0), 0.0, 0.0, DX, (DX, DX))
+
+
+def grid_xz() -> tuple[np.ndarray, np.ndarray]:
+    x = DX * np.arange(NX)
+    d = DX * np.arange(NZ)
+    return np.meshgrid(x, d, indexing="ij")
+
+
+def shots_for(migrator, true: FDModel) -> xr.Dataset:
+    """Model the shots of ``SHOT_X`` in ``true`` with the two-way operator: a shots.nc-like dataset."""
+    lay = migrator.layout
+    dt, nt = migrator.dt, migrator.nt
+    t = dt * np.arange(nt)
+    wavelet = zero_dc(ricker(t, F0), dt, F0)
+    rec_x = 2.0 + 4.0 * np.arange(NREC)
+    rec_xz = np.column_stack([rec_x, np.full(NREC, DEPTH_SR)])
+    migrator.set_model(lay.pad(true.vp), lay.pad(true.rho))
+    traces = np.zeros((len(SHOT_X), 1, NREC, nt), dtype=np.float32)
+    for k, sx in enumerate(SHOT_X):
+        src = (sx, DEPTH_SR)
+        traces[k, 0] = migrator.forward(src, migrator.point_source(src, wavelet), rec_xz)
+    return xr.Dataset(
+        {
+            "traces": (("shot", "component", "receiver", "time"), traces),
+            "source_x": (("shot",), np.asarray(SHOT_X)),
+            "source_depth": (("shot",), np.full(len(SHOT_X), DEPTH_SR)),
+            "receiver_x": (("receiver",), rec_x),
+            "receiver_depth": (("receiver",), np.full(NREC, DEPTH_SR)),
+            "wavelet": (("time",), wavelet),
+        },
+        coords={"time": ("time", t), "component": ("component", ["pressure"])},
+        attrs={"dt": dt, "peak_frequency": F0, "space_order": SO, "dx": DX},
+    )
+
+
+def image_of(migrator, true_vp: np.ndarray, mig_vp: np.ndarray, scattered: bool = False) -> np.ndarray:
+    """Image of the shots modelled in ``true_vp``; ``scattered``: of the data minus those of
+    the migration model (no direct wave, so no mute)."""
+    shots = shots_for(migrator, model(true_vp))
+    settings = SETTINGS
+    if scattered:
+        background = shots_for(migrator, model(mig_vp))
+        shots["traces"] = shots["traces"] - background["traces"]
+        settings = SimpleNamespace(**{**vars(SETTINGS), "direct_wave_mute": False})
+    res = migrate(model(mig_vp), shots, migrator.layout, vmax=VMAX, settings=settings)
+    return res["image"]  # (nx, nz)
+
+
+# -- adjoint tests ---------------------------------------------------------------------------
+def _adjoint_model() -> tuple[np.ndarray, np.ndarray]:
+    """A random medium with vacuum (a subsided block under air) on the full grid."""
+    rng = np.random.default_rng(7)
+    shape = layout().shape
+    vp = rng.uniform(V0, V1, shape)
+    rho = rng.uniform(1800.0, 2600.0, shape)
+    lay = layout()
+    vp[lay.npml + 70 :, : lay.n_top + 3] = 0.0  # air above the hanging wall
+    rho[vp == 0] = 0.0
+    return vp, rho
+
+
+def test_adjoint_of_forward_modelling(migrator):
+    """<F s, d> = <s, F^T d> for source -> receivers, free surface and vacuum included.
+
+    float32 arithmetic: the relative mismatch measured is ~3e-7; the bound is 1e-5.
+    """
+    rng = np.random.default_rng(11)
+    migrator.set_model(*_adjoint_model())
+    nt = migrator.nt
+    src = (101.3, 9.7)
+    rec = np.column_stack([np.linspace(3.0, 237.0, NREC), rng.uniform(5.0, 30.0, NREC)])
+    s = rng.standard_normal(nt)
+    d = rng.standard_normal((NREC, nt))
+    fs = migrator.forward(src, s, rec)
+    ftd = migrator.adjoint(rec, d, src)
+    lhs, rhs = float(np.dot(fs.ravel(), d.ravel())), float(np.dot(s, ftd))
+    assert abs(lhs - rhs) <= 1e-5 * abs(lhs)
+
+
+def test_adjoint_of_demigration_is_the_imaging_condition(migrator):
+    """<A r, d> = <r, A^T d>: the image of the stage is the transpose of reflectivity modelling.
+
+    float32 arithmetic: the relative mismatch measured is ~3e-7; the bound is 1e-5.
+    """
+    rng = np.random.default_rng(12)
+    migrator.set_model(*_adjoint_model())
+    nt = migrator.nt
+    src = (60.0, 4.0)
+    rec = np.column_stack([np.linspace(3.0, 237.0, NREC), np.full(NREC, 4.0)])
+    wavelet = zero_dc(ricker(migrator.dt * np.arange(nt), F0), migrator.dt, F0)
+    migrator.forward(src, migrator.point_source(src, wavelet))
+    r = rng.standard_normal(layout().shape)
+    ar = migrator.demigrate(r, rec)
+    d = rng.standard_normal((NREC, nt))
+    migrator.reset_images()
+    migrator.adjoint(rec, d)
+    lhs, rhs = float(np.dot(ar.ravel(), d.ravel())), float(np.sum(r * migrator.image))
+    assert abs(lhs - rhs) <= 1e-5 * abs(lhs)
+
+
+# -- imaging ---------------------------------------------------------------------------------
+def _central(image: np.ndarray, x_lo: float = 60.0, x_hi: float = 180.0) -> np.ndarray:
+    x, _ = grid_xz()
+    cols = (x[:, 0] >= x_lo) & (x[:, 0] <= x_hi)
+    return image[cols]
+
+
+def test_flat_reflector_imaged_at_its_depth(migrator):
+    """A velocity step at 81 m depth, migrated in the upper medium: peak within one dx."""
+    x, d = grid_xz()
+    depth = 81.0
+    true = np.where(d > depth, V1, V0)
+    img = _central(image_of(migrator, true, np.full(true.shape, V0)))
+    profile = img.mean(axis=0)
+    zs = DX * np.arange(NZ)
+    deep = zs > 30.0  # below the mute's reach
+    z_peak = zs[deep][np.argmax(profile[deep])]
+    assert abs(z_peak - depth) <= DX
+    # every column sees it there
+    per_column = zs[deep][np.argmax(img[:, deep], axis=1)]
+    assert np.all(np.abs(per_column - depth) <= DX)
+
+
+def test_dipping_reflector_imaged_with_its_dip(migrator):
+    """A 10-degree dipping velocity step: the fitted dip of the image's peak within 1 degree."""
+    x, d = grid_xz()
+    dip = 10.0
+    z_ref = 70.0 + np.tan(np.radians(dip)) * (x - 120.0)
+    true = np.where(d > z_ref, V1, V0)
+    image = image_of(migrator, true, np.full(true.shape, V0))
+    zs = DX * np.arange(NZ)
+    cols = (x[:, 0] >= 70.0) & (x[:, 0] <= 170.0)
+    peaks = []
+    for i in np.where(cols)[0]:
+        window = np.abs(zs - z_ref[i, 0]) < 20.0
+        col = np.where(window, image[i], -np.inf)
+        j = int(np.argmax(col))
+        # parabolic sub-sample peak
+        a, b, c = image[i, j - 1], image[i, j], image[i, j + 1]
+        peaks.append(zs[j] + DX * 0.5 * (a - c) / (a - 2 * b + c))
+    slope = np.polyfit(x[cols, 0], peaks, 1)[0]
+    assert abs(np.degrees(np.arctan(slope)) - dip) <= 1.0
+
+
+def test_point_diffractor_focuses(migrator):
+    """A 2 x 2-node fast inclusion centred at (121, 81) m, its scattered data migrated.
+
+    The image energy (image^2 smoothed over 2 nodes) peaks within a tenth of a wavelength
+    (lambda = V0 / f0 = 67 m) of the inclusion (measured: 5 m), its half-maximum spot is
+    narrower than half a wavelength across and along depth (measured 20 m and 26 m), and
+    everywhere farther than a wavelength the energy stays below 1 % of the peak (measured
+    0.1 %). (The signed image of a point is not the symmetric peak of a reflector: its phase
+    differs by the stationary phase along the reflector, hence the energy.)
+    """
+    from scipy.ndimage import gaussian_filter
+
+    x, d = grid_xz()
+    true = np.full(x.shape, V0)
+    true[(np.abs(x - 121.0) < 1.5) & (np.abs(d - 81.0) < 1.5)] = V1
+    image = image_of(migrator, true, np.full(true.shape, V0), scattered=True)
+    energy = gaussian_filter(image**2, 2.0)
+    deep = d > 30.0
+    wavelength = V0 / F0
+    i, j = np.unravel_index(np.argmax(np.where(deep, energy, -np.inf)), energy.shape)
+    assert np.hypot(x[i, j] - 121.0, d[i, j] - 81.0) <= wavelength / 10
+    for profile, k in ((energy[:, j], i), (energy[i, :], j)):
+        above = profile >= 0.5 * profile[k]
+        lo, hi = k, k  # the connected half-maximum run through the peak
+        while lo > 0 and above[lo - 1]:
+            lo -= 1
+        while hi < profile.size - 1 and above[hi + 1]:
+            hi += 1
+        assert (hi - lo + 1) * DX <= wavelength / 2
+    far = (np.hypot(x - 121.0, d - 81.0) > wavelength) & deep
+    assert energy[far].max() < 0.01 * energy[i, j]
+
+
+# -- small parts -----------------------------------------------------------------------------
+def test_mute_zeroes_until_the_direct_wave_has_passed():
+    t = np.linspace(0.0, 0.2, 201)
+    traces = np.ones((2, t.size))
+    out = mute_direct_wave(traces, t, np.array([0.0, 100.0]), 2000.0, 25.0)
+    end0 = 1.75 / 25.0
+    assert np.all(out[0, t <= end0] == 0.0) and np.all(out[0, t >= end0 + 0.5 / 25.0] == 1.0)
+    assert np.all(out[1, t <= end0 + 0.05] == 0.0)
+
+
+def test_storage_estimate():
+    assert storage_bytes((100, 50), 101, 10) == 11 * 100 * 50 * 4
+    assert snapshot_factor(1e-4, 40.0) == 25  # 1 / (2 * 2 * 100 Hz * 1e-4 s)
