@@ -185,7 +185,7 @@ properties:
       laplacian_filter: {type: boolean, default: true, description: "apply -laplacian to the stacked image (suppresses low-wavenumber backscattering noise)"}
       illumination_epsilon: {type: number, minimum: 0, maximum: 1, default: 0.01, description: "image / (illumination + epsilon * max illumination)"}
       direct_wave_mute: {type: boolean, default: true, description: "zero the data before the direct arrival has passed (distance / v_source + 1.75 / f0, then a 0.5 / f0 cosine taper)"}
-      memory_limit: {type: number, exclusiveMinimum: 0, maximum: 1.0e6, default: 2048.0, description: "largest stored source wavefield [MiB]; larger setups are refused with the estimate"}
+      memory_limit: {type: number, exclusiveMinimum: 0, maximum: 1000000, default: 2048.0, description: "largest stored source wavefield [MiB]; larger setups are refused with the estimate"}
   realizations:
     type: object
     additionalProperties: false
