@@ -249,3 +249,96 @@ def test_mute_zeroes_until_the_direct_wave_has_passed():
 def test_storage_estimate():
     assert storage_bytes((100, 50), 101, 10) == 11 * 100 * 50 * 4
     assert snapshot_factor(1e-4, 40.0) == 25  # 1 / (2 * 2 * 100 Hz * 1e-4 s)
+
+
+# -- stage and ensemble ----------------------------------------------------------------------
+def _scene_file(tmp_path, **image):
+    import yaml
+
+    raw = yaml.safe_load(open("config/config.yaml"))
+    raw["outputs"] = ["shots", "image"]
+    raw["image"] = image
+    path = tmp_path / "scene.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def _shots_file(tmp_path, nt: int = 2001) -> tuple:
+    """A shots.nc and model.nc pair on the demo grid (traces zero; enough for the refusals)."""
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_seismic_stage import fault_model
+
+    model = tmp_path / "model.nc"
+    fault_model().to_netcdf(model)
+    dt = 1e-4
+    t = dt * np.arange(nt)
+    ds = xr.Dataset(
+        {
+            "traces": (("shot", "component", "receiver", "time"), np.zeros((1, 1, 3, nt), np.float32)),
+            "source_x": (("shot",), [60.0]),
+            "source_depth": (("shot",), [2.0]),
+            "receiver_x": (("receiver",), [10.0, 20.0, 30.0]),
+            "receiver_depth": (("receiver",), [2.0, 2.0, 2.0]),
+            "wavelet": (("time",), ricker(t, 40.0)),
+        },
+        coords={"time": ("time", t, {"units": "s"}), "component": ("component", ["pressure"])},
+        attrs={"dt": dt, "peak_frequency": 40.0, "space_order": 4, "dx": 1.0, "throw": 12.0},
+    )
+    shots = tmp_path / "shots.nc"
+    ds.to_netcdf(shots)
+    return shots, model
+
+
+def test_stage_refuses_a_wavefield_above_the_memory_limit(tmp_path, capsys):
+    from pipeline.image.driver import main
+
+    shots, model = _shots_file(tmp_path)
+    scene = _scene_file(tmp_path, memory_limit=1.0)
+    out = tmp_path / "image.nc"
+    code = main(["--scene", str(scene), "--input", str(shots), "--model", str(model), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not out.exists()
+    assert len(err) == 1 and "image.memory_limit" in err[0] and "MiB" in err[0]
+
+
+def test_stage_refuses_shots_without_pressure(tmp_path, capsys):
+    from pipeline.image.driver import main
+
+    shots, model = _shots_file(tmp_path, nt=11)
+    ds = xr.load_dataset(shots).assign_coords(component=["vz"])
+    ds.to_netcdf(tmp_path / "vz.nc")
+    code = main(
+        ["--scene", str(_scene_file(tmp_path)), "--input", str(tmp_path / "vz.nc"), "--model", str(model)]
+        + ["--out", str(tmp_path / "image.nc")]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "pressure" in err and "vz.nc" in err
+
+
+def test_image_fault_metrics_recover_an_offset_reflector_set():
+    """Reflectors offset by 10 m across a 60-degree fault: the apparent fault dip within 3 degrees
+    and position within 3 m of the line, found from the reflector terminations."""
+    from pipeline.image.ensemble import dem_fault, image_fault
+
+    xs = np.arange(0.0, 240.0, 1.0)
+    zs = np.arange(0.0, 100.0, 1.0)
+    X, Z = np.meshgrid(xs, zs)
+    x_fault = 100.0 + Z / np.tan(np.radians(60.0))
+    hanging = X > x_fault
+    shifted = Z - np.where(hanging, 10.0, 0.0)
+    img = np.cos(2 * np.pi * shifted / 25.0) * np.exp(-(((shifted % 25.0) - 12.5) ** 2) / 8.0)
+    image = xr.DataArray(img, dims=("z", "x"), coords={"z": zs, "x": xs})
+    # the strain grid: z up from the base, 100 m high, shear along the fault
+    zc = 100.0 - zs
+    shear = np.exp(-(((X - x_fault) / 3.0) ** 2))
+    strain = xr.Dataset(
+        {"max_shear_strain": (("throw", "z", "x"), shear[None])},
+        coords={"throw": [10.0], "z": zc, "x": xs},
+    )
+    dem = dem_fault(strain, 10.0, 100.0, 0.5)
+    assert abs(dem["dip"] - 60.0) < 1.0
+    app = image_fault(image, dem)
+    assert abs(app["dip"] - 60.0) <= 3.0
+    assert abs(app["x"] - dem["x"]) <= 3.0

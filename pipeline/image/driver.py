@@ -393,7 +393,9 @@ def image_dataset(result: dict, throw: float) -> xr.Dataset:
         },
     )
     ds.attrs.update({k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in result["settings"].items()})
-    ds.attrs["depth_convention"] = "z is the depth below the initial free surface (domain.height - height), positive down"
+    ds.attrs["depth_convention"] = (
+        "z is the depth below the initial free surface (domain.height - height), positive down"
+    )
     return ds
 
 

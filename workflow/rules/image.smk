@@ -20,3 +20,26 @@ rule image:
     shell:
         "python -m pipeline.image --scene {input.scene} --input {input.shots} --model {input.model} "
         "--out {output.image} --threads {threads} > {log} 2>&1"
+
+
+# Statistics and fault metrics of the images over the realizations, with the report panels.
+# Not in `rule all` (common.smk's final targets know only the chain's products): request it
+# by name, e.g. `snakemake --cores 2 results/demo/image_ensemble.nc`.
+rule image_ensemble:
+    input:
+        scene=rules.scene.output.scene,
+        images=expand(f"{RESULTS}/r{{k}}/image.nc", k=REALIZATIONS),
+        strains=expand(f"{RESULTS}/r{{k}}/strain.nc", k=REALIZATIONS),
+    output:
+        ensemble=f"{RESULTS}/image_ensemble.nc",
+        realizations=f"{RESULTS}/report/image/image_realizations.png",
+        mean_std=f"{RESULTS}/report/image/image_mean_std.png",
+    log:
+        f"{LOGS}/image_ensemble.log",
+    benchmark:
+        f"{RESULTS}/benchmark/image_ensemble.tsv"
+    params:
+        figures=f"{RESULTS}/report/image",
+    shell:
+        "python -m pipeline.image.ensemble --scene {input.scene} --images {input.images} "
+        "--strains {input.strains} --out {output.ensemble} --figures {params.figures} > {log} 2>&1"
