@@ -342,3 +342,43 @@ def test_image_fault_metrics_recover_an_offset_reflector_set():
     app = image_fault(image, dem)
     assert abs(app["dip"] - 60.0) <= 3.0
     assert abs(app["x"] - dem["x"]) <= 3.0
+
+
+@pytest.mark.slow
+def test_stage_end_to_end_writes_a_cf_image(tmp_path):
+    """seismic -> image on the faulted test model: image.nc over (throw, z, x), CF depth axis,
+    provenance of both inputs, finite values, and the fault zone brighter than the footwall."""
+    import sys
+
+    import yaml
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_seismic_stage import fault_model
+
+    from pipeline.image.driver import main as image_main
+    from pipeline.seismic.driver import main as seismic_main
+
+    model = tmp_path / "model.nc"
+    fault_model().to_netcdf(model)
+    raw = yaml.safe_load(open("config/config.yaml"))
+    raw["acquisition"].update(dx=2.0, peak_frequency=25.0, record_length=0.12, absorbing_width=30.0)
+    raw["outputs"] = ["shots", "image"]
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(yaml.safe_dump(raw))
+    shots = tmp_path / "shots.nc"
+    assert seismic_main(["--scene", str(scene), "--input", str(model), "--out", str(shots)]) == 0
+    out = tmp_path / "image.nc"
+    assert image_main(["--scene", str(scene), "--input", str(shots), "--model", str(model), "--out", str(out)]) == 0
+    ds = xr.load_dataset(out)
+    assert ds["image"].dims == ("throw", "z", "x")
+    assert ds["z"].attrs["standard_name"] == "depth" and ds["z"].attrs["positive"] == "down"
+    assert ds["z"].attrs["units"] == "m" and ds["x"].attrs["units"] == "m"
+    assert "shots.nc sha256:" in ds.attrs["inputs"] and "model.nc sha256:" in ds.attrs["inputs"]
+    assert ds.attrs["wavefield_strategy"] == "store" and ds.attrs["snapshot_factor"] >= 1
+    img = ds["image"].isel(throw=0).values
+    assert np.isfinite(img).all()
+    # the slow fault zone (x from ~100 to ~125 m between 20 and 50 m depth) reflects
+    z, x = ds["z"].values[:, None], ds["x"].values[None, :]
+    zone = (z > 20) & (z < 50) & (np.abs(x - (90.0 + (60.0 - z) / np.tan(np.radians(60.0)))) < 12.0)
+    footwall = (z > 20) & (z < 50) & (x > 20) & (x < 70)
+    assert np.abs(img[zone]).mean() > 2.0 * np.abs(img[footwall]).mean()
