@@ -155,13 +155,23 @@ def phase_filter(traces: np.ndarray, dt: float, f0: float) -> np.ndarray:
     return np.fft.irfft(spec, n=n, axis=-1)[..., :nt]
 
 
-def laplacian_filter(image: np.ndarray, dx: float) -> np.ndarray:
-    """``-laplacian`` of an image (second-order, zero outside): removes its low wavenumbers.
+#: Standard deviation, in grid nodes, of the Gaussian applied before the Laplacian filter.
+LAPLACIAN_SMOOTHING_NODES = 1.0
 
-    Multiplies a plane-wave component of wavenumber ``k`` by ``k^2`` (approximately), so the
-    smooth backscattering of sharp velocity contrasts is damped against reflectors.
+
+def laplacian_filter(image: np.ndarray, dx: float) -> np.ndarray:
+    """``-laplacian`` of the image smoothed by a one-node Gaussian (Laplacian of Gaussian).
+
+    The Laplacian multiplies a plane-wave component of wavenumber ``k`` by ``k^2``, so the
+    smooth backscattering of sharp velocity contrasts is damped against reflectors; the
+    Gaussian (``LAPLACIAN_SMOOTHING_NODES``) keeps it from amplifying grid-scale noise
+    (a 5-point Laplacian alone boosts the grid Nyquist ``8 / dx^2``, 40x more than a
+    reflector of 6 points per wavelength).
     """
-    p = np.pad(np.asarray(image, dtype=float), 1)
+    from scipy.ndimage import gaussian_filter
+
+    smooth = gaussian_filter(np.asarray(image, dtype=float), LAPLACIAN_SMOOTHING_NODES, mode="constant")
+    p = np.pad(smooth, 1)
     lap = p[2:, 1:-1] + p[:-2, 1:-1] + p[1:-1, 2:] + p[1:-1, :-2] - 4.0 * p[1:-1, 1:-1]
     return -lap / dx**2
 
@@ -270,7 +280,8 @@ def migrate(
         "migration_velocity": settings.migration_velocity,
         "smoothing_length": float(settings.smoothing_length),
         "laplacian_filter": int(bool(settings.laplacian_filter)),
-        "laplacian_filter_order": "before the illumination division, 5-point -laplacian",
+        "laplacian_filter_order": "before the illumination division: -laplacian (5-point) of the image smoothed by a "
+        f"{LAPLACIAN_SMOOTHING_NODES:g}-node Gaussian",
         "illumination_epsilon": float(settings.illumination_epsilon),
         "data_filter": "-(1 / (2 pi f0)) d/dt (the image of an impedance step peaks at the step)",
         "direct_wave_mute": int(bool(settings.direct_wave_mute)),
