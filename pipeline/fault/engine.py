@@ -107,6 +107,21 @@ class StepInfo:
     n_contacts: int
 
 
+@dataclass(frozen=True)
+class ForceBalance:
+    """How far an assembly is from static equilibrium (the PFC 'mechanical ratio').
+
+    ``ratio`` = mean over particles of the unbalanced force |sum of contact forces +
+    gravity| (damping left out) over the mean contact force magnitude (pair contacts
+    counted from both sides, segment contacts once); 0 in exact equilibrium.
+    """
+
+    mean_unbalanced: float
+    mean_contact: float
+    contacts: int
+    ratio: float
+
+
 class DEMEngine:
     """Device state and time stepping of a 2D bonded-disc assembly.
 
@@ -277,9 +292,8 @@ class DEMEngine:
         for key in ("s_nbr", "s_hist", "s_bond"):
             src = self._a[key[2:]]
             self._a[key] = wp.zeros_like(src)
-        for key, val in tables.items():
-            arr(key, val.astype(self.np_real), real)
         self.n_mat = len(materials)
+        self._a["law"] = self._pair_law_array(tables)
 
         segs = self.boundaries.segments
         nw = max(len(segs), 1)
@@ -307,6 +321,7 @@ class DEMEngine:
         arr("flags", np.zeros(K.N_FLAGS, np.int32), wp.int32)
         arr("energy", np.zeros(n, self.np_real), real)
 
+        self.contact_params = self._make_contact_params()
         self._setup_cells(pos, max_slip)
         self._launches: dict[str, wp.Launch] | None = None
         self._graphs: dict[tuple, object] = {}
@@ -318,6 +333,27 @@ class DEMEngine:
         self._check_flags()
 
     # ------------------------------------------------------------------ setup
+    def _pair_law_array(self, tables: dict[str, np.ndarray]) -> wp.array:
+        """The pair table as an array of :data:`pipeline.fault.kernels.PAIR_LAW` structs."""
+        law_t = self.kern.pair_law
+        rows = []
+        for p in range(len(tables["k_rep"])):
+            row = law_t()
+            for field in K.PAIR_LAW_FIELDS:
+                setattr(row, field, self.kern.real(float(tables[field][p])))
+            rows.append(row)
+        return wp.array(rows, dtype=law_t, device=self.device)
+
+    def _make_contact_params(self) -> object:
+        params = self.kern.contact_params()
+        real = self.kern.real
+        params.bond_range = real(self.r0)
+        params.damping = real(self.damping)
+        params.wall_mu_s = real(self.boundaries.friction_static)
+        params.wall_mu_d = real(self.boundaries.friction_dynamic)
+        params.tau = real(self.tau)
+        return params
+
     def _step_info(self, dt_safety: float, dt: float | None, k_max: float) -> StepInfo:
         base = float(np.sqrt(self.inertial_mass / k_max).min())
         r_min, r_max = float(self.radius_np.min()), float(self.radius_np.max())
@@ -395,7 +431,6 @@ class DEMEngine:
     def _rebuild_force_launches(self) -> list[tuple[str, wp.Kernel, int, list]]:
         a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
         n = self.n
-        bnd = self.boundaries
         origin = vec(float(self.origin[0]), float(self.origin[1]))
         inv_cell = real(1.0 / self.cell_size)
         cells = [origin, inv_cell, self.ncx, self.ncz, self.cell_cap, a["cell_count"], a["cell_items"]]
@@ -434,23 +469,15 @@ class DEMEngine:
             a["hist"],
             a["bond"],
             a["broken"],
-            a["k_rep"],
-            a["k_att"],
-            a["k_tan"],
-            a["mu_s"],
-            a["mu_d"],
+            a["law"],
             self.n_mat,
+            self.contact_params,
             a["wall_mask"],
             a["wall_p0"],
             a["wall_p1"],
             a["wall_u"],
             a["wall_flag"],
             a["wall_hist"],
-            real(bnd.friction_static),
-            real(bnd.friction_dynamic),
-            real(self.r0),
-            real(self.damping),
-            real(self.tau),
             a["flags"],
             a["f"],
             self.cap,
@@ -738,16 +765,14 @@ class DEMEngine:
                 a["nbr_count"],
                 a["hist"],
                 a["bond"],
-                a["k_rep"],
-                a["k_att"],
-                a["k_tan"],
+                a["law"],
                 self.n_mat,
+                self.contact_params,
                 a["wall_mask"],
                 a["wall_p0"],
                 a["wall_p1"],
                 a["wall_flag"],
                 a["wall_hist"],
-                self.kern.real(self.r0),
                 a["energy"],
                 self.cap,
                 self.n,
@@ -755,6 +780,50 @@ class DEMEngine:
             device=self.device,
         )
         return float(np.sum(a["energy"].numpy().astype(np.float64)))
+
+    def force_balance(self) -> ForceBalance:
+        """Equilibrium measure of the current state (see :class:`ForceBalance`)."""
+        a = self._a
+        n = self.n
+        if "unbalanced" not in a:
+            a["unbalanced"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
+            a["contact_sum"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
+            a["contact_count"] = wp.zeros(n, dtype=wp.int32, device=self.device)
+        wp.launch(
+            self.kern.contact_stats,
+            dim=n,
+            inputs=[
+                a["x"],
+                a["radius"],
+                a["material"],
+                a["weight"],
+                a["nbr"],
+                a["nbr_count"],
+                a["hist"],
+                a["bond"],
+                a["law"],
+                self.n_mat,
+                self.contact_params,
+                a["wall_mask"],
+                a["wall_p0"],
+                a["wall_p1"],
+                a["wall_flag"],
+                a["wall_hist"],
+                a["unbalanced"],
+                a["contact_sum"],
+                a["contact_count"],
+                self.cap,
+                n,
+            ],
+            device=self.device,
+        )
+        unbalanced = a["unbalanced"].numpy().astype(np.float64)
+        count = int(np.sum(a["contact_count"].numpy(), dtype=np.int64))
+        total = float(np.sum(a["contact_sum"].numpy().astype(np.float64)))
+        mean_contact = total / count if count > 0 else 0.0
+        mean_unbalanced = float(np.mean(unbalanced))
+        ratio = mean_unbalanced / mean_contact if mean_contact > 0 else math.inf
+        return ForceBalance(mean_unbalanced, mean_contact, count, ratio)
 
     def gravitational_energy(self) -> float:
         """Potential energy sum m g z (physical masses, z above the base) [J/m]."""
