@@ -7,17 +7,22 @@ per particle count::
 
     python benchmarks/dem_throughput.py --device cpu --particles 10000 100000
     python benchmarks/dem_throughput.py --device cuda --particles 1e4 1e5 3e5 1e6
+    python benchmarks/dem_throughput.py --device cuda --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 0 1
 
 Fields: particles, steps, seconds, particle_steps_per_second, seconds_per_realization (the
 paper scene, 290k discs and 100 m throw at 1 m/s, extrapolated at this rate),
 bytes_per_particle_step (estimated DRAM traffic of one step: what the kernels read and
 write per particle, neighbours' data counted once), measured copy bandwidth of the device
-(a Warp copy kernel) and the fraction of it this run reaches.
+(a Warp copy kernel) and the fraction of it this run reaches, the process CPU time, and a
+SHA-256 of the final state. After each particle count a summary line says whether all
+variants (fast graphs on/off, reordering on/off, block sizes) ended in the bitwise same
+state, as they must.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
@@ -136,6 +141,7 @@ def bench(
     block_dim: int = 256,
     rebuild_blocks: int = 0,
     fast_graphs: bool = False,
+    reorder: bool = False,
 ) -> dict:
     eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
     eng.run(500, moving=False)
@@ -145,10 +151,16 @@ def bench(
         steps = 5000 if is_cuda else max(500, int(2e7 / eng.n) // 500 * 500)
     eng.run(500, moving=True)  # warm-up: graph capture, caches
     wp.synchronize_device(eng.device)
-    t0 = time.perf_counter()
+    reorder_seconds = 0.0
+    if reorder:  # Morton order of the current cells (the constructor's order is row-major cells)
+        t0 = time.perf_counter()
+        eng.reorder()
+        wp.synchronize_device(eng.device)
+        reorder_seconds = time.perf_counter() - t0
+    t0, c0 = time.perf_counter(), time.process_time()
     eng.run(steps, moving=True)
     wp.synchronize_device(eng.device)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     rate = eng.n * steps / dt
     slots = float(eng._a["nbr_count"].numpy().mean())
     bpps = bytes_per_particle_step(eng, slots, 8 if eng.precision == "float64" else 4)
@@ -160,6 +172,8 @@ def bench(
         "steps": int(steps),
         "seconds": dt,
         "particle_steps_per_second": rate,
+        "cpu_seconds": cpu,  # process CPU time: on a shared CPU, the rate per CPU second is the fairer figure
+        "particle_steps_per_cpu_second": eng.n * steps / cpu if cpu > 0 else 0.0,
         "mean_neighbour_slots": slots,
         "paper_scene_steps": full,
         "seconds_per_realization": PAPER["particles"] * full / rate,
@@ -171,7 +185,18 @@ def bench(
         "rebuild_blocks": rebuild_blocks,
         "fast_graphs": bool(fast_graphs),
         "rollbacks": eng.rollbacks,
+        "reorder": bool(reorder),
+        "reorder_seconds": reorder_seconds,
+        "state_sha256": state_digest(eng),
     }
+
+
+def state_digest(eng: DEMEngine) -> str:
+    """SHA-256 of the final positions, velocities and broken-bond counts (input order)."""
+    h = hashlib.sha256()
+    for data in (eng.positions(), eng.velocities(), eng.broken_bonds()):
+        h.update(np.ascontiguousarray(data).tobytes())
+    return h.hexdigest()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,16 +220,34 @@ def main(argv: list[str] | None = None) -> int:
         default=[0],
         help="1: CUDA graphs without per-step rebuild kernels (rollback if needed); 0: with",
     )
+    parser.add_argument(
+        "--reorder",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="1: re-sort the particles along a Morton curve before the timed steps; 0: cell rows",
+    )
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
     bw = copy_bandwidth(args.device, 1 << 24 if wp.get_device(args.device).is_cuda else 1 << 22)
+    print(json.dumps({"device": args.device, "copy_bandwidth_bytes_per_second": bw, "warp": wp.__version__}))
     for n in args.particles:
+        digests: dict[str, list] = {}
         for fast in args.fast_graphs:
-            for block_dim in args.block_dim:
-                for blocks in args.rebuild_blocks:
-                    res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast))
-                    print(json.dumps(res), flush=True)
+            for reorder in args.reorder:
+                for block_dim in args.block_dim:
+                    for blocks in args.rebuild_blocks:
+                        res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast), bool(reorder))
+                        digests.setdefault(res["state_sha256"], []).append(
+                            {"fast_graphs": bool(fast), "reorder": bool(reorder), "block_dim": block_dim}
+                        )
+                        print(json.dumps(res), flush=True)
+        # every variant ran the same steps from the same start: one final state expected
+        summary = {"particles_target": int(n), "variants": sum(len(v) for v in digests.values())}
+        summary["all_final_states_bitwise_equal"] = len(digests) == 1
+        summary["final_states"] = digests
+        print(json.dumps(summary), flush=True)
     return 0
 
 

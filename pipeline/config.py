@@ -127,6 +127,8 @@ class Numerics:
     settle_ke_tolerance: float
     settle_max_time: float
     checkpoint_every: int
+    settle_force_ratio: float
+    settle_damping_ratio: float
 
 
 @dataclass(frozen=True)

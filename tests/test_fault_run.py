@@ -145,6 +145,15 @@ def test_small_normal_fault_run(case, tmp_path):
     ):
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
     assert ds.attrs["settle_steps"] > 0 and ds.attrs["settle_ke_ratio"] < 1e-3
+    # settling and the relaxation after bonding end in static equilibrium, and say so
+    tol = scene.numerics.settle_force_ratio
+    assert ds.attrs["settle_force_ratio_tolerance"] == tol
+    assert 0 < ds.attrs["settle_force_ratio"] < tol and 0 < ds.attrs["relax_force_ratio"] < tol
+    # bonds are born at rest length: pairs with a gap start in tension, the energy jumps
+    assert ds.attrs["elastic_energy_bonded"] > ds.attrs["elastic_energy_settled"]
+    assert ds.attrs["relax_steps"] % driver.CHUNK == 0  # 0 if bonding left it in equilibrium
+    assert ds.attrs["elastic_energy_relaxed"] == pytest.approx(ds["elastic_energy"].values[0], rel=1e-12)
+    assert ds.attrs["settle_damping"] > 1e3 * ds.attrs["fault_damping"] > 0
     assert ds.attrs["n_bonds_initial"] > 2 * ds.sizes["particle"]
     tau, rate, dip = ds.attrs["timestep"], scene.fault.rate, math.radians(scene.fault.dip)
     # the boundary reached each throw to within one step's slip

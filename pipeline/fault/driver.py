@@ -5,9 +5,19 @@ Recipe (docs/design.md §3, §4.1; docs/contracts.md, dem.nc):
 1. read ``packing.nc`` (x, z, radius, mass, material, layer) and the scene;
 2. build the engine: contact law per material pair, the fault's rigid boundaries, the time
    step from ``numerics.dt_safety`` (refused above the stability bound);
-3. settle under gravity until KE / (M g H) < ``numerics.settle_ke_tolerance`` (checked every
-   :data:`CHUNK` steps; failing past ``numerics.settle_max_time``);
-4. bond every pair with gap < r0 and save the settled reference (throw 0);
+3. settle under gravity to static equilibrium: until the mean unbalanced force over the mean
+   contact force (the PFC 'mechanical ratio', :meth:`DEMEngine.force_balance`) is below
+   ``numerics.settle_force_ratio`` and KE / (M g H) below ``numerics.settle_ke_tolerance``
+   (checked every :data:`CHUNK` steps; failing past ``numerics.settle_max_time``). Settling
+   uses the damping ``numerics.settle_damping_ratio`` of critical (the paper's nu is about
+   1e-5 of critical, :mod:`pipeline.fault.kernels`, and would take minutes of model time to
+   remove the settling motion); faulting uses ``dem.damping``;
+4. bond every pair with gap < r0. The bonds are born at rest length R_i + R_j, so pairs with
+   a gap start in tension and the elastic energy jumps; relax the bonded assembly (walls
+   fixed, the settling damping) until the same criterion holds again, then save the
+   reference (throw 0). How it went is recorded in dem.nc (``relax_*``,
+   ``elastic_energy_settled/bonded/relaxed``). The relaxation writes no checkpoint: a run
+   killed in it resumes from the last settling checkpoint and repeats it bit for bit;
 5. move the hanging-wall boundaries at ``fault.rate`` along the slip vector, saving each
    requested throw, and stop at the largest one;
 6. write ``dem.nc`` atomically. Checkpoints (``--resume``) are written every
@@ -188,6 +198,12 @@ class FaultRun:
         self.phase = "settle"
         self.settle_steps = 0
         self.settle_ke = math.nan
+        mats = list(scene.materials.values())
+        k_max = max(max(m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential) for m in mats)
+        critical = 2.0 * math.sqrt(k_max * float(np.mean(eng.mass_np)))
+        ratio = scene.numerics.settle_damping_ratio
+        #: nu while settling and relaxing [kg/s per metre]
+        self.settle_damping = ratio * critical if ratio > 0 else scene.dem.damping
         self.n_bonds = 0
         self.snapshots: list[dict[str, np.ndarray | float | int]] = []
         self.wall = {"settle": 0.0, "fault": 0.0}
@@ -278,29 +294,40 @@ class FaultRun:
         bar.update(self.engine.steps_done)
         while self.phase == "settle":
             self.settle_steps = self.engine.steps_done
-            ke = self.engine.kinetic_energy()
-            if not math.isfinite(ke):
-                raise StageError(f"numerical blow-up while settling: kinetic energy {ke}")
+            ke, force_ratio = self._equilibrium("settling")
             ratio = ke / self.ref_energy
-            if ratio < num.settle_ke_tolerance and self.settle_steps > 0:
+            if self._at_rest(ke, force_ratio) and self.settle_steps > 0:
                 self.settle_ke = ke
                 self.phase = "bond"
                 break
             if self.settle_steps >= max_steps:
                 raise StageError(
-                    f"settling did not converge: KE/(M g H) = {ratio:.3g} > {num.settle_ke_tolerance:g} "
-                    f"after {self.settle_steps} steps ({self.settle_steps * self.tau:.3g} s > "
-                    f"numerics.settle_max_time = {num.settle_max_time:g} s)"
+                    f"settling did not converge: KE/(M g H) = {ratio:.3g} (numerics.settle_ke_tolerance "
+                    f"{num.settle_ke_tolerance:g}), unbalanced/contact force {force_ratio:.3g} "
+                    f"(numerics.settle_force_ratio {num.settle_force_ratio:g}) after {self.settle_steps} steps "
+                    f"({self.settle_steps * self.tau:.3g} s > numerics.settle_max_time = {num.settle_max_time:g} s)"
                 )
             self._chunk(CHUNK, moving=False)
-            bar.update(CHUNK, ke=f"{ratio:.2e}")
+            bar.update(CHUNK, ke=f"{ratio:.2e}", force=f"{force_ratio:.2e}")
         bar.close()
         log.info(
-            "settled after %d steps (%.3g s), KE = %.4g J/m",
+            "settled after %d steps (%.3g s), KE = %.4g J/m, unbalanced/contact force %.3g",
             self.settle_steps,
             self.settle_steps * self.tau,
             self.settle_ke,
+            force_ratio,
         )
+
+    def _equilibrium(self, what: str) -> tuple[float, float]:
+        """Kinetic energy and unbalanced-over-contact force ratio now (blow-up checked)."""
+        ke = self.engine.kinetic_energy()
+        if not math.isfinite(ke):
+            raise StageError(f"numerical blow-up while {what}: kinetic energy {ke}")
+        return ke, self.engine.force_balance().ratio
+
+    def _at_rest(self, ke: float, force_ratio: float) -> bool:
+        num = self.scene.numerics
+        return ke / self.ref_energy < num.settle_ke_tolerance and force_ratio < num.settle_force_ratio
 
     def _snapshot(self, throw: float) -> dict[str, np.ndarray | float | int]:
         eng = self.engine
@@ -322,10 +349,59 @@ class FaultRun:
         }
 
     def bond(self) -> None:
-        """Form the bonds of the settled packing and record the reference snapshot."""
-        self.n_bonds = self.engine.form_bonds()
-        log.info("%d bonds formed (gap < r0 = %.4g m)", self.n_bonds, self.engine.r0)
-        self.snapshots = [self._snapshot(0.0)]
+        """Form the bonds of the settled packing, relax it back to equilibrium, and record
+        the reference snapshot (with how settling and relaxation ended)."""
+        eng = self.engine
+        num = self.scene.numerics
+        _, settled_ratio = self._equilibrium("settling")
+        ee_settled = eng.elastic_energy()
+        self.n_bonds = eng.form_bonds()
+        eng.evaluate()  # the bonded pairs in tension pull from this step on
+        ee_bonded = eng.elastic_energy()
+        log.info(
+            "%d bonds formed (gap < r0 = %.4g m); elastic energy %.4g -> %.4g J/m",
+            self.n_bonds,
+            eng.r0,
+            ee_settled,
+            ee_bonded,
+        )
+        start = eng.steps_done
+        max_steps = int(math.ceil(num.settle_max_time / self.tau))
+        t0 = time.perf_counter()
+        ke, ratio = self._equilibrium("relaxing the bonds")
+        while self.n_bonds > 0 and not self._at_rest(ke, ratio):
+            if eng.steps_done - start >= max_steps:
+                raise StageError(
+                    f"relaxation after bonding did not converge: unbalanced/contact force {ratio:.3g} "
+                    f"(numerics.settle_force_ratio {num.settle_force_ratio:g}), KE/(M g H) "
+                    f"{ke / self.ref_energy:.3g} after {eng.steps_done - start} steps "
+                    f"(numerics.settle_max_time = {num.settle_max_time:g} s)"
+                )
+            try:
+                eng.run(CHUNK, moving=False)
+            except DEMError as exc:
+                raise StageError(str(exc)) from None
+            ke, ratio = self._equilibrium("relaxing the bonds")
+        self.wall["settle"] += time.perf_counter() - t0
+        relax = {
+            "settle_force_ratio": settled_ratio,
+            "relax_steps": eng.steps_done - start,
+            "relax_force_ratio": ratio,
+            "relax_kinetic_energy": ke,
+            "elastic_energy_settled": ee_settled,
+            "elastic_energy_bonded": ee_bonded,
+            "elastic_energy_relaxed": eng.elastic_energy(),
+        }
+        log.info(
+            "relaxed the bonds in %d steps (%.3g s): unbalanced/contact force %.3g, elastic energy %.4g J/m",
+            relax["relax_steps"],
+            relax["relax_steps"] * self.tau,
+            ratio,
+            relax["elastic_energy_relaxed"],
+        )
+        eng.set_damping(self.scene.dem.damping)
+        # the reference snapshot carries the record (checkpointed with it)
+        self.snapshots = [{**self._snapshot(0.0), **{f"record_{k}": v for k, v in relax.items()}}]
         self.phase = "fault"
         self.save_checkpoint()
 
@@ -359,12 +435,24 @@ class FaultRun:
 
     def run(self) -> None:
         """All phases from wherever the run stands."""
+        if self.phase in ("settle", "bond"):
+            self.engine.set_damping(self.settle_damping)
         if self.phase == "settle":
             self.settle()
         if self.phase == "bond":
             self.bond()
         if self.phase == "fault":
+            self.engine.set_damping(self.scene.dem.damping)
             self.fault()
+
+    def _record(self) -> dict[str, float | int]:
+        """How settling and the relaxation after bonding ended (from the reference snapshot)."""
+        ref = self.snapshots[0]
+        out = {}
+        for key in _RECORD_NOTES:
+            val = np.asarray(ref[f"record_{key}"])
+            out[key] = int(val) if val.dtype.kind in "iu" else float(val)
+        return out
 
     # ------------------------------------------------------------------ output
     def dataset(self) -> xr.Dataset:
@@ -451,6 +539,10 @@ class FaultRun:
                 "settle_time": self.settle_steps * self.tau,
                 "settle_kinetic_energy": self.settle_ke,
                 "settle_ke_ratio": self.settle_ke / self.ref_energy,
+                "settle_force_ratio_tolerance": self.scene.numerics.settle_force_ratio,
+                "settle_damping": self.settle_damping,
+                "fault_damping": self.scene.dem.damping,
+                **self._record(),
                 "n_bonds_initial": int(self.n_bonds),
                 "bonds_total": int(self.n_bonds),
                 "bond_range": eng.r0,
@@ -465,6 +557,17 @@ class FaultRun:
             }
         )
         return ds
+
+
+_RECORD_NOTES = {
+    "settle_force_ratio": "mean unbalanced force / mean contact force at the end of settling",
+    "relax_steps": "steps of the relaxation after bonding (walls fixed, settling damping)",
+    "relax_force_ratio": "mean unbalanced force / mean contact force at the end of the relaxation",
+    "relax_kinetic_energy": "kinetic energy at the end of the relaxation [J m-1]",
+    "elastic_energy_settled": "elastic energy of the settled packing before bonding [J m-1]",
+    "elastic_energy_bonded": "elastic energy just after bonding (bonds born at rest length R_i + R_j) [J m-1]",
+    "elastic_energy_relaxed": "elastic energy after the relaxation [J m-1]",
+}
 
 
 def run_fault(

@@ -33,6 +33,24 @@ from pipeline.fault.boundaries import Boundaries
 wp.config.quiet = True
 
 
+def _morton(ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
+    """Z-order (Morton) index of non-negative cell coordinates below 2^32."""
+
+    def spread(v: np.ndarray) -> np.ndarray:
+        v = v.astype(np.uint64) & np.uint64(0xFFFFFFFF)
+        for shift, mask in (
+            (16, 0x0000FFFF0000FFFF),
+            (8, 0x00FF00FF00FF00FF),
+            (4, 0x0F0F0F0F0F0F0F0F),
+            (2, 0x3333333333333333),
+            (1, 0x5555555555555555),
+        ):
+            v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+        return v
+
+    return spread(ix) | (spread(iz) << np.uint64(1))
+
+
 class DEMError(RuntimeError):
     """A DEM run that cannot go on (unstable step, overflow, blow-up)."""
 
@@ -173,6 +191,13 @@ class DEMEngine:
         rolled back and re-run with the rebuild kernels in every step. Forces do not depend
         on when the (complete) lists were rebuilt, so both paths give the same bits.
         Off by default until measured and verified on a GPU (tests/test_fault_gpu.py).
+    variable_damping : bool
+        Compile the damping term in even if ``damping`` is 0, so that :meth:`set_damping`
+        can change nu between phases (settling with more damping than faulting).
+    reorder_every : int
+        Re-sort the particles in memory along a space-filling curve of their current cells
+        (:meth:`reorder`) every this many steps, at a batch boundary (0: never). The results
+        are bit-identical with and without it.
     """
 
     def __init__(
@@ -202,6 +227,8 @@ class DEMEngine:
         block_dim: int = 256,
         rebuild_blocks: int = 0,
         fast_graphs: bool = False,
+        variable_damping: bool = False,
+        reorder_every: int = 0,
     ) -> None:
         wp.init()
         self.device = wp.get_device(device)
@@ -222,13 +249,14 @@ class DEMEngine:
         self.friction_on = bool(friction)
         self.gravity = float(gravity)
         self.damping = float(damping)
+        self.damping_compiled = damping != 0.0 or bool(variable_damping)
         self.slot_major = self.device.is_cuda
         self.kern = K.make_kernels(
             precision,
             gravity != 0.0,
             self.bonds_on,
             self.friction_on,
-            damping != 0.0,
+            damping != 0.0 or bool(variable_damping),
             self.slot_major,
             len(materials) == 1,
         )
@@ -255,6 +283,8 @@ class DEMEngine:
         self.block_dim = int(block_dim)
         self.rebuild_blocks = int(rebuild_blocks)
         self.fast_graphs = bool(fast_graphs)
+        self.reorder_every = int(reorder_every)
+        self.reorders = 0
         self.rollbacks = 0
         self._cooldown = 0
         if self.cap < 1:
@@ -284,6 +314,7 @@ class DEMEngine:
         arr("inv_mass", (1.0 / self.inertial_mass).astype(self.np_real), real)
         arr("weight", (mass * self.gravity).astype(self.np_real), real)
         arr("material", material, wp.int32)
+        arr("order", self.perm.astype(np.int32), wp.int32)  # internal -> input index (the slot sort key)
         arr("nbr", np.zeros(cap * n, np.int32), wp.int32)
         arr("nbr_count", np.zeros(n, np.int32), wp.int32)
         arr("hist", np.zeros(cap * n, np.float32), wp.float32)
@@ -444,6 +475,7 @@ class DEMEngine:
             a["nbr_count"],
             a["hist"],
             a["bond"],
+            a["order"],
             a["s_nbr"],
             a["s_hist"],
             a["s_bond"],
@@ -546,6 +578,52 @@ class DEMEngine:
             self.steps_done += m
             left -= m
             self._check_flags()
+            every = self.reorder_every
+            if every > 0 and self.steps_done // every > (self.steps_done - m) // every:
+                self.reorder()
+
+    def reorder(self) -> None:
+        """Re-sort the particles in memory by the Morton (Z-order) index of their current cell.
+
+        Every per-particle array, the neighbour rows (their indices remapped) with their
+        contact history and bond states, and the segment contact history move with their
+        particle; the rows stay sorted by original index, so the force sums, and hence all
+        results, are bit-identical to an unsorted run. Public methods keep speaking the
+        caller's (input) order.
+        """
+        a = self._a
+        n = self.n
+        pos = a["x"].numpy().astype(np.float64)
+        ij = np.clip(np.floor((pos - self.origin) / self.cell_size).astype(np.int64), 0, None)
+        new = np.argsort(_morton(ij[:, 0], ij[:, 1]), kind="stable")  # new internal -> old internal
+        if np.array_equal(new, np.arange(n)):
+            return
+        inv = np.empty(n, np.int64)
+        inv[new] = np.arange(n)
+        for key in ("x", "v", "f", "x_ref", "radius", "inv_mass", "weight", "material", "broken", "wall_mask"):
+            a[key].assign(a[key].numpy()[new])
+        cnt = a["nbr_count"].numpy()
+        nbr = self._slots("nbr")[:, new]
+        valid = np.arange(self.cap)[:, None] < cnt[new][None, :]
+        nbr = np.where(valid, inv[nbr], 0).astype(np.int32)
+        self._set_slots("nbr", nbr)
+        for key in ("hist", "bond"):
+            self._set_slots(key, self._slots(key)[:, new])
+        a["nbr_count"].assign(cnt[new])
+        nw = max(self.n_wall, 1)
+        a["wall_hist"].assign(np.ascontiguousarray(a["wall_hist"].numpy().reshape(nw, n)[:, new]).ravel())
+        self.perm = self.perm[new]
+        a["order"].assign(self.perm.astype(np.int32))
+        self.radius_np = self.radius_np[new]
+        self._mass = self._mass[new]
+        self.inertial_mass = self.inertial_mass[new]
+        self.material_np = self.material_np[new]
+        self.reorders += 1
+
+    def _set_slots(self, name: str, data: np.ndarray) -> None:
+        """Write a (cap, n) slot array in the device layout."""
+        data = np.ascontiguousarray(data if self.slot_major else data.T).ravel()
+        self._a[name].assign(data.astype(self._a[name].numpy().dtype))
 
     def _run_batch(self, m: int, moving: bool) -> None:
         items = self._make_launches(moving)
@@ -627,6 +705,18 @@ class DEMEngine:
         return graph
 
     _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock", "slip")
+
+    def set_damping(self, nu: float) -> None:
+        """Change the damping coefficient nu [kg/s per metre] from the next step on."""
+        nu = float(nu)
+        if nu == self.damping:
+            return
+        if nu != 0.0 and not self.damping_compiled:
+            raise DEMError("damping was compiled out (damping 0 and variable_damping False)")
+        self.damping = nu
+        self.contact_params = self._make_contact_params()
+        self._cpu_cmds = {}
+        self._graphs = {}
 
     def force_rebuild(self) -> None:
         """Request a neighbour rebuild at the next step (tests; history must survive)."""
@@ -749,7 +839,7 @@ class DEMEngine:
     def kinetic_energy(self) -> float:
         """Kinetic energy 0.5 sum M v^2 with the inertial masses [J/m]."""
         v = self._velocities_internal()
-        return float(0.5 * np.sum(self.inertial_mass * np.sum(v * v, axis=1)))
+        return float(0.5 * np.sum(self._external(self.inertial_mass * np.sum(v * v, axis=1))))
 
     def elastic_energy(self) -> float:
         """Energy stored in the contact springs (normal and tangential) [J/m]."""
@@ -779,7 +869,7 @@ class DEMEngine:
             ],
             device=self.device,
         )
-        return float(np.sum(a["energy"].numpy().astype(np.float64)))
+        return float(np.sum(self._external(a["energy"].numpy().astype(np.float64))))
 
     def force_balance(self) -> ForceBalance:
         """Equilibrium measure of the current state (see :class:`ForceBalance`)."""
@@ -817,9 +907,10 @@ class DEMEngine:
             ],
             device=self.device,
         )
-        unbalanced = a["unbalanced"].numpy().astype(np.float64)
+        # host sums in input order: the same bits whatever the memory order (reorder)
+        unbalanced = self._external(a["unbalanced"].numpy().astype(np.float64))
         count = int(np.sum(a["contact_count"].numpy(), dtype=np.int64))
-        total = float(np.sum(a["contact_sum"].numpy().astype(np.float64)))
+        total = float(np.sum(self._external(a["contact_sum"].numpy().astype(np.float64))))
         mean_contact = total / count if count > 0 else 0.0
         mean_unbalanced = float(np.mean(unbalanced))
         ratio = mean_unbalanced / mean_contact if mean_contact > 0 else math.inf
@@ -828,7 +919,7 @@ class DEMEngine:
     def gravitational_energy(self) -> float:
         """Potential energy sum m g z (physical masses, z above the base) [J/m]."""
         z = self._a["x"].numpy().astype(np.float64)[:, 1]
-        return float(np.sum(self._mass * self.gravity * z))
+        return float(np.sum(self._external(self._mass * self.gravity * z)))
 
     _SLOT_ARRAYS = ("nbr", "hist", "bond")
     _STATE = (
@@ -851,6 +942,22 @@ class DEMEngine:
         "flags",
     )
 
+    def _adopt_order(self, perm: np.ndarray) -> None:
+        """Take the memory order of a state saved after :meth:`reorder` (static arrays follow)."""
+        if perm.shape != self.perm.shape or not np.array_equal(np.sort(perm), np.arange(self.n)):
+            raise DEMError("checkpoint belongs to another particle set (particle order differs)")
+        inv = np.empty(self.n, np.int64)
+        inv[self.perm] = np.arange(self.n)
+        new = inv[perm]  # new internal -> current internal
+        for key in ("radius", "inv_mass", "weight", "material"):
+            self._a[key].assign(self._a[key].numpy()[new])
+        self.perm = perm.astype(self.perm.dtype)
+        self._a["order"].assign(self.perm.astype(np.int32))
+        self.radius_np = self.radius_np[new]
+        self._mass = self._mass[new]
+        self.inertial_mass = self.inertial_mass[new]
+        self.material_np = self.material_np[new]
+
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue bit-identically (for checkpoints)."""
         state = {key: self._a[key].numpy().copy() for key in self._STATE}
@@ -863,7 +970,7 @@ class DEMEngine:
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Restore a state from :meth:`get_state`."""
         if "perm" in state and not np.array_equal(np.asarray(state["perm"]), self.perm):
-            raise DEMError("checkpoint belongs to another particle set (particle order differs)")
+            self._adopt_order(np.asarray(state["perm"]))
         for key in self._STATE:
             src = np.asarray(state[key])
             if key in self._SLOT_ARRAYS and not self.slot_major:

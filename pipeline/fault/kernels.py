@@ -34,14 +34,18 @@ Damping (eq. 3)
 ---------------
 ``F_d = -nu v`` on every disc, with ``nu`` in kg/s per metre of thickness (forces here are
 per metre of thickness, N/m): the paper's (and Botter et al. 2014's) ``nu = 100 kg/s`` read
-for a 1 m thick slice. For the default scene (K = 1e9 Pa, discs of R = 1-2 m, rho_p = 2500,
-mean mass M = 1.77e4 kg/m) the critical damping of a disc on one contact spring is
-``2 sqrt(K M) = 8.4e6`` kg/(s m), so nu = 100 is 1.2e-5 of critical (the paper scene,
-K = 7.8e9, R = 0.63-1.25 m: 1.5e7, 7e-6): dissipation is by friction and bond breakage,
-the viscous term is almost nothing. The other reading, ``nu`` per unit mass
-(``F_d = -nu M v``, 100 s^-1), is 0.21 of critical for the default scene but drags a disc
-moving with the 2 m/s loading by 200 M v = 20 times its weight: the boundaries could not
-drive the cover at all, so it is not the paper's meaning.
+for a 1 m thick slice. For the default scene (K = 1e9 Pa, diameters uniform in 2-4 m,
+rho_p = 2500, mean mass M = 1.83e4 kg/m) the critical damping of a disc on one contact
+spring is ``2 sqrt(K M) = 8.6e6`` kg/(s m), so nu = 100 is 1.2e-5 of critical (the paper
+scene, K = 7.8e9, diameters 1.25-2.5 m: 1.5e7 kg/(s m), nu 7e-6 of it): dissipation is by
+friction and bond breakage, the viscous term is almost nothing. The other reading, ``nu``
+per unit mass (``F_d = -nu M v``, 100 s^-1), would be 0.21 of critical for the default
+scene, but it drags a disc moving with the 2 m/s loading by 200 M N/m, 20 times its weight:
+the boundaries could not move the cover as a block, so it is not the paper's meaning.
+Settling and the relaxation after bonding use more damping than faulting (the driver's
+``numerics.settle_damping_ratio`` of critical); faulting uses the paper's nu, and the
+quasi-static check (tests/test_fault_quasistatic.py: halving ``fault.rate``) measures
+whether the loading is slow enough for that.
 
 Layout and conventions
 ----------------------
@@ -52,8 +56,9 @@ Layout and conventions
   use the half-step velocity.
 * Neighbour slots are slot-major on a GPU (slot ``k`` of particle ``i`` at ``k * n + i``,
   coalesced) and particle-major on a CPU (``i * cap + k``, one cache line per particle).
-  Each particle's slots are sorted by neighbour index, so the force sum order is fixed:
-  results are deterministic (no float atomics anywhere).
+  Each particle's slots are sorted by the neighbour's original (input) index, so the force
+  sum order is fixed: results are deterministic (no float atomics anywhere) and do not
+  change when the particles are reordered in memory (:meth:`DEMEngine.reorder`).
 * Each particle gathers its own contact forces (each pair is evaluated twice, once from
   each side, with bit-exactly antisymmetric arithmetic, so Newton's third law holds to the
   last bit).
@@ -486,6 +491,7 @@ def make_kernels(
         nbr_count: wp.array(dtype=wp.int32),
         hist: wp.array(dtype=wp.float32),
         bond: wp.array(dtype=wp.int8),
+        order: wp.array(dtype=wp.int32),
         s_nbr: wp.array(dtype=wp.int32),
         s_hist: wp.array(dtype=wp.float32),
         s_bond: wp.array(dtype=wp.int8),
@@ -526,11 +532,13 @@ def make_kernels(
                             lim = ri + radius[j] + reach
                             if wp.dot(d, d) < lim * lim:
                                 if m < cap:
-                                    # insertion into the row, sorted by neighbour index
+                                    # insertion into the row, sorted by the neighbour's
+                                    # original (input) index, which reordering keeps
+                                    oj = order[j]
                                     pos = m
                                     while pos > 0:
                                         prev = nbr[slot(i, pos - 1, n, cap)]
-                                        if prev < j:
+                                        if order[prev] < oj:
                                             break
                                         nbr[slot(i, pos, n, cap)] = prev
                                         pos = pos - 1
@@ -545,7 +553,8 @@ def make_kernels(
             for k in range(cnt_new):
                 idx = slot(i, k, n, cap)
                 j = nbr[idx]
-                while p < old and s_nbr[slot(i, p, n, cap)] < j:
+                oj = order[j]
+                while p < old and order[s_nbr[slot(i, p, n, cap)]] < oj:
                     p = p + 1
                 found = False
                 if p < old:

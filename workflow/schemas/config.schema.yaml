@@ -101,6 +101,22 @@ properties:
       skin: {$ref: "#/$defs/positive", default: 0.2}
       neighbour_capacity: {type: integer, minimum: 1, maximum: 64, default: 16}
       settle_ke_tolerance: {$ref: "#/$defs/positive", default: 1.0e-4}
+      settle_force_ratio:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 1.0e-3
+        description: >-
+          settling, and the relaxation after bonding, end once the mean unbalanced force over
+          the mean contact force is below this (and KE / (M g H) below settle_ke_tolerance)
+      settle_damping_ratio:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.1
+        description: >-
+          damping while settling and relaxing, as a fraction of the critical damping
+          2 sqrt(K M) of a mean disc on one contact (faulting uses dem.damping); 0 uses dem.damping
       settle_max_time: {$ref: "#/$defs/positive", default: 20.0}
       checkpoint_every: {type: integer, minimum: 1, default: 20000}
   grid:
