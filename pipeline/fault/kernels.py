@@ -24,11 +24,15 @@ force is ``F_t = -K_t delta t``. When the trial spring exceeds the *static* limi
 ``K_t |delta| > mu_s |F_n|``, the contact slides: the spring is reset to the *dynamic*
 limit, ``delta = sign(delta) mu_d |F_n| / K_t`` (its own sign kept), and the force is
 again ``-K_t delta``, so it points along minus the spring, not against the instantaneous
-velocity. A sliding contact keeps sliding while the motion goes on (each step's increment
-takes the spring past ``mu_s |F_n|`` again), and sticks as soon as the motion stops or
-reverses: on reversal the spring unloads elastically from the dynamic limit, so the
+velocity. On reversal the spring unloads elastically from the dynamic limit, so the
 tangential rebound is kept and no energy appears. This is the paper's static/dynamic
-distinction: ``mu_s`` to start sliding, ``mu_d`` while sliding (``mu_d <= mu_s``).
+distinction: ``mu_s`` to start sliding, ``mu_d`` while sliding (``mu_d <= mu_s``), with
+no state besides the spring: a contact slides at ``mu_d |F_n|`` in every step whose
+increment takes the spring from the dynamic limit past the static one, i.e. while
+``K_t |v_t| tau > (mu_s - mu_d) |F_n|``; a contact sliding more slowly re-sticks after each
+reset and creeps in a contact-scale stick-slip, its mean force between ``mu_d`` and
+``mu_s |F_n|`` (as in Luding's formulation; with ``mu_s = mu_d`` it is LAMMPS's single-
+coefficient cap exactly).
 
 Damping (eq. 3)
 ---------------
