@@ -626,6 +626,7 @@ def make_kernels(
         mi = material[i]
         fi = vec(real(0.0), real(0.0))
         nbroken = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+        own = law[pair_index(mi, mi, n_mat)]  # one material: the only row, loaded once
         cnt = nbr_count[i]
         for k in range(cnt):
             idx = slot(i, k, n, cap)
@@ -639,7 +640,9 @@ def make_kernels(
                     bond[idx] = wp.int8(BOND_BROKEN)
                     nbroken = nbroken + 1
             if state == PAIR_ACTIVE:
-                pl = law[pair_index(mi, material[j], n_mat)]
+                pl = own
+                if not SINGLE_MATERIAL:
+                    pl = law[pair_index(mi, material[j], n_mat)]
                 dist = wp.sqrt(dist2)
                 h = d * (real(1.0) / dist)
                 fn = normal_force(pl, rsum - dist)
@@ -659,7 +662,7 @@ def make_kernels(
                 broken[i] = broken[i] + nbroken
         mask = wall_mask[i]
         if mask != 0:
-            pl = law[pair_index(mi, mi, n_mat)]
+            pl = own
             best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag)
             for k in range(32):
                 if (mask >> k) == 0:
