@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import hashlib
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -251,7 +252,26 @@ class Scene:
 
 
 class SceneLoader(yaml.SafeLoader):
-    """YAML loader that reads ``7.8e9`` as a float (PyYAML's YAML 1.1 wants ``7.8e+9``)."""
+    """YAML loader that reads ``7.8e9`` as a float (PyYAML's YAML 1.1 wants ``7.8e+9``) and
+    refuses a key given twice in one mapping (plain YAML keeps the last silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, yaml.Mark] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+            except TypeError:  # an unhashable key: the base class reports it
+                break
+            if duplicate:
+                line = key_node.start_mark.line + 1
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key '{key}' (line {line}; first on line {seen[key].line + 1})"
+                )
+            seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
 
 
 _FLOAT_PATTERN = re.compile(
@@ -281,10 +301,30 @@ def coerce_yaml11_floats(data: Any) -> Any:
     return data
 
 
+class SceneTextError(ValueError):
+    """Scene bytes that are not UTF-8 text."""
+
+
+def parse_yaml_text(text: str) -> Any:
+    """Parse YAML text with :class:`SceneLoader` (duplicate keys refused)."""
+    return yaml.load(text, Loader=SceneLoader)  # noqa: S506 - SafeLoader subclass
+
+
 def read_yaml(path: str | Path) -> Any:
-    """Read a YAML file with :class:`SceneLoader`."""
-    with open(path) as fh:
-        return yaml.load(fh, Loader=SceneLoader)  # noqa: S506 - SafeLoader subclass
+    """Read a UTF-8 YAML file with :class:`SceneLoader`.
+
+    Raises
+    ------
+    SceneTextError
+        The file is not UTF-8 (the message gives the byte offset).
+    """
+    with open(path, "rb") as fh:
+        data = fh.read()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneTextError(f"not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+    return parse_yaml_text(text)
 
 
 def _load_schema() -> dict[str, Any]:
@@ -315,9 +355,42 @@ def _path(error: jsonschema.ValidationError) -> str:
     return ".".join(parts) if parts else "<scene>"
 
 
+def _non_finite(data: Any, path: str = "") -> tuple[str, float] | None:
+    """The first (key path, value) holding NaN or an infinity, in document order."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return (path or "<scene>", data)
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
+    for key, value in items:
+        found = _non_finite(value, f"{path}.{key}" if path else str(key))
+        if found is not None:
+            return found
+    return None
+
+
+def _check_finite(raw: dict[str, Any]) -> None:
+    """Refuse NaN and infinities anywhere in the scene, naming the key.
+
+    JSON Schema cannot say "finite": NaN passes every comparison it makes.
+    """
+    found = _non_finite(raw)
+    if found is not None:
+        raise ConfigError(f"{found[0]}: {found[1]} is not a finite number")
+
+
+def _is_strict_integer(checker: Any, instance: Any) -> bool:
+    """JSON Schema 2020-12 counts 2.0 as an integer; the scene does not (no silent conversion)."""
+    return isinstance(instance, int) and not isinstance(instance, bool)
+
+
+def _validator_class() -> type:
+    base = jsonschema.Draft202012Validator
+    strict = jsonschema.validators.extend(base, type_checker=base.TYPE_CHECKER.redefine("integer", _is_strict_integer))
+    return _fill_defaults(strict)
+
+
 def _schema_errors(raw: dict[str, Any]) -> None:
     schema = _load_schema()
-    validator = _fill_defaults(jsonschema.Draft202012Validator)(schema)
+    validator = _validator_class()(schema)
     # One pass fills the defaults and checks them: a default object (e.g. dem: {}) is
     # inserted before the validator descends into it, so its own defaults are filled too.
     errors = sorted(validator.iter_errors(raw), key=lambda e: list(e.absolute_path))
@@ -326,6 +399,8 @@ def _schema_errors(raw: dict[str, Any]) -> None:
         message = err.message.replace("\n", " ")
         if len(message) > 200:
             message = message[:200] + "..."
+        if err.validator == "type" and "integer" in str(err.validator_value) and isinstance(err.instance, float):
+            message += " (an integer is written without a decimal point)"
         raise ConfigError(f"{_path(err)}: {message}")
 
 
@@ -436,6 +511,216 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
         )
 
 
+def _hanging_wall_side(raw: dict[str, Any], x: float) -> bool:
+    """Whether ``x`` lies over the hanging wall (beyond the fault's surface trace)."""
+    f, height = raw["fault"], raw["domain"]["height"]
+    side = 1.0 if f["dip_direction"] == "right" else -1.0
+    trace = f["x0"] + side * height / math.tan(math.radians(f["dip"]))
+    return side * (x - trace) > 0.0
+
+
+def _geometry_checks(raw: dict[str, Any]) -> None:
+    """Checks of positions against the domain, made before any work (docs/design.md §3).
+
+    The grid window must overlap the domain; with ``shots`` requested, sources and
+    receivers must lie inside the region the seismic stage models (the grid window, depth
+    below the initial surface from ``height - z_max`` to ``height - z_min``), also where the
+    hanging wall of a normal fault has subsided by the largest snapshot throw (the throw the
+    seismic stage models by default).
+    """
+    d = raw["domain"]
+    w = raw["grid"]["window"]
+    _check(
+        w["x_max"] > 0.0 and w["x_min"] < d["width"],
+        "grid.window",
+        f"x {w['x_min']}..{w['x_max']} m does not overlap the domain x 0..{d['width']} m",
+    )
+    _check(
+        w["z_max"] > 0.0 and w["z_min"] < d["height"],
+        "grid.window",
+        f"z {w['z_min']}..{w['z_max']} m does not overlap the domain z 0..{d['height']} m",
+    )
+    if "acquisition" not in raw or "shots" not in raw["outputs"]:
+        return
+    a = raw["acquisition"]
+    s, r = a["shots"], a["receivers"]
+    spacing = a["dx"]
+    bottom = d["height"] - w["z_min"]  # depth of the modelled region's bottom below the initial surface
+    surface = max(0.0, d["height"] - w["z_max"])  # shallowest rock the window holds
+    throw = raw["snapshots"]["throws"][-1]
+    normal = raw["fault"]["direction"] == "normal"
+    points = {
+        "acquisition.source_depth": (a["source_depth"], [s["first"], s["last"]]),
+        "acquisition.receivers.depth": (r["depth"], [r["first"], r["last"]]),
+    }
+    for key, (depth, xs) in points.items():
+        _check(
+            surface + depth <= bottom - spacing,
+            key,
+            f"{depth} m below the surface is below the modelled region (grid.window z_min {w['z_min']} m "
+            f"is {bottom} m below the initial surface; one acquisition.dx {spacing} m of margin)",
+        )
+        if normal and any(_hanging_wall_side(raw, x) for x in xs):
+            _check(
+                surface + throw + depth <= bottom - spacing,
+                key,
+                f"{depth} m below the hanging wall's surface, which subsides by the largest snapshot throw "
+                f"{throw} m, is {surface + throw + depth:g} m deep: below the modelled region ({bottom} m below "
+                f"the initial surface, grid.window z_min {w['z_min']} m, domain.height {d['height']} m); "
+                "reduce the throw or the depth, or lower grid.window.z_min",
+            )
+
+
+#: Environment variables that raise the size limits of :func:`check_sizes`.
+MEMORY_LIMIT_ENV = "FAULTDEM_MAX_MEMORY_GB"
+STEPS_LIMIT_ENV = "FAULTDEM_MAX_STEPS"
+DEFAULT_MEMORY_LIMIT_GB = 64.0
+DEFAULT_STEPS_LIMIT = 1.0e9
+#: Area fraction of a random disc packing (estimate of the particle count).
+PACKING_FRACTION = 0.85
+#: Largest wall displacement per DEM time step as a fraction of the smallest radius.
+MAX_SLIP_PER_STEP = 0.05
+
+
+def _limit(env: str, default: float) -> float:
+    text = os.environ.get(env)
+    if text is None or not text.strip():
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"{env}: {text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{env}: {text!r} must be a positive finite number")
+    return value
+
+
+@dataclass(frozen=True)
+class SizeEstimate:
+    """Estimated sizes of a scene's work (orders of magnitude, for refusals up front).
+
+    Attributes
+    ----------
+    particles : float
+        Discs: ``0.85 W H / (pi E[R^2])``.
+    dem_steps : float
+        DEM time steps: settling at most ``settle_max_time / tau`` plus the faulting steps
+        ``slip / (rate tau)``, with ``tau = dt_safety sqrt(m_min / K_max)``.
+    timestep : float
+        DEM time step estimate tau [s].
+    grid_points : float
+        Strain-grid cells times saved throws.
+    seismic_points : float
+        Finite-difference nodes (absorbing layers included), 0 without shots.
+    seismic_samples : float
+        Time samples of one record (``record_length / dt``, dt at the Courant number 0.42).
+    memory_bytes : dict
+        Estimated peak memory of each stage [bytes].
+    """
+
+    particles: float
+    dem_steps: float
+    timestep: float
+    grid_points: float
+    seismic_points: float
+    seismic_samples: float
+    memory_bytes: dict[str, float]
+
+
+def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
+    """Estimate particle count, DEM steps, grid points and memory of a validated raw scene."""
+    d, p, num = raw["domain"], raw["particles"], raw["numerics"]
+    dmin, dmax = p["diameter_min"], p["diameter_max"]
+    mean_r2 = (dmin * dmin + dmin * dmax + dmax * dmax) / 12.0  # E[R^2] of diameters uniform in [dmin, dmax]
+    particles = PACKING_FRACTION * d["width"] * d["height"] / (math.pi * mean_r2)
+    r_min = 0.5 * dmin
+    mats = raw["materials"].values()
+    k_max = max(max(m["stiffness_repulsion"], m["stiffness_attraction"], m["stiffness_tangential"]) for m in mats)
+    m_min = min(m["particle_density"] for m in mats) * math.pi * r_min * r_min * num["mass_scaling"]
+    tau = num["dt_safety"] * math.sqrt(m_min / k_max)
+    f = raw["fault"]
+    slip = max(raw["snapshots"]["throws"]) / math.sin(math.radians(f["dip"]))
+    dem_steps = num["settle_max_time"] / tau + slip / (f["rate"] * tau)
+    n_throws = len(raw["snapshots"]["throws"]) + 1
+    w, h = raw["grid"]["window"], raw["grid"]["spacing"]
+    cells = (math.floor((w["x_max"] - w["x_min"]) / h) + 1) * (math.floor((w["z_max"] - w["z_min"]) / h) + 1)
+    grid_points = cells * n_throws
+    # DEM: per disc ~32 doubles of state plus neighbour_capacity contact slots of ~4 words,
+    # plus the saved snapshots (x, z, vx, vz, broken) on the host.
+    memory = {
+        "dem": particles * (8.0 * 32 + 32.0 * num["neighbour_capacity"] + 40.0 * n_throws),
+        # strain/rockphys: ~12 float64 fields per cell and throw
+        "grid": grid_points * 12 * 8.0,
+    }
+    seismic_points = seismic_samples = 0.0
+    if "acquisition" in raw and "shots" in raw["outputs"]:
+        a = raw["acquisition"]
+        dx = a["dx"]
+        npml = math.ceil(a["absorbing_width"] / dx)
+        top = a["space_order"] if a["top"] == "free_surface" else npml
+        nx = math.floor((w["x_max"] - w["x_min"]) / dx) + 1 + 2 * npml
+        nz = math.floor((w["z_max"] - w["z_min"]) / dx) + 1 + npml + top
+        seismic_points = nx * nz
+        vmax = 1.25 * max(m["vp0"] for m in mats)
+        if raw["rockphys"]["fill_above_surface"] == "water":
+            vmax = max(vmax, 1500.0)
+        seismic_samples = math.floor(a["record_length"] / (0.42 * dx / vmax)) + 1
+        s, r = a["shots"], a["receivers"]
+        n_rec = math.floor((r["last"] - r["first"]) / r["spacing"]) + 1
+        fields = 40 if a["physics"] == "elastic" else 16  # wavefields, 2 time levels, C-PML memory, model
+        traces = s["count"] * len(a["components"]) * n_rec * seismic_samples * 4.0
+        memory["seismic"] = seismic_points * fields * 4.0 + traces * 2 + n_rec * seismic_samples * 4.0 * 3
+    return SizeEstimate(particles, dem_steps, tau, grid_points, seismic_points, seismic_samples, memory)
+
+
+def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
+    """Refuse a scene whose estimated work exceeds the limits.
+
+    Limits: :data:`MEMORY_LIMIT_ENV` (GB, default 64) on every stage's estimated memory and
+    :data:`STEPS_LIMIT_ENV` (default 1e9) on the DEM time steps; the wall displacement per
+    step must stay below :data:`MAX_SLIP_PER_STEP` of the smallest radius (else a loading
+    rate so fast that the walls pass through discs, or a single step covers the throw).
+
+    Raises
+    ------
+    ConfigError
+        Naming the key that drives the size, the estimate and the limit.
+    """
+    est = estimate_sizes(raw)
+    f = raw["fault"]
+    r_min = 0.5 * raw["particles"]["diameter_min"]
+    per_step = f["rate"] * est.timestep
+    _check(
+        per_step <= MAX_SLIP_PER_STEP * r_min,
+        "fault.rate",
+        f"{f['rate']} m/s moves the walls {per_step:.3g} m per DEM time step ({est.timestep:.3g} s), more than "
+        f"{MAX_SLIP_PER_STEP:g} of the smallest radius {r_min:g} m: the loading would not be quasi-static",
+    )
+    max_steps = _limit(STEPS_LIMIT_ENV, DEFAULT_STEPS_LIMIT)
+    _check(
+        est.dem_steps <= max_steps,
+        "fault.throw",
+        f"the DEM needs about {est.dem_steps:.3g} time steps (settle_max_time {raw['numerics']['settle_max_time']} s "
+        f"and slip {max(raw['snapshots']['throws'])} m at {f['rate']} m/s, tau ~ {est.timestep:.3g} s), "
+        f"above the limit {max_steps:.3g} (raise it with {STEPS_LIMIT_ENV})",
+    )
+    limit_gb = _limit(MEMORY_LIMIT_ENV, DEFAULT_MEMORY_LIMIT_GB)
+    keys = {"dem": "particles.diameter_min", "grid": "grid.spacing", "seismic": "acquisition.dx"}
+    counts = {
+        "dem": f"~{est.particles:.3g} particles",
+        "grid": f"~{est.grid_points:.3g} grid points (cells x throws)",
+        "seismic": f"~{est.seismic_points:.3g} grid points x {est.seismic_samples:.3g} time samples",
+    }
+    for stage, nbytes in est.memory_bytes.items():
+        _check(
+            nbytes <= limit_gb * 1e9,
+            keys[stage],
+            f"the {stage} stage would need {counts[stage]}, about {nbytes / 1e9:.3g} GB of memory, above the "
+            f"limit {limit_gb:g} GB (raise it with {MEMORY_LIMIT_ENV})",
+        )
+    return est
+
+
 def _build(raw: dict[str, Any]) -> Scene:
     names = list(raw["materials"])
     materials = {n: Material(name=n, **m) for n, m in raw["materials"].items()}
@@ -525,8 +810,11 @@ def scene_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scene:
         raise ConfigError(f"{source}: <scene>: expected a mapping, got {type(data).__name__}")
     raw = copy.deepcopy(data)
     try:
+        _check_finite(raw)
         _schema_errors(raw)
         _semantic_checks(raw)
+        _geometry_checks(raw)
+        check_sizes(raw)
         return _build(raw)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
@@ -538,8 +826,20 @@ def read_yaml_file(path: str | Path, what: str) -> Any:
         return read_yaml(path)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    except SceneTextError as exc:
+        raise ConfigError(f"{path}: cannot read {what}: {exc}") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
+        raise ConfigError(f"{path}: not valid YAML: {yaml_error_line(exc)}") from None
+
+
+def yaml_error_line(exc: yaml.YAMLError) -> str:
+    """One line describing a YAML error (problem and position)."""
+    problem = getattr(exc, "problem", None)
+    mark = getattr(exc, "problem_mark", None)
+    if problem and mark is not None:
+        return f"{problem} (line {mark.line + 1}, column {mark.column + 1})"
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return "; ".join(lines[:2]) if lines else type(exc).__name__
 
 
 def load_scene(path: str | Path) -> Scene:

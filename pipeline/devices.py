@@ -116,3 +116,42 @@ def release_devices() -> None:
     """Drop every GPU lock this process holds (normally done by process exit)."""
     while _HELD:
         _HELD.pop().close()
+
+
+#: Line Warp's native library prints on a machine without the NVIDIA driver.
+_NO_CUDA_DRIVER_WARNING = "Could not find or load the NVIDIA CUDA driver"
+
+
+def init_warp_quietly() -> None:
+    """Initialise Warp without its banner and without the "no CUDA driver" warning.
+
+    ``warp.config.quiet`` (``log_level`` in later Warp) silences the banner; the CUDA-driver warning comes from Warp's
+    native library (``fprintf(stderr)``), so stderr's file descriptor is captured during
+    ``wp.init()`` and everything else it printed is passed on. Works on Warp 1.5 and later.
+    """
+    import sys
+
+    import warp as wp
+
+    wp.config.quiet = True  # Warp <= 1.x before log levels
+    if hasattr(wp, "LOG_WARNING"):  # later Warp: the banner is an INFO message
+        wp.config.log_level = wp.LOG_WARNING
+    try:
+        stderr_fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # stderr is not a file (e.g. captured in-process)
+        wp.init()
+        return
+    sys.stderr.flush()
+    saved = os.dup(stderr_fd)
+    with tempfile.TemporaryFile() as capture:
+        os.dup2(capture.fileno(), stderr_fd)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, stderr_fd)
+            os.close(saved)
+        capture.seek(0)
+        text = capture.read().decode(errors="replace")
+    kept = [line for line in text.splitlines() if _NO_CUDA_DRIVER_WARNING not in line]
+    if kept:
+        print("\n".join(kept), file=sys.stderr)

@@ -458,7 +458,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     dip_dir = scene.fault.dip_direction
     kinds = set(realizations[0].files)
 
-    ref = read_dataset(realizations[0].files["strain"], STRAIN_SPEC)
+    ref = read_dataset(realizations[0].files["strain"], STRAIN_SPEC, scene=scene)
     x, z, throws = (ref[c].values.astype(float) for c in ("x", "z", "throw"))
     coord_attrs = {c: dict(ref[c].attrs) for c in ("x", "z", "throw")}
     shape = (n_real, throws.size, z.size, x.size)
@@ -475,7 +475,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
 
     for r_i, real in enumerate(realizations):
         s_path = real.files["strain"]
-        s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC)
+        s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC, scene=scene)
         for c, arr in (("x", x), ("z", z), ("throw", throws)):
             _check_same(s_path, c, arr, s[c].values.astype(float))
         mask = s["rock_mask"].values == 1
@@ -484,7 +484,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             stacks[f][r_i] = np.where(mask, s[f].values, np.nan)
         if "model" in real.files:
             m_path = real.files["model"]
-            m = read_dataset(m_path, MODEL_SPEC)
+            m = read_dataset(m_path, MODEL_SPEC, scene=scene)
             for c, arr in (("x", x), ("z", z), ("throw", throws)):
                 _check_same(m_path, c, arr, m[c].values.astype(float))
             m_rock = m["rock_mask"].values == 1
@@ -514,7 +514,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
                 )
         if "dem" in real.files:
             d_path = real.files["dem"]
-            d = read_dataset(d_path, DEM_SPEC)
+            d = read_dataset(d_path, DEM_SPEC, scene=scene)
             d_throw = d["throw"].values.astype(float)
             total = d["broken_bonds_total"].values.astype(float)
             n_bonds = _initial_bonds(d)
@@ -526,7 +526,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
                         metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
         if "shots" in real.files:
             p_path = real.files["shots"]
-            p = read_dataset(p_path, SHOTS_SPEC)
+            p = read_dataset(p_path, SHOTS_SPEC, scene=scene)
             if shots_ref is None:
                 shots_ref = p
             else:
@@ -535,7 +535,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
                 if list(p["component"].values) != list(shots_ref["component"].values):
                     raise InputError(f"{p_path}: components differ from the first realization's")
             gathers.append((p_path, p["time"].values.astype(float), p["traces"].values.astype(float)))
-        LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
+        LOG.debug("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
 
     coords = {
         "realization": (

@@ -41,7 +41,7 @@ from scipy import ndimage
 
 from pipeline import strain as sk
 from pipeline.config import Scene, load_scene
-from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+from pipeline.io import InputError, VarSpec, check_discs, read_dataset, write_dataset
 
 log = logging.getLogger("pipeline.grid")
 
@@ -588,9 +588,15 @@ def dem_dataset(
     )
 
 
-def read_dem(path: str | Path) -> xr.Dataset:
-    """Read ``dem.nc`` with the checks the strain stage needs (``z_initial`` optional, in m)."""
-    ds = read_dataset(path, DEM_REQUIRED)
+def read_dem(path: str | Path, scene: Scene | None = None) -> xr.Dataset:
+    """Read ``dem.nc`` with the checks the strain stage needs (``z_initial`` optional, in m).
+
+    Given the ``scene``, the file must come from the same scene sections and its radii lie
+    in the scene's particle range.
+    """
+    ds = read_dataset(path, DEM_REQUIRED, scene=scene)
+    if scene is not None:
+        check_discs(path, ds["radius"].values, scene)
     if "z_initial" in ds:
         units = ds["z_initial"].attrs.get("units")
         if units != "m" or ds["z_initial"].dims != ("particle",):
@@ -700,7 +706,7 @@ def run(args: argparse.Namespace) -> Path:
         The written ``strain.nc``.
     """
     scene = load_scene(args.scene)
-    dem = read_dem(args.input)
+    dem = read_dem(args.input, scene)
     g = scene.grid
     opt = StrainOptions(  # the command line overrides the scene
         neighbour_factor=g.neighbour_factor if args.neighbour_factor is None else args.neighbour_factor,

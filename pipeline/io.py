@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import errno
 import hashlib
+import json
+import math
 import os
 import platform
 import sys
@@ -36,6 +39,13 @@ class InputError(ValueError):
     """An input file that cannot be used; the message names the file and variable."""
 
 
+class OutputError(RuntimeError):
+    """An output that could not be written (disk full, file-size limit, read-only, a folder ...).
+
+    The message is one line naming the file and the reason; nothing half-written is left.
+    """
+
+
 @dataclass(frozen=True)
 class VarSpec:
     """What a reader requires of one variable.
@@ -47,12 +57,16 @@ class VarSpec:
     dims : tuple of str or None
         Required dimension names in order (None: not checked).
     allow_nan : bool
-        Whether NaN values are acceptable.
+        Whether NaN values are acceptable. Infinities never are.
+    allow_all_nan : bool
+        Whether a variable may be NaN everywhere (with ``allow_nan``); by default a field
+        without a single value is refused.
     """
 
     units: str | None = None
     dims: tuple[str, ...] | None = None
     allow_nan: bool = False
+    allow_all_nan: bool = False
 
 
 def _umask() -> int:
@@ -94,7 +108,12 @@ def provenance(
     seed: int | None = None,
     inputs: Iterable[str | Path] = (),
 ) -> dict[str, str | int]:
-    """Global attributes that say where a file came from (docs/design.md §3)."""
+    """Global attributes that say where a file came from (docs/design.md §3).
+
+    ``inputs`` lists ``<name> sha256:<digest>`` per file read; for NetCDF files the digest is
+    :func:`data_sha256` (over the data and the non-volatile attributes, not the bytes), so
+    identical runs record identical digests.
+    """
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     inputs = [Path(p) for p in inputs]
     attrs: dict[str, str | int] = {
@@ -102,7 +121,7 @@ def provenance(
         "stage": stage,
         "pipeline_version": __version__,
         "history": f"{now} {stage}: " + " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
-        "inputs": "; ".join(f"{p.name} sha256:{sha256_of(p)}" for p in inputs) or "none",
+        "inputs": "; ".join(f"{p.name} sha256:{data_sha256(p)}" for p in inputs) or "none",
         "python_version": platform.python_version(),
         "xarray_version": xr.__version__,
         "numpy_version": np.__version__,
@@ -131,6 +150,7 @@ def write_dataset(
     seed: int | None = None,
     inputs: Iterable[str | Path] = (),
     encoding: Mapping[str, Mapping] | None = None,
+    scene_sections: Iterable[str] | None = None,
 ) -> Path:
     """Write ``ds`` to ``path`` atomically, with CF and provenance attributes.
 
@@ -146,6 +166,10 @@ def write_dataset(
         Provenance: the resolved scene, realization index, seed, and the files read.
     encoding : mapping, optional
         Passed to :meth:`xarray.Dataset.to_netcdf` (default: zlib level 4 on floats).
+    scene_sections : iterable of str, optional
+        Scene sections (dotted key paths) the file depends on; their digests are recorded
+        in ``scene_sections_sha256`` (see :func:`record_scene_sections`). Default:
+        :func:`sections_for_stage`.
 
     Returns
     -------
@@ -156,33 +180,40 @@ def write_dataset(
     ------
     ValueError
         A variable lacks ``units`` or ``long_name``; nothing is written.
+    OutputError
+        The file could not be written (one line naming it and the reason); no temporary
+        file is left.
     """
     path = Path(path)
     _check_attributes(ds)
+    inputs = list(inputs)
     out = ds.copy()
     out.attrs = {**ds.attrs, **provenance(stage, scene, realization, seed, inputs)}
+    if scene is not None:
+        out.attrs[SECTIONS_ATTRIBUTE] = record_scene_sections(scene, stage, inputs, scene_sections)
     if encoding is None:
         encoding = {
             name: {"zlib": True, "complevel": 4}
             for name, var in out.data_vars.items()
             if var.dtype.kind in "fiu" and var.ndim > 0
         }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
-    try:
-        out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=dict(encoding))
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        publish(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with output_errors(path):
+        tmp = _temporary_beside(path, ".part")
+        try:
+            out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=dict(encoding))
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
+            publish(tmp, path)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
     return path
 
 
-def read_dataset(path: str | Path, required: Mapping[str, VarSpec] | None = None) -> xr.Dataset:
+def read_dataset(
+    path: str | Path, required: Mapping[str, VarSpec] | None = None, scene: Scene | None = None
+) -> xr.Dataset:
     """Open a NetCDF file, load it into memory and check its variables.
 
     Parameters
@@ -190,7 +221,11 @@ def read_dataset(path: str | Path, required: Mapping[str, VarSpec] | None = None
     path : str or Path
         The file.
     required : mapping of name to VarSpec
-        Variables (data or coordinate) that must exist with these units/dims/NaN policy.
+        Variables (data or coordinate) that must exist with these units/dims/NaN policy;
+        their values must be finite (NaN only where the spec allows it).
+    scene : Scene, optional
+        The scene the stage runs; the file must come from the same values of the scene
+        sections it depends on (:func:`check_scene_sections`).
 
     Returns
     -------
@@ -201,7 +236,8 @@ def read_dataset(path: str | Path, required: Mapping[str, VarSpec] | None = None
     ------
     InputError
         Naming the file and the variable: missing file or variable, wrong units or
-        dimensions, NaN where none may be.
+        dimensions, NaN where none may be, an infinity; or the section of the scene that
+        differs.
     """
     path = Path(path)
     if not path.is_file():
@@ -219,9 +255,9 @@ def read_dataset(path: str | Path, required: Mapping[str, VarSpec] | None = None
             raise InputError(f"{path}: variable '{name}' has units '{var.attrs.get('units')}', expected '{spec.units}'")
         if spec.dims is not None and tuple(var.dims) != tuple(spec.dims):
             raise InputError(f"{path}: variable '{name}' has dimensions {tuple(var.dims)}, expected {tuple(spec.dims)}")
-        if not spec.allow_nan and var.dtype.kind == "f" and np.isnan(var.values).any():
-            count = int(np.isnan(var.values).sum())
-            raise InputError(f"{path}: variable '{name}' holds {count} NaN value(s), none allowed")
+        check_values(path, name, var.values, spec)
+    if scene is not None:
+        check_scene_sections(path, ds, scene)
     return ds
 
 
@@ -234,3 +270,330 @@ def scene_from_file(ds: xr.Dataset, source: str = "<file>") -> Scene:
     if "scene" not in ds.attrs:
         raise InputError(f"{source}: global attribute 'scene' is missing")
     return scene_from_dict(yaml.load(ds.attrs["scene"], Loader=SceneLoader), source=source)  # noqa: S506
+
+
+# ------------------------------------------------------------------ write failures
+def _temporary_beside(path: Path, suffix: str) -> str:
+    """A new empty hidden file ``.<name>.XXXX<suffix>`` in the target's folder (created if needed)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    return tmp
+
+
+_WRITE_REASONS = {
+    errno.ENOSPC: "no space left on the device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EFBIG: "file too large (file-size limit)",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+    errno.EISDIR: "is a folder",
+    errno.ENOTDIR: "a parent is not a folder",
+    errno.ENOENT: "no such folder",
+}
+
+
+def describe_os_error(exc: BaseException) -> str:
+    """A short reason for an OSError (or a NetCDF library error) writing a file."""
+    if isinstance(exc, OSError) and exc.errno in _WRITE_REASONS:
+        return _WRITE_REASONS[exc.errno]
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror.lower()
+    text = " ".join(str(exc).split())
+    return text[:200] if text else type(exc).__name__
+
+
+def check_output_path(path: str | Path) -> Path:
+    """Refuse an output path that cannot be a file, before any work is done.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is an existing folder, or its folder exists but cannot be written.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give a file name for the output")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: folder {parent} is not writable")
+    return path
+
+
+@contextlib.contextmanager
+def output_errors(path: str | Path):
+    """Turn an OSError (or a NetCDF library error) while writing ``path`` into :class:`OutputError`."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except (OSError, RuntimeError) as exc:
+        if isinstance(exc, RuntimeError) and not _is_netcdf_error(exc):
+            raise
+        raise OutputError(f"{path}: cannot write: {describe_os_error(exc)}") from None
+
+
+def _is_netcdf_error(exc: RuntimeError) -> bool:
+    return "NetCDF" in str(exc) or "HDF" in str(exc) or type(exc).__module__.startswith("netCDF4")
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file and a rename (nothing partial left).
+
+    Raises
+    ------
+    OutputError
+        The file could not be written; the temporary file is removed.
+    """
+    path = Path(path)
+    with output_errors(path):
+        tmp = _temporary_beside(path, ".part")
+        try:
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            publish(tmp, path)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
+    return path
+
+
+# ------------------------------------------------------------------ values
+def check_values(path: str | Path, name: str, values: np.ndarray, spec: VarSpec) -> None:
+    """Refuse infinities always, NaN unless ``spec.allow_nan``, all-NaN unless ``spec.allow_all_nan``.
+
+    Raises
+    ------
+    InputError
+        Naming the file, the variable and the count of bad values.
+    """
+    values = np.asarray(values)
+    if values.dtype.kind not in "fc":
+        return
+    inf = np.isinf(values)
+    if inf.any():
+        raise InputError(f"{path}: variable '{name}' holds {int(inf.sum())} infinite value(s), none allowed")
+    nan = np.isnan(values)
+    if not spec.allow_nan and nan.any():
+        raise InputError(f"{path}: variable '{name}' holds {int(nan.sum())} NaN value(s), none allowed")
+    if values.size and not spec.allow_all_nan and nan.all():
+        raise InputError(f"{path}: variable '{name}' is NaN everywhere ({values.size} values)")
+
+
+# ------------------------------------------------------------------ scene sections
+#: Global attribute holding ``{section: sha256}`` of the scene sections a file depends on.
+SECTIONS_ATTRIBUTE = "scene_sections_sha256"
+#: Scene keys no stage's result depends on (documentation only).
+SECTIONS_NOT_DEPENDED_ON = ("description",)
+
+
+def _canonical(value: object) -> object:
+    """Scene values in a form whose JSON is canonical: 240.0 and 240 are the same number."""
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_canonical(v) for v in value]
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return int(value)
+    return value
+
+
+def section_sha256(scene: Scene, section: str) -> str:
+    """SHA-256 of the canonical JSON of one scene section (a dotted key path, e.g. ``acquisition.shots``).
+
+    A section the scene lacks hashes as JSON ``null``.
+    """
+    node: object = scene.raw
+    for key in section.split("."):
+        node = node.get(key) if isinstance(node, dict) else None
+    text = json.dumps(_canonical(node), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sections_for_stage(stage: str, scene: Scene) -> tuple[str, ...]:
+    """The scene sections a file written by ``stage`` depends on (its own reads).
+
+    The per-stage lists belong to the stage registry; until it is wired here this returns
+    every top-level section but :data:`SECTIONS_NOT_DEPENDED_ON`, which is safe: a file
+    is then refused after any change of the scene that could matter.
+    """
+    return tuple(k for k in scene.raw if k not in SECTIONS_NOT_DEPENDED_ON)
+
+
+def recorded_sections(ds_or_attrs: xr.Dataset | Mapping[str, object], source: str | Path = "<file>") -> dict[str, str]:
+    """The ``{section: sha256}`` a file records (empty if it records none).
+
+    Raises
+    ------
+    InputError
+        The attribute is not a JSON object of strings.
+    """
+    attrs = ds_or_attrs.attrs if isinstance(ds_or_attrs, xr.Dataset) else ds_or_attrs
+    text = attrs.get(SECTIONS_ATTRIBUTE)
+    if text is None:
+        return {}
+    try:
+        data = json.loads(str(text))
+    except ValueError:
+        data = None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
+        raise InputError(f"{source}: global attribute '{SECTIONS_ATTRIBUTE}' is not a JSON object of digests")
+    return data
+
+
+def record_scene_sections(
+    scene: Scene, stage: str, inputs: Iterable[str | Path] = (), sections: Iterable[str] | None = None
+) -> str:
+    """The JSON ``{section: sha256}`` a file of ``stage`` records.
+
+    The sections are those given (default :func:`sections_for_stage`) and those the input
+    files record (what the upstream stages depended on), so that a reader can check the
+    whole chain with the file alone.
+    """
+    keys = set(sections_for_stage(stage, scene) if sections is None else sections)
+    for p in inputs:
+        p = Path(p)
+        if p.suffix == ".nc" and p.is_file():
+            with contextlib.suppress(OSError, ValueError, InputError):
+                with xr.open_dataset(p, engine="netcdf4") as handle:
+                    keys |= set(recorded_sections(handle, p))
+    return json.dumps({k: section_sha256(scene, k) for k in sorted(keys)}, sort_keys=True)
+
+
+def check_scene_sections(path: str | Path, ds: xr.Dataset, scene: Scene) -> None:
+    """Refuse a file made with other values of the scene sections it records.
+
+    A file without the attribute (written without a scene) is not checked.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the first section that differs.
+    """
+    for section, digest in sorted(recorded_sections(ds, path).items()):
+        if section_sha256(scene, section) != digest:
+            made = ds.attrs.get("scene_name", "?")
+            raise InputError(
+                f"{path}: made with another '{section}' section of the scene (file from scene '{made}', "
+                f"--scene is '{scene.name}'); rerun the stage that wrote it"
+            )
+
+
+# ------------------------------------------------------------------ data digest
+#: Global attributes that change between identical runs (times, wall clocks): not hashed.
+VOLATILE_ATTRIBUTES = ("history", "created")
+
+
+def is_volatile_attribute(name: str) -> bool:
+    """Whether a global attribute records when or how fast, not what (see :data:`VOLATILE_ATTRIBUTES`)."""
+    return (
+        name in VOLATILE_ATTRIBUTES
+        or "wall_time" in name
+        or name.endswith("_seconds")
+        or name.endswith("_per_second")
+        or name == "wall_seconds"
+    )
+
+
+def _attr_text(value: object) -> str:
+    if isinstance(value, np.ndarray):
+        return repr(value.tolist())
+    if isinstance(value, np.generic):
+        return repr(value.item())
+    return repr(value)
+
+
+def data_sha256(path: str | Path) -> str:
+    """SHA-256 over a NetCDF file's data, not its bytes: identical runs give identical digests.
+
+    Hashed: every variable (name, dimensions, dtype, shape, attributes, raw values) and the
+    global attributes except the volatile ones (:func:`is_volatile_attribute`: creation
+    time, history, wall-clock timings). Other files hash their bytes (:func:`sha256_of`).
+    """
+    path = Path(path)
+    if path.suffix != ".nc":
+        return sha256_of(path)
+    digest = hashlib.sha256()
+    with xr.open_dataset(path, engine="netcdf4", decode_cf=False, mask_and_scale=False, decode_times=False) as ds:
+        for name in sorted(map(str, ds.variables)):
+            var = ds.variables[name]
+            values = np.ascontiguousarray(var.values)
+            digest.update(f"{name}|{var.dims}|{values.dtype.str}|{values.shape}|".encode())
+            digest.update(repr(sorted((k, _attr_text(v)) for k, v in var.attrs.items())).encode())
+            if values.dtype.kind == "O":
+                digest.update(repr(values.tolist()).encode())
+            else:
+                digest.update(values.tobytes())
+        stable = sorted((k, _attr_text(v)) for k, v in ds.attrs.items() if not is_volatile_attribute(k))
+        digest.update(repr(stable).encode())
+    return digest.hexdigest()
+
+
+# ------------------------------------------------------------------ products
+def read_product(
+    path: str | Path,
+    stage: str | None = None,
+    required: Mapping[str, VarSpec] | None = None,
+    scene: Scene | None = None,
+) -> xr.Dataset:
+    """Read a pipeline product strictly: for readers (the report) that take whole files.
+
+    Beyond :func:`read_dataset`: the file's ``stage`` attribute must be ``stage``; every data
+    variable must carry ``units``; no floating-point variable may hold an infinity or be
+    NaN everywhere.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the variable or attribute.
+    """
+    ds = read_dataset(path, required, scene)
+    if stage is not None and ds.attrs.get("stage") != stage:
+        raise InputError(f"{path}: written by stage {ds.attrs.get('stage')!r}, expected a {stage} file")
+    for name, var in ds.data_vars.items():
+        if "units" not in var.attrs:
+            raise InputError(f"{path}: variable '{name}' has no 'units' attribute")
+        check_values(path, str(name), var.values, VarSpec(allow_nan=True))
+    return ds
+
+
+# ------------------------------------------------------------------ discs against the scene
+def check_discs(
+    path: str | Path, radius: np.ndarray, scene: Scene, x: np.ndarray | None = None, z: np.ndarray | None = None
+) -> None:
+    """Refuse disc radii outside the scene's ``particles`` range and, given ``x``/``z``, centres
+    outside the domain (a packing: before any displacement).
+
+    Raises
+    ------
+    InputError
+        Naming the file, the variable, how many discs and the first bad value.
+    """
+    radius = np.asarray(radius, dtype=float)
+    lo, hi = scene.particles.radius_min, scene.particles.radius_max
+    tol = 1e-9 * hi
+    bad = (radius < lo - tol) | (radius > hi + tol)
+    if bad.any():
+        raise InputError(
+            f"{path}: variable 'radius' holds {int(bad.sum())} radius(es) outside the scene's "
+            f"particles range [{lo:g}, {hi:g}] m (first: {radius[np.argmax(bad)]:g} m)"
+        )
+    width, height = scene.domain.width, scene.domain.height
+    for name, values, top in (("x", x, width), ("z", z, height)):
+        if values is None:
+            continue
+        values = np.asarray(values, dtype=float)
+        bad = (values < -tol) | (values > top + tol)
+        if bad.any():
+            raise InputError(
+                f"{path}: variable '{name}' holds {int(bad.sum())} disc centre(s) outside the domain "
+                f"[0, {top:g}] m (first: {values[np.argmax(bad)]:g} m)"
+            )

@@ -456,7 +456,7 @@ def run(args: argparse.Namespace) -> Path:
         The written ``model.nc``.
     """
     scene = load_scene(args.scene)
-    strain = read_dataset(args.input, STRAIN_REQUIRED)
+    strain = read_dataset(args.input, STRAIN_REQUIRED, scene=scene)
     ds = compute_model(strain, scene, source=str(args.input))
     if ds.attrs["clamped_cells"] or ds.attrs["density_capped_cells"]:
         log.warning(

@@ -8,16 +8,13 @@ resolved scene (defaults filled) atomically, for the stages to read.
 from __future__ import annotations
 
 import argparse
-import os
-import tempfile
 from collections.abc import Sequence
-from pathlib import Path
 
 import yaml
 
-from pipeline.cli import stage_entry
-from pipeline.config import ConfigError, SceneLoader, load_scene, scene_from_dict
-from pipeline.io import publish
+from pipeline.cli import OUTPUT_FILE_ARGUMENTS, stage_entry
+from pipeline.config import ConfigError, load_scene, parse_yaml_text, scene_from_dict, yaml_error_line
+from pipeline.io import atomic_write_text
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -26,19 +23,13 @@ def _run(args: argparse.Namespace) -> None:
         source = args.scene
     else:
         try:
-            data = yaml.load(args.scene_text, Loader=SceneLoader)  # noqa: S506 - SafeLoader subclass
+            data = parse_yaml_text(args.scene_text)
         except yaml.YAMLError as exc:
-            raise ConfigError(f"--scene-text: not valid YAML: {str(exc).splitlines()[0]}") from None
+            raise ConfigError(f"--scene-text: not valid YAML: {yaml_error_line(exc)}") from None
         scene = scene_from_dict(data, source="--scene-text")
         source = "--scene-text"
     if args.write is not None:
-        out = Path(args.write)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n")
-            fh.write(scene.to_yaml())
-        publish(tmp, out)
+        atomic_write_text(args.write, f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n" + scene.to_yaml())
     print(
         f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "
         f"outputs: {', '.join(scene.outputs)}"
@@ -52,6 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     source.add_argument("--scene", help="scene YAML file")
     source.add_argument("--scene-text", help="scene as inline YAML text")
     parser.add_argument("--write", help="write the resolved scene to this YAML file")
+    parser.set_defaults(**{OUTPUT_FILE_ARGUMENTS: ("write",)})
     return stage_entry(_run, parser, argv)
 
 

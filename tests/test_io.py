@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline.io import InputError, VarSpec, read_dataset, scene_from_file, sha256_of, write_dataset
+from pipeline.io import InputError, VarSpec, data_sha256, read_dataset, scene_from_file, write_dataset
 
 
 def _dataset() -> xr.Dataset:
@@ -32,7 +32,7 @@ def test_round_trip_values_units_provenance(tmp_path, scene):
     a = ds.attrs
     assert a["Conventions"] == "CF-1.10" and a["stage"] == "fault"
     assert a["scene_sha256"] == scene.sha256 and a["realization"] == 1 and a["seed"] == scene.seed_of(1)
-    assert f"input.nc sha256:{sha256_of(src)}" == a["inputs"]
+    assert f"input.nc sha256:{data_sha256(src)}" == a["inputs"]
     assert "history" in a and "pipeline_version" in a
     assert scene_from_file(ds).sha256 == scene.sha256
 

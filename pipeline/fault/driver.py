@@ -18,12 +18,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import logging
 import math
 import os
 import sys
 import tempfile
 import time
+import zipfile
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,14 +37,17 @@ from pipeline.cli import StageError, stage_entry, stage_parser
 from pipeline.config import ConfigError, Scene, load_scene
 from pipeline.fault.boundaries import fault_boundaries
 from pipeline.fault.engine import ContactMaterial, DEMEngine, DEMError
-from pipeline.io import InputError, VarSpec, read_dataset, sha256_of, write_dataset
+from pipeline.io import InputError, VarSpec, check_discs, output_errors, read_dataset, sha256_of, write_dataset
 
 log = logging.getLogger("pipeline.fault")
 
 #: steps between host checks (settling criterion, checkpoints, progress); a constant so
 #: that a run's step sequence does not depend on the device or on interruptions.
 CHUNK = 500
-CHECKPOINT_VERSION = 1
+#: Checkpoint layout: ``meta/format`` names it, ``meta/version`` versions it.
+CHECKPOINT_FORMAT = "faultdem-dem-checkpoint"
+CHECKPOINT_VERSION = 2
+CHECKPOINT_META = ("key", "phase", "settle_steps", "settle_ke", "n_bonds", "wall_settle", "wall_fault", "n_snapshots")
 
 PACKING_VARS = {
     "x": VarSpec("m", ("particle",)),
@@ -59,9 +65,11 @@ def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
     Raises
     ------
     InputError
-        Missing variables, wrong units, NaN, non-positive radius/mass, unknown material.
+        Missing variables, wrong units, NaN or infinite values, non-positive radius/mass,
+        radii or centres outside the scene's particle range and domain, unknown material,
+        a packing of other scene sections.
     """
-    ds = read_dataset(path, PACKING_VARS)
+    ds = read_dataset(path, PACKING_VARS, scene=scene)
     n = ds.sizes.get("particle", 0)
     if n == 0:
         raise InputError(f"{path}: no particles")
@@ -71,6 +79,7 @@ def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
     for name in ("x", "z"):
         if not np.all(np.isfinite(ds[name].values)):
             raise InputError(f"{path}: variable '{name}' holds non-finite values")
+    check_discs(path, ds["radius"].values, scene, ds["x"].values, ds["z"].values)
     mat = ds["material"].values
     if mat.dtype.kind not in "iu" or mat.min() < 0 or mat.max() >= len(scene.material_names):
         raise InputError(
@@ -162,6 +171,22 @@ class _Progress:
             self.bar.close()
 
 
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed from (damaged, truncated, another format)."""
+
+
+def checkpoint_checksum(entries: dict[str, np.ndarray]) -> str:
+    """SHA-256 over a checkpoint's entries (name, dtype, shape, bytes), ``meta/checksum`` excluded."""
+    digest = hashlib.sha256()
+    for key in sorted(entries):
+        if key == "meta/checksum":
+            continue
+        arr = np.ascontiguousarray(entries[key])
+        digest.update(f"{key}|{arr.dtype.str}|{arr.shape}|".encode())
+        digest.update(arr.tobytes())
+    return digest.hexdigest()
+
+
 class FaultRun:
     """One faulting run: host-side bookkeeping around a :class:`DEMEngine`.
 
@@ -199,11 +224,17 @@ class FaultRun:
 
     # ------------------------------------------------------------- checkpoints
     def save_checkpoint(self) -> None:
-        """Write the full state atomically (temporary file, fsync, rename)."""
+        """Write the full state atomically (temporary file, fsync, rename), with a checksum.
+
+        The file is a NumPy ``.npz`` holding ``meta/format`` (:data:`CHECKPOINT_FORMAT`),
+        ``meta/version`` (:data:`CHECKPOINT_VERSION`) and ``meta/checksum``, the SHA-256 of
+        every other entry (:func:`checkpoint_checksum`).
+        """
         if self.checkpoint is None:
             return
         state = {f"engine/{k}": v for k, v in self.engine.get_state().items()}
         meta = {
+            "format": CHECKPOINT_FORMAT,
             "version": CHECKPOINT_VERSION,
             "key": self.key,
             "phase": self.phase,
@@ -219,41 +250,100 @@ class FaultRun:
         for i, snap in enumerate(self.snapshots):
             for key, val in snap.items():
                 state[f"snap{i}/{key}"] = np.asarray(val)
+        state["meta/checksum"] = np.array(checkpoint_checksum(state))
         path = self.checkpoint
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **state)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-            raise
+        with output_errors(path):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    np.savez(fh, **state)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.replace(tmp, path)
+            except BaseException:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+                raise
         self.last_checkpoint = self.engine.steps_done
 
+    def _read_checkpoint(self) -> dict[str, np.ndarray]:
+        """The checkpoint's entries, checked; CheckpointError if it is unusable."""
+        try:
+            with np.load(self.checkpoint, allow_pickle=False) as data:
+                files = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+            raise CheckpointError(f"not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+        if str(files.get("meta/format", "")) != CHECKPOINT_FORMAT:
+            raise CheckpointError("not a faultdem checkpoint (meta/format missing or different)")
+        version = files.get("meta/version")
+        if version is None or version.shape != () or int(version) != CHECKPOINT_VERSION:
+            raise CheckpointError(f"format version {version}, this program reads version {CHECKPOINT_VERSION}")
+        if "meta/checksum" not in files or str(files["meta/checksum"]) != checkpoint_checksum(files):
+            raise CheckpointError("checksum mismatch (truncated or damaged)")
+        missing = [k for k in CHECKPOINT_META if f"meta/{k}" not in files]
+        if missing:
+            raise CheckpointError(f"entries meta/{', meta/'.join(missing)} missing")
+        return files
+
+    def _check_engine_state(self, files: dict[str, np.ndarray]) -> None:
+        """CheckpointError unless the saved engine arrays match this engine's shapes and types."""
+        for key, ref in self.engine.get_state().items():
+            saved = files.get(f"engine/{key}")
+            if saved is None:
+                raise CheckpointError(f"engine array '{key}' missing")
+            if saved.shape != ref.shape or saved.dtype != ref.dtype:
+                raise CheckpointError(
+                    f"engine array '{key}' is {saved.dtype}{list(saved.shape)}, "
+                    f"this run needs {ref.dtype}{list(ref.shape)}"
+                )
+
+    def _set_aside(self, reason: str) -> None:
+        aside = self.checkpoint.with_name(self.checkpoint.name + ".corrupt")
+        try:
+            os.replace(self.checkpoint, aside)
+            where = f"set aside as {aside}"
+        except OSError as exc:
+            where = f"could not be set aside ({exc.strerror}); it is ignored"
+        log.warning("checkpoint %s is unusable: %s; %s; starting afresh", self.checkpoint, reason, where)
+
     def load_checkpoint(self) -> bool:
-        """Restore from the checkpoint if it exists and matches the inputs."""
+        """Restore from the checkpoint if it exists, is intact and matches the inputs.
+
+        A checkpoint that cannot be used (zero bytes, random bytes, truncated, another
+        format version, a checksum mismatch, arrays of another engine) is reported in one
+        line, renamed ``<checkpoint>.corrupt`` and the run starts afresh; one of other
+        inputs is ignored (and replaced by the next checkpoint).
+        """
         if self.checkpoint is None or not self.checkpoint.is_file():
             return False
-        with np.load(self.checkpoint) as data:
-            files = {k: data[k] for k in data.files}
-        if int(files.get("meta/version", -1)) != CHECKPOINT_VERSION or str(files.get("meta/key")) != self.key:
-            log.warning("checkpoint %s is from other inputs; starting afresh", self.checkpoint)
+        try:
+            files = self._read_checkpoint()
+            if str(files["meta/key"]) != self.key:
+                log.warning("checkpoint %s is from other inputs; starting afresh", self.checkpoint)
+                return False
+            self._check_engine_state(files)
+            n_snapshots = int(files["meta/n_snapshots"])
+            snapshots = []
+            for i in range(n_snapshots):
+                prefix = f"snap{i}/"
+                snap = {k[len(prefix) :]: v for k, v in files.items() if k.startswith(prefix)}
+                if not snap:
+                    raise CheckpointError(f"snapshot {i} missing")
+                snapshots.append(snap)
+            self.engine.set_state({k[len("engine/") :]: v for k, v in files.items() if k.startswith("engine/")})
+        except CheckpointError as exc:
+            self._set_aside(str(exc))
             return False
-        self.engine.set_state({k[len("engine/") :]: v for k, v in files.items() if k.startswith("engine/")})
+        except DEMError as exc:  # e.g. another particle order: nothing was restored yet
+            self._set_aside(str(exc))
+            return False
         self.phase = str(files["meta/phase"])
         self.settle_steps = int(files["meta/settle_steps"])
         self.settle_ke = float(files["meta/settle_ke"])
         self.n_bonds = int(files["meta/n_bonds"])
         self.wall = {"settle": float(files["meta/wall_settle"]), "fault": float(files["meta/wall_fault"])}
-        self.snapshots = []
-        for i in range(int(files["meta/n_snapshots"])):
-            prefix = f"snap{i}/"
-            snap = {k[len(prefix) :]: v for k, v in files.items() if k.startswith(prefix)}
-            self.snapshots.append(snap)
+        self.snapshots = snapshots
         self.last_checkpoint = self.engine.steps_done
         log.info("resumed from %s at step %d (%s)", self.checkpoint, self.engine.steps_done, self.phase)
         return True
@@ -521,14 +611,14 @@ def run_fault(
 def _check_device(device: str) -> str:
     import warp as wp
 
-    from pipeline.devices import acquire_device
+    from pipeline.devices import acquire_device, init_warp_quietly
 
     if device in ("auto", "cuda:auto"):  # lock a free GPU of our own for this job
         try:
             device = acquire_device(device)
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-    wp.init()
+    init_warp_quietly()
     try:
         wp.get_device(device)
     except (RuntimeError, ValueError) as exc:

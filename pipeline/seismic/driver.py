@@ -35,7 +35,7 @@ from pipeline.seismic.solver import (
 
 log = logging.getLogger("pipeline.seismic")
 
-__all__ = ["main", "run", "select_model", "scene_vmax", "simulate", "shots_dataset"]
+__all__ = ["check_model_values", "main", "run", "select_model", "scene_vmax", "simulate", "shots_dataset"]
 
 #: Largest factor of the paper's quadratic law: Vp(e = -1) = 1.25 Vp0.
 VP_LAW_MAX_FACTOR = 1.25
@@ -103,6 +103,38 @@ def select_model(path: str | Path, throw: float | None = None) -> tuple[xr.Datas
         if (vals < 0).any():
             raise InputError(f"{path}: variable '{name}' holds negative values")
     return sel, float(throws[k])
+
+
+def check_model_values(path: str | Path, sel: xr.Dataset, scene) -> None:
+    """Refuse model values the solver cannot use, naming the file (before any compilation).
+
+    The file must come from the scene's sections (:func:`pipeline.io.check_scene_sections`);
+    a rock node (``vp > 0``) needs ``rho > 0`` (zero density there would silently become
+    vacuum), ``vp`` at most :func:`scene_vmax` (the bound that fixes dt), and
+    ``vs <= vp / sqrt(2)`` (non-negative Lame lambda).
+
+    Raises
+    ------
+    InputError
+        Naming the file, the variable and the count of bad nodes.
+    """
+    from pipeline.io import InputError, check_scene_sections
+
+    check_scene_sections(path, sel, scene)
+    vp, vs, rho = (np.asarray(sel[k].values, dtype=float) for k in ("vp", "vs", "rho"))
+    bad = (vp > 0) & ~(rho > 0)
+    if bad.any():
+        raise InputError(f"{path}: variable 'rho' is zero or negative in {int(bad.sum())} rock cell(s) (vp > 0)")
+    vmax = scene_vmax(scene)
+    bad = vp > vmax * (1 + 1e-9)
+    if bad.any():
+        raise InputError(
+            f"{path}: variable 'vp' exceeds {vmax:g} m/s (1.25 x the largest vp0 of the scene) "
+            f"in {int(bad.sum())} cell(s) (max {vp.max():g} m/s)"
+        )
+    bad = vs > vp / np.sqrt(2.0) * (1 + 1e-9)
+    if bad.any():
+        raise InputError(f"{path}: variable 'vs' exceeds vp / sqrt(2) (negative lambda) in {int(bad.sum())} cell(s)")
 
 
 def simulate(
@@ -312,6 +344,7 @@ def run(args: argparse.Namespace) -> Path:
     if acq is None:
         raise ConfigError(f"{args.scene}: acquisition: required by the seismic stage")
     sel, throw = select_model(args.input, args.throw)
+    check_model_values(args.input, sel, scene)
     try:
         fdm = resample_model(
             sel["vp"].values,

@@ -3,13 +3,19 @@ title: Fault-zone scene
 description: >
   One scene of the DEM-to-seismic workflow. Lengths in metres, times in seconds, angles in
   degrees, stiffnesses in Pa (force per metre thickness per metre), densities in kg/m3.
-  Coordinates: x to the right, z upward (height above the model base).
+  Coordinates: x to the right, z upward (height above the model base). Every number must be
+  finite (NaN and infinities are refused), integers are written without a decimal point, and
+  pipeline/config.py refuses a scene whose estimated memory or DEM step count exceeds
+  FAULTDEM_MAX_MEMORY_GB (default 64) or FAULTDEM_MAX_STEPS (default 1e9).
 type: object
 additionalProperties: false
 required: [name, domain, particles, materials, layers, fault, snapshots, grid, realizations, outputs]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   nonnegative: {type: number, minimum: 0}
+  length: {type: number, exclusiveMinimum: 0, maximum: 1.0e6, description: "a positive length up to 1000 km [m]"}
+  coordinate: {type: number, minimum: -1.0e6, maximum: 1.0e6, description: "a position within 1000 km [m]"}
+  stiffness: {type: number, minimum: 0, maximum: 1.0e14, description: "[Pa]"}
   friction: {type: number, minimum: 0, maximum: 10}
   material:
     type: object
@@ -17,32 +23,35 @@ $defs:
     required: [stiffness_repulsion, stiffness_attraction, stiffness_tangential,
                friction_static, friction_dynamic, particle_density, vp0, rho0]
     properties:
-      stiffness_repulsion: {$ref: "#/$defs/positive", description: "K_r^- [Pa]"}
-      stiffness_attraction: {$ref: "#/$defs/nonnegative", description: "K_r^+ [Pa]"}
-      stiffness_tangential: {$ref: "#/$defs/nonnegative", description: "K_t [Pa]"}
+      stiffness_repulsion: {$ref: "#/$defs/stiffness", exclusiveMinimum: 0, description: "K_r^- [Pa]"}
+      stiffness_attraction: {$ref: "#/$defs/stiffness", description: "K_r^+ [Pa]"}
+      stiffness_tangential: {$ref: "#/$defs/stiffness", description: "K_t [Pa]"}
       friction_static: {$ref: "#/$defs/friction", description: "mu_s"}
       friction_dynamic: {$ref: "#/$defs/friction", description: "mu_d <= mu_s"}
-      particle_density: {$ref: "#/$defs/positive", description: "rho_p [kg/m3]"}
-      vp0: {$ref: "#/$defs/positive", description: "reference P velocity [m/s]"}
-      rho0: {$ref: "#/$defs/positive", description: "reference bulk density [kg/m3]"}
+      particle_density: {$ref: "#/$defs/positive", maximum: 1.0e5, description: "rho_p [kg/m3]"}
+      vp0: {$ref: "#/$defs/positive", maximum: 2.0e4, description: "reference P velocity [m/s]"}
+      rho0: {$ref: "#/$defs/positive", maximum: 1.0e5, description: "reference bulk density [kg/m3]"}
 properties:
-  name: {type: string, pattern: "^[A-Za-z0-9_.-]+$", description: "names results/<name>/"}
+  name:
+    type: string
+    pattern: "^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$"
+    description: "names results/<name>/: one path component (no slash, not . or .., no leading dot)"
   description: {type: string, default: ""}
   domain:
     type: object
     additionalProperties: false
     required: [width, height]
     properties:
-      width: {$ref: "#/$defs/positive"}
-      height: {$ref: "#/$defs/positive"}
+      width: {$ref: "#/$defs/length"}
+      height: {$ref: "#/$defs/length"}
   particles:
     type: object
     additionalProperties: false
     required: [diameter_min, diameter_max]
     properties:
       distribution: {enum: [uniform], default: uniform, description: "diameters uniform in [min, max]"}
-      diameter_min: {$ref: "#/$defs/positive"}
-      diameter_max: {$ref: "#/$defs/positive"}
+      diameter_min: {$ref: "#/$defs/length"}
+      diameter_max: {$ref: "#/$defs/length"}
   materials:
     type: object
     minProperties: 1
@@ -58,18 +67,21 @@ properties:
       required: [material, top]
       properties:
         material: {type: string}
-        top: {$ref: "#/$defs/positive"}
+        top: {$ref: "#/$defs/length"}
   fault:
     type: object
     additionalProperties: false
     required: [x0, dip, throw, rate]
     properties:
-      x0: {type: number, description: "where the fault meets the model base [m]"}
+      x0: {$ref: "#/$defs/coordinate", description: "where the fault meets the model base [m]"}
       dip: {type: number, exclusiveMinimum: 0, maximum: 90}
       dip_direction: {enum: [right, left], default: right}
       direction: {enum: [normal, reverse], default: normal}
-      throw: {$ref: "#/$defs/positive"}
-      rate: {$ref: "#/$defs/positive", description: "loading velocity along the fault [m/s]"}
+      throw: {$ref: "#/$defs/length"}
+      rate:
+        $ref: "#/$defs/positive"
+        maximum: 1000.0
+        description: "loading velocity along the fault [m/s]; also refused where a time step moves the walls by more than 5% of the smallest radius"
   snapshots:
     type: object
     additionalProperties: false
@@ -78,15 +90,15 @@ properties:
       throws:
         type: array
         minItems: 1
-        items: {$ref: "#/$defs/positive"}
+        items: {$ref: "#/$defs/length"}
   dem:
     type: object
     additionalProperties: false
     default: {}
     properties:
-      gravity: {$ref: "#/$defs/nonnegative", default: 9.81}
-      damping: {$ref: "#/$defs/nonnegative", default: 100.0}
-      bond_range_factor: {$ref: "#/$defs/nonnegative", default: 0.05}
+      gravity: {$ref: "#/$defs/nonnegative", maximum: 1000.0, default: 9.81}
+      damping: {$ref: "#/$defs/nonnegative", maximum: 1.0e12, default: 100.0}
+      bond_range_factor: {$ref: "#/$defs/nonnegative", maximum: 10.0, default: 0.05}
       bonds: {type: boolean, default: true}
       friction: {type: boolean, default: true}
       wall_friction: {$ref: "#/$defs/friction", default: 0.3}
@@ -95,32 +107,33 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      dt_safety: {$ref: "#/$defs/positive", default: 0.1}
-      mass_scaling: {$ref: "#/$defs/positive", default: 1.0}
+      dt_safety: {$ref: "#/$defs/positive", maximum: 10.0, default: 0.1}
+      mass_scaling: {$ref: "#/$defs/positive", maximum: 1.0e6, default: 1.0}
       precision: {enum: [float64, float32], default: float64}
-      skin: {$ref: "#/$defs/positive", default: 0.2}
+      skin: {$ref: "#/$defs/positive", maximum: 10.0, default: 0.2}
       neighbour_capacity: {type: integer, minimum: 1, maximum: 64, default: 16}
-      settle_ke_tolerance: {$ref: "#/$defs/positive", default: 1.0e-4}
-      settle_max_time: {$ref: "#/$defs/positive", default: 20.0}
-      checkpoint_every: {type: integer, minimum: 1, default: 20000}
+      settle_ke_tolerance: {$ref: "#/$defs/positive", maximum: 1.0, default: 1.0e-4}
+      settle_max_time: {$ref: "#/$defs/positive", maximum: 1.0e6, default: 20.0}
+      checkpoint_every: {type: integer, minimum: 1, maximum: 2147483647, default: 20000}
   grid:
     type: object
     additionalProperties: false
     required: [spacing]
     properties:
-      spacing: {$ref: "#/$defs/positive"}
+      spacing: {$ref: "#/$defs/length"}
       window:
         type: object
         additionalProperties: false
         required: [x_min, x_max, z_min, z_max]
+        description: must overlap the domain (0..width, 0..height)
         properties:
-          x_min: {type: number}
-          x_max: {type: number}
-          z_min: {type: number}
-          z_max: {type: number}
-      marker_bands: {type: integer, minimum: 1, default: 10, description: "initial-height marker bands (the paper's artificial layering)"}
+          x_min: {$ref: "#/$defs/coordinate"}
+          x_max: {$ref: "#/$defs/coordinate"}
+          z_min: {$ref: "#/$defs/coordinate"}
+          z_max: {$ref: "#/$defs/coordinate"}
+      marker_bands: {type: integer, minimum: 1, maximum: 10000, default: 10, description: "initial-height marker bands (the paper's artificial layering)"}
       neighbour_factor: {type: number, exclusiveMinimum: 1, maximum: 3, default: 1.2, description: "strain neighbourhood: reference neighbours within factor*(Ri+Rj)"}
-      min_neighbours: {type: integer, minimum: 2, default: 3, description: "fewer neighbours flag a particle's strain as NaN"}
+      min_neighbours: {type: integer, minimum: 2, maximum: 1000, default: 3, description: "fewer neighbours flag a particle's strain as NaN"}
       min_isotropy: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.05, description: "neighbourhood eigenvalue ratio below this flags it (collinear)"}
   rockphys:
     type: object
@@ -134,8 +147,8 @@ properties:
         additionalProperties: false
         default: {}
         properties:
-          a: {$ref: "#/$defs/positive", default: 0.31}
-          b: {$ref: "#/$defs/positive", default: 0.25}
+          a: {$ref: "#/$defs/positive", maximum: 10.0, default: 0.31}
+          b: {$ref: "#/$defs/positive", maximum: 1.0, default: 0.25}
       fill_above_surface: {enum: [air, water, rock], default: air}
       min_volume_ratio: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.5, description: "mass-conservation density uses max(1 + eps_v, this): rho <= rho0 / this; capped cells are counted"}
   acquisition:
@@ -147,21 +160,21 @@ properties:
         additionalProperties: false
         required: [first, last, count]
         properties:
-          first: {type: number}
-          last: {type: number}
-          count: {type: integer, minimum: 1}
-      source_depth: {$ref: "#/$defs/nonnegative", default: 2.0}
+          first: {$ref: "#/$defs/coordinate"}
+          last: {$ref: "#/$defs/coordinate"}
+          count: {type: integer, minimum: 1, maximum: 100000}
+      source_depth: {$ref: "#/$defs/nonnegative", maximum: 1.0e6, default: 2.0, description: "below the local free surface [m]"}
       receivers:
         type: object
         additionalProperties: false
         required: [first, last, spacing]
         properties:
-          first: {type: number}
-          last: {type: number}
-          spacing: {$ref: "#/$defs/positive"}
-          depth: {$ref: "#/$defs/nonnegative", default: 2.0}
-      peak_frequency: {$ref: "#/$defs/positive", default: 25.0}
-      record_length: {$ref: "#/$defs/positive", default: 0.5}
+          first: {$ref: "#/$defs/coordinate"}
+          last: {$ref: "#/$defs/coordinate"}
+          spacing: {$ref: "#/$defs/length"}
+          depth: {$ref: "#/$defs/nonnegative", maximum: 1.0e6, default: 2.0, description: "below the local free surface [m]"}
+      peak_frequency: {$ref: "#/$defs/positive", maximum: 1.0e5, default: 25.0}
+      record_length: {$ref: "#/$defs/positive", maximum: 1.0e4, default: 0.5, description: "[s]; samples x grid size is limited by FAULTDEM_MAX_MEMORY_GB"}
       components:
         type: array
         minItems: 1
@@ -169,10 +182,10 @@ properties:
         items: {enum: [pressure, vx, vz]}
         default: [pressure]
       physics: {enum: [acoustic, elastic], default: acoustic}
-      dx: {$ref: "#/$defs/positive", default: 1.0}
-      space_order: {enum: [2, 4, 6, 8, 10, 12], default: 4}
-      min_points_per_wavelength: {$ref: "#/$defs/positive", default: 6.0}
-      absorbing_width: {$ref: "#/$defs/nonnegative", default: 40.0}
+      dx: {$ref: "#/$defs/length", default: 1.0}
+      space_order: {type: integer, enum: [2, 4, 6, 8, 10, 12], default: 4}
+      min_points_per_wavelength: {$ref: "#/$defs/positive", maximum: 1000.0, default: 6.0}
+      absorbing_width: {$ref: "#/$defs/nonnegative", maximum: 1.0e6, default: 40.0}
       top: {enum: [free_surface, absorbing], default: free_surface}
   realizations:
     type: object
@@ -183,7 +196,8 @@ properties:
         type: array
         minItems: 1
         uniqueItems: true
-        items: {type: integer, minimum: 0}
+        maxItems: 100000
+        items: {type: integer, minimum: 0, maximum: 9223372036854775807, description: "below 2**63"}
   ensemble:
     type: object
     additionalProperties: false
