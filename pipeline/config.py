@@ -464,6 +464,16 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
     _check(w["x_min"] < w["x_max"], "grid.window.x_max", f"{w['x_max']} must exceed x_min {w['x_min']}")
     _check(w["z_min"] < w["z_max"], "grid.window.z_max", f"{w['z_max']} must exceed z_min {w['z_min']}")
     _check(
+        w["x_max"] > 0.0 and w["x_min"] < d["width"],
+        "grid.window",
+        f"x {w['x_min']}..{w['x_max']} m does not overlap the domain x 0..{d['width']} m",
+    )
+    _check(
+        w["z_max"] > 0.0 and w["z_min"] < d["height"],
+        "grid.window",
+        f"z {w['z_min']}..{w['z_max']} m does not overlap the domain z 0..{d['height']} m",
+    )
+    _check(
         g["spacing"] <= min(w["x_max"] - w["x_min"], w["z_max"] - w["z_min"]),
         "grid.spacing",
         f"{g['spacing']} m is larger than the grid window",
@@ -522,7 +532,7 @@ def _hanging_wall_side(raw: dict[str, Any], x: float) -> bool:
 def _geometry_checks(raw: dict[str, Any]) -> None:
     """Checks of positions against the domain, made before any work (docs/design.md §3).
 
-    The grid window must overlap the domain; with ``shots`` requested, sources and
+    With ``shots`` requested, sources and
     receivers must lie inside the region the seismic stage models (the grid window, depth
     below the initial surface from ``height - z_max`` to ``height - z_min``), also where the
     hanging wall of a normal fault has subsided by the largest snapshot throw (the throw the
@@ -530,16 +540,6 @@ def _geometry_checks(raw: dict[str, Any]) -> None:
     """
     d = raw["domain"]
     w = raw["grid"]["window"]
-    _check(
-        w["x_max"] > 0.0 and w["x_min"] < d["width"],
-        "grid.window",
-        f"x {w['x_min']}..{w['x_max']} m does not overlap the domain x 0..{d['width']} m",
-    )
-    _check(
-        w["z_max"] > 0.0 and w["z_min"] < d["height"],
-        "grid.window",
-        f"z {w['z_min']}..{w['z_max']} m does not overlap the domain z 0..{d['height']} m",
-    )
     if "acquisition" not in raw or "shots" not in raw["outputs"]:
         return
     a = raw["acquisition"]

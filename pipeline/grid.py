@@ -41,7 +41,7 @@ from scipy import ndimage
 
 from pipeline import strain as sk
 from pipeline.config import Scene, load_scene
-from pipeline.io import InputError, VarSpec, check_discs, read_dataset, write_dataset
+from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
 
 log = logging.getLogger("pipeline.grid")
 
@@ -591,12 +591,10 @@ def dem_dataset(
 def read_dem(path: str | Path, scene: Scene | None = None) -> xr.Dataset:
     """Read ``dem.nc`` with the checks the strain stage needs (``z_initial`` optional, in m).
 
-    Given the ``scene``, the file must come from the same scene sections and its radii lie
-    in the scene's particle range.
+    Given the ``scene``, the file must come from the same scene sections (the fault stage
+    has checked the discs against the scene).
     """
     ds = read_dataset(path, DEM_REQUIRED, scene=scene)
-    if scene is not None:
-        check_discs(path, ds["radius"].values, scene)
     if "z_initial" in ds:
         units = ds["z_initial"].attrs.get("units")
         if units != "m" or ds["z_initial"].dims != ("particle",):
