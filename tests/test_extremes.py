@@ -240,6 +240,7 @@ def _fault_run(tmp_path, scene_dict, throws: list[float]):
     d = small_scene(scene_dict)
     d["fault"]["throw"] = throws[-1]
     d["snapshots"]["throws"] = throws
+    d["outputs"] = ["packing", "dem"]  # a throw past the cover leaves no surface to record shots on
     scene = scene_from_dict(d)
     scene_path = tmp_path / "scene.yaml"
     scene_path.write_text(scene.to_yaml())
