@@ -6,16 +6,16 @@ description: >
   Coordinates: x to the right, z upward (height above the model base). Every number must be
   finite (NaN and infinities are refused), integers are written without a decimal point, and
   pipeline/config.py refuses a scene whose estimated memory or DEM step count exceeds
-  FAULTDEM_MAX_MEMORY_GB (default 64) or FAULTDEM_MAX_STEPS (default 1e9).
+  FAULTDEM_MAX_MEMORY_GB (default 64) or FAULTDEM_MAX_STEPS (default 1e+9).
 type: object
 additionalProperties: false
 required: [name, domain, particles, materials, layers, fault, snapshots, grid, realizations, outputs]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   nonnegative: {type: number, minimum: 0}
-  length: {type: number, exclusiveMinimum: 0, maximum: 1.0e6, description: "a positive length up to 1000 km [m]"}
-  coordinate: {type: number, minimum: -1.0e6, maximum: 1.0e6, description: "a position within 1000 km [m]"}
-  stiffness: {type: number, minimum: 0, maximum: 1.0e14, description: "[Pa]"}
+  length: {type: number, exclusiveMinimum: 0, maximum: 1.0e+6, description: "a positive length up to 1000 km [m]"}
+  coordinate: {type: number, minimum: -1.0e+6, maximum: 1.0e+6, description: "a position within 1000 km [m]"}
+  stiffness: {type: number, minimum: 0, maximum: 1.0e+14, description: "[Pa]"}
   friction: {type: number, minimum: 0, maximum: 10}
   material:
     type: object
@@ -28,9 +28,9 @@ $defs:
       stiffness_tangential: {$ref: "#/$defs/stiffness", description: "K_t [Pa]"}
       friction_static: {$ref: "#/$defs/friction", description: "mu_s"}
       friction_dynamic: {$ref: "#/$defs/friction", description: "mu_d <= mu_s"}
-      particle_density: {$ref: "#/$defs/positive", maximum: 1.0e5, description: "rho_p [kg/m3]"}
-      vp0: {$ref: "#/$defs/positive", maximum: 2.0e4, description: "reference P velocity [m/s]"}
-      rho0: {$ref: "#/$defs/positive", maximum: 1.0e5, description: "reference bulk density [kg/m3]"}
+      particle_density: {$ref: "#/$defs/positive", maximum: 1.0e+5, description: "rho_p [kg/m3]"}
+      vp0: {$ref: "#/$defs/positive", maximum: 2.0e+4, description: "reference P velocity [m/s]"}
+      rho0: {$ref: "#/$defs/positive", maximum: 1.0e+5, description: "reference bulk density [kg/m3]"}
 properties:
   name:
     type: string
@@ -97,7 +97,7 @@ properties:
     default: {}
     properties:
       gravity: {$ref: "#/$defs/nonnegative", maximum: 1000.0, default: 9.81}
-      damping: {$ref: "#/$defs/nonnegative", maximum: 1.0e12, default: 100.0}
+      damping: {$ref: "#/$defs/nonnegative", maximum: 1.0e+12, default: 100.0}
       bond_range_factor: {$ref: "#/$defs/nonnegative", maximum: 10.0, default: 0.05}
       bonds: {type: boolean, default: true}
       friction: {type: boolean, default: true}
@@ -108,12 +108,12 @@ properties:
     default: {}
     properties:
       dt_safety: {$ref: "#/$defs/positive", maximum: 10.0, default: 0.1}
-      mass_scaling: {$ref: "#/$defs/positive", maximum: 1.0e6, default: 1.0}
+      mass_scaling: {$ref: "#/$defs/positive", maximum: 1.0e+6, default: 1.0}
       precision: {enum: [float64, float32], default: float64}
       skin: {$ref: "#/$defs/positive", maximum: 10.0, default: 0.2}
       neighbour_capacity: {type: integer, minimum: 1, maximum: 64, default: 16}
       settle_ke_tolerance: {$ref: "#/$defs/positive", maximum: 1.0, default: 1.0e-4}
-      settle_max_time: {$ref: "#/$defs/positive", maximum: 1.0e6, default: 20.0}
+      settle_max_time: {$ref: "#/$defs/positive", maximum: 1.0e+6, default: 20.0}
       checkpoint_every: {type: integer, minimum: 1, maximum: 2147483647, default: 20000}
   grid:
     type: object
@@ -163,7 +163,7 @@ properties:
           first: {$ref: "#/$defs/coordinate"}
           last: {$ref: "#/$defs/coordinate"}
           count: {type: integer, minimum: 1, maximum: 100000}
-      source_depth: {$ref: "#/$defs/nonnegative", maximum: 1.0e6, default: 2.0, description: "below the local free surface [m]"}
+      source_depth: {$ref: "#/$defs/nonnegative", maximum: 1.0e+6, default: 2.0, description: "below the local free surface [m]"}
       receivers:
         type: object
         additionalProperties: false
@@ -172,9 +172,9 @@ properties:
           first: {$ref: "#/$defs/coordinate"}
           last: {$ref: "#/$defs/coordinate"}
           spacing: {$ref: "#/$defs/length"}
-          depth: {$ref: "#/$defs/nonnegative", maximum: 1.0e6, default: 2.0, description: "below the local free surface [m]"}
-      peak_frequency: {$ref: "#/$defs/positive", maximum: 1.0e5, default: 25.0}
-      record_length: {$ref: "#/$defs/positive", maximum: 1.0e4, default: 0.5, description: "[s]; samples x grid size is limited by FAULTDEM_MAX_MEMORY_GB"}
+          depth: {$ref: "#/$defs/nonnegative", maximum: 1.0e+6, default: 2.0, description: "below the local free surface [m]"}
+      peak_frequency: {$ref: "#/$defs/positive", maximum: 1.0e+5, default: 25.0}
+      record_length: {$ref: "#/$defs/positive", maximum: 1.0e+4, default: 0.5, description: "[s]; samples x grid size is limited by FAULTDEM_MAX_MEMORY_GB"}
       components:
         type: array
         minItems: 1
@@ -185,7 +185,7 @@ properties:
       dx: {$ref: "#/$defs/length", default: 1.0}
       space_order: {type: integer, enum: [2, 4, 6, 8, 10, 12], default: 4}
       min_points_per_wavelength: {$ref: "#/$defs/positive", maximum: 1000.0, default: 6.0}
-      absorbing_width: {$ref: "#/$defs/nonnegative", maximum: 1.0e6, default: 40.0}
+      absorbing_width: {$ref: "#/$defs/nonnegative", maximum: 1.0e+6, default: 40.0}
       top: {enum: [free_surface, absorbing], default: free_surface}
   realizations:
     type: object
