@@ -15,6 +15,8 @@ import hashlib
 import math
 import os
 import re
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -845,3 +847,21 @@ def yaml_error_line(exc: yaml.YAMLError) -> str:
 def load_scene(path: str | Path) -> Scene:
     """Read, validate and build the scene in YAML file ``path``."""
     return scene_from_dict(read_yaml_file(path, "scene"), source=str(path))
+
+
+def workflow_scene(config: dict[str, Any], configfiles: Sequence[str | Path] = ()) -> Scene:
+    """The workflow's scene for a Snakefile; a refusal is one line on stderr and exit code 2.
+
+    Snakemake turns an exception in a Snakefile into a multi-line traceback and exit 1;
+    ``SystemExit(2)`` it passes on as it is. With ``configfiles`` (``workflow.configfiles``)
+    the last file is re-read with the strict loader (UTF-8, duplicate keys refused);
+    otherwise the ``config`` mapping is used (YAML 1.1 strings such as ``"7.8e9"`` read as
+    floats).
+    """
+    try:
+        if configfiles:
+            return load_scene(configfiles[-1])
+        return scene_from_dict(coerce_yaml11_floats(copy.deepcopy(config)), source="config")
+    except ConfigError as exc:
+        print(f"faultdem: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -748,3 +748,52 @@ def test_config_error_is_one_line_for_every_case():
         with pytest.raises(ConfigError) as info:
             scene_from_dict(edit(_base()), source="s.yaml")
         assert "\n" not in str(info.value) and str(info.value).startswith("s.yaml: ")
+
+
+def test_schema_numbers_are_numbers_for_plain_yaml():
+    """Snakemake reads the schema with PyYAML (YAML 1.1): 1.0e6 would be a string there."""
+    schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
+    bounds = []
+
+    def walk(node):
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if key in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+                    bounds.append(value)
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+
+    walk(schema)
+    assert bounds and all(isinstance(b, int | float) for b in bounds), [b for b in bounds if isinstance(b, str)]
+
+
+WORKFLOW_CASES = [
+    ("NaN height", _DEFAULT_TEXT.replace("  height: 60.0", "  height: .nan"), 2, "domain.height: nan is not a finite"),
+    ("duplicate key", _DEFAULT_TEXT + "\nname: other\n", 2, "duplicate key 'name'"),
+    ("name ..", _DEFAULT_TEXT.replace("name: demo", "name: '..'"), 2, "name: '..' does not match"),
+]
+
+
+@pytest.mark.parametrize(("case", "text", "code", "fragment"), WORKFLOW_CASES, ids=[c[0] for c in WORKFLOW_CASES])
+def test_snakefile_scene_error_is_one_line(case, text, code, fragment, tmp_path):
+    """A Snakefile that takes its scene from :func:`workflow_scene`: one line, exit 2, under Snakemake."""
+    (tmp_path / "scene.yaml").write_text(text)
+    (tmp_path / "Snakefile").write_text(
+        "from pipeline.config import workflow_scene\n"
+        "SCENE = workflow_scene(config, workflow.configfiles)\n"
+        "rule all:\n    output: 'x'\n    shell: 'touch x'\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-n", "--cores", "1", "--configfile", "scene.yaml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=300,
+    )
+    lines = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.strip()]
+    assert proc.returncode == code, proc.stderr
+    assert len(lines) == 1 and fragment in lines[0], lines
+    assert not (tmp_path / "x").exists()
