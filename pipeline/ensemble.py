@@ -913,7 +913,7 @@ def _run(args: argparse.Namespace) -> None:
     inputs = [p for r in realizations for p in r.files.values()]
     write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs)
     fin = ds["fault_dip"].isel(throw=-1).values
-    LOG.info(
+    LOG.debug(
         "wrote %s: %d realizations; dip at throw %.1f m: %s deg",
         args.out,
         len(realizations),

@@ -797,3 +797,24 @@ def test_snakefile_scene_error_is_one_line(case, text, code, fragment, tmp_path)
     assert proc.returncode == code, proc.stderr
     assert len(lines) == 1 and fragment in lines[0], lines
     assert not (tmp_path / "x").exists()
+
+
+def test_ensemble_stage_is_silent_on_success(tmp_path):
+    from pipeline.config import load_scene
+
+    from .test_ensemble import write_realization
+
+    scene = load_scene(DEFAULT_SCENE)
+    files = [p for k, dip in enumerate((57.0, 60.0)) for p in write_realization(tmp_path, scene, k, dip)]
+    scene_path = tmp_path / "scene.yaml"
+    scene_path.write_text(scene.to_yaml())
+    out = tmp_path / "ensemble.nc"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline.ensemble", "--scene", str(scene_path), "--out", str(out), *map(str, files)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "" and out.is_file()
