@@ -629,23 +629,33 @@ class SizeEstimate:
     memory_bytes: dict[str, float]
 
 
+def _ratio(a: float, b: float) -> float:
+    """``a / b`` in floats; infinity where ``b`` underflowed to zero."""
+    return a / b if b > 0.0 else math.inf
+
+
+def _nodes(extent: float, step: float) -> float:
+    """Nodes ``floor(extent / step) + 1`` as a float (no integer overflow for tiny steps)."""
+    return float(_ratio(extent, step) // 1.0) + 1.0 if step > 0.0 else math.inf
+
+
 def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
     """Estimate particle count, DEM steps, grid points and memory of a validated raw scene."""
     d, p, num = raw["domain"], raw["particles"], raw["numerics"]
     dmin, dmax = p["diameter_min"], p["diameter_max"]
     mean_r2 = (dmin * dmin + dmin * dmax + dmax * dmax) / 12.0  # E[R^2] of diameters uniform in [dmin, dmax]
-    particles = PACKING_FRACTION * d["width"] * d["height"] / (math.pi * mean_r2)
+    particles = _ratio(PACKING_FRACTION * d["width"] * d["height"], math.pi * mean_r2)
     r_min = 0.5 * dmin
     mats = raw["materials"].values()
     k_max = max(max(m["stiffness_repulsion"], m["stiffness_attraction"], m["stiffness_tangential"]) for m in mats)
     m_min = min(m["particle_density"] for m in mats) * math.pi * r_min * r_min * num["mass_scaling"]
-    tau = num["dt_safety"] * math.sqrt(m_min / k_max)
+    tau = num["dt_safety"] * math.sqrt(_ratio(m_min, k_max))
     f = raw["fault"]
     slip = max(raw["snapshots"]["throws"]) / math.sin(math.radians(f["dip"]))
-    dem_steps = num["settle_max_time"] / tau + slip / (f["rate"] * tau)
+    dem_steps = _ratio(num["settle_max_time"], tau) + _ratio(slip, f["rate"] * tau)
     n_throws = len(raw["snapshots"]["throws"]) + 1
     w, h = raw["grid"]["window"], raw["grid"]["spacing"]
-    cells = (math.floor((w["x_max"] - w["x_min"]) / h) + 1) * (math.floor((w["z_max"] - w["z_min"]) / h) + 1)
+    cells = _nodes(w["x_max"] - w["x_min"], h) * _nodes(w["z_max"] - w["z_min"], h)
     grid_points = cells * n_throws
     # DEM: per disc ~32 doubles of state plus neighbour_capacity contact slots of ~4 words,
     # plus the saved snapshots (x, z, vx, vz, broken) on the host.
@@ -658,17 +668,17 @@ def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
     if "acquisition" in raw and "shots" in raw["outputs"]:
         a = raw["acquisition"]
         dx = a["dx"]
-        npml = math.ceil(a["absorbing_width"] / dx)
+        npml = -(-a["absorbing_width"] // dx)  # ceil, in floats (no overflow)
         top = a["space_order"] if a["top"] == "free_surface" else npml
-        nx = math.floor((w["x_max"] - w["x_min"]) / dx) + 1 + 2 * npml
-        nz = math.floor((w["z_max"] - w["z_min"]) / dx) + 1 + npml + top
+        nx = _nodes(w["x_max"] - w["x_min"], dx) + 2 * npml
+        nz = _nodes(w["z_max"] - w["z_min"], dx) + npml + top
         seismic_points = nx * nz
         vmax = 1.25 * max(m["vp0"] for m in mats)
         if raw["rockphys"]["fill_above_surface"] == "water":
             vmax = max(vmax, 1500.0)
-        seismic_samples = math.floor(a["record_length"] / (0.42 * dx / vmax)) + 1
+        seismic_samples = _nodes(a["record_length"], 0.42 * dx / vmax)
         s, r = a["shots"], a["receivers"]
-        n_rec = math.floor((r["last"] - r["first"]) / r["spacing"]) + 1
+        n_rec = _nodes(r["last"] - r["first"], r["spacing"])
         fields = 40 if a["physics"] == "elastic" else 16  # wavefields, 2 time levels, C-PML memory, model
         traces = s["count"] * len(a["components"]) * n_rec * seismic_samples * 4.0
         memory["seismic"] = seismic_points * fields * 4.0 + traces * 2 + n_rec * seismic_samples * 4.0 * 3
@@ -689,23 +699,6 @@ def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
         Naming the key that drives the size, the estimate and the limit.
     """
     est = estimate_sizes(raw)
-    f = raw["fault"]
-    r_min = 0.5 * raw["particles"]["diameter_min"]
-    per_step = f["rate"] * est.timestep
-    _check(
-        per_step <= MAX_SLIP_PER_STEP * r_min,
-        "fault.rate",
-        f"{f['rate']} m/s moves the walls {per_step:.3g} m per DEM time step ({est.timestep:.3g} s), more than "
-        f"{MAX_SLIP_PER_STEP:g} of the smallest radius {r_min:g} m: the loading would not be quasi-static",
-    )
-    max_steps = _limit(STEPS_LIMIT_ENV, DEFAULT_STEPS_LIMIT)
-    _check(
-        est.dem_steps <= max_steps,
-        "fault.throw",
-        f"the DEM needs about {est.dem_steps:.3g} time steps (settle_max_time {raw['numerics']['settle_max_time']} s "
-        f"and slip {max(raw['snapshots']['throws'])} m at {f['rate']} m/s, tau ~ {est.timestep:.3g} s), "
-        f"above the limit {max_steps:.3g} (raise it with {STEPS_LIMIT_ENV})",
-    )
     limit_gb = _limit(MEMORY_LIMIT_ENV, DEFAULT_MEMORY_LIMIT_GB)
     keys = {"dem": "particles.diameter_min", "grid": "grid.spacing", "seismic": "acquisition.dx"}
     counts = {
@@ -720,6 +713,25 @@ def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
             f"the {stage} stage would need {counts[stage]}, about {nbytes / 1e9:.3g} GB of memory, above the "
             f"limit {limit_gb:g} GB (raise it with {MEMORY_LIMIT_ENV})",
         )
+    f = raw["fault"]
+    r_min = 0.5 * raw["particles"]["diameter_min"]
+    per_step = f["rate"] * est.timestep
+    _check(
+        per_step <= MAX_SLIP_PER_STEP * r_min,
+        "fault.rate",
+        f"{f['rate']} m/s moves the walls {per_step:.3g} m per DEM time step ({est.timestep:.3g} s), more than "
+        f"{MAX_SLIP_PER_STEP:g} of the smallest radius {r_min:g} m: the loading would not be quasi-static",
+    )
+    max_steps = _limit(STEPS_LIMIT_ENV, DEFAULT_STEPS_LIMIT)
+    settle_steps = _ratio(raw["numerics"]["settle_max_time"], est.timestep)
+    _check(
+        est.dem_steps <= max_steps,
+        "numerics.settle_max_time" if settle_steps > 0.5 * est.dem_steps else "fault.throw",
+        f"the DEM needs about {est.dem_steps:.3g} time steps (settle_max_time {raw['numerics']['settle_max_time']} s "
+        f"and slip {max(raw['snapshots']['throws'])} m at {f['rate']} m/s, with tau ~ {est.timestep:.3g} s from "
+        f"particles.diameter_min {raw['particles']['diameter_min']} m, the stiffest material and "
+        f"numerics.dt_safety), above the limit {max_steps:.3g} (raise it with {STEPS_LIMIT_ENV})",
+    )
     return est
 
 
