@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import math
 import os
@@ -329,6 +330,7 @@ def read_yaml(path: str | Path) -> Any:
     return parse_yaml_text(text)
 
 
+@functools.lru_cache(maxsize=1)
 def _load_schema() -> dict[str, Any]:
     return read_yaml(SCHEMA_PATH)
 
@@ -384,6 +386,7 @@ def _is_strict_integer(checker: Any, instance: Any) -> bool:
     return isinstance(instance, int) and not isinstance(instance, bool)
 
 
+@functools.lru_cache(maxsize=1)
 def _validator_class() -> type:
     base = jsonschema.Draft202012Validator
     strict = jsonschema.validators.extend(base, type_checker=base.TYPE_CHECKER.redefine("integer", _is_strict_integer))
