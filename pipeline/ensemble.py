@@ -541,7 +541,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         "realization": (
             "realization",
             np.array([r.index for r in realizations], np.int32),
-            _attrs("1", "realization index"),
+            _attrs("1", "realization index", standard_name="realization"),
         ),
         "seed": (
             "realization",
@@ -575,7 +575,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     for f, stack in stacks.items():
         _, units, name = FIELDS[f]
         st = nan_stats(stack, q)
-        valid = f"(comment: over the realizations where the cell is rock with a finite value, {f}_count)"
+        valid = f"(over the realizations where the cell is rock with a finite value, {f}_count)"
         data[f"{f}_mean"] = (FIELD_DIMS, st["mean"], _attrs(units, f"ensemble mean of {name}", f"{over}: mean {valid}"))
         data[f"{f}_std"] = (
             FIELD_DIMS,
@@ -603,10 +603,10 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             _attrs(
                 units,
                 f"ensemble quantiles of {name}",
-                f"{over}: quantile {valid}",
                 comment=(
-                    "linear interpolation between order statistics (numpy.nanquantile 'linear'); "
-                    "'quantile' is not among the CF cell methods: the level is the quantile coordinate"
+                    f"quantile over the realizations where the cell is rock with a finite value ({f}_count), "
+                    "linear interpolation between order statistics (numpy.nanquantile 'linear'); the level is "
+                    "the quantile coordinate; no cell_methods: CF has no quantile method"
                 ),
             ),
         )
@@ -650,7 +650,6 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             _attrs(
                 units,
                 f"mean over cells of the SEM of {name} from the first n realizations",
-                "z: x: mean n_realizations: point",
             ),
         )
         data[f"{f}_sem_fault_zone_mean"] = (
@@ -659,7 +658,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             _attrs(
                 units,
                 f"mean over fault-zone cells of the SEM of {name} from the first n realizations",
-                "z: x: mean (where fault_zone_probability > 0) n_realizations: point",
+                comment="mean over the cells where fault_zone_probability > 0",
             ),
         )
     # Metrics
@@ -858,7 +857,7 @@ def _add_seismic(
         _attrs(
             "1",
             "zero-lag correlation of a receiver's traces, mean over pairs of realizations",
-            "realization: mean (comment: over all pairs of realizations)",
+            "realization: mean (over all pairs of realizations)",
         ),
     )
     data["gather_correlation"] = (

@@ -41,7 +41,7 @@ from scipy import ndimage
 
 from pipeline import strain as sk
 from pipeline.config import Scene, load_scene
-from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+from pipeline.io import InputError, VarSpec, material_flags, read_dataset, write_dataset
 
 log = logging.getLogger("pipeline.grid")
 
@@ -414,8 +414,7 @@ def build_strain_dataset(
     mat_attrs = {
         "units": "1",
         "long_name": "dominant material index by area (-1 outside rock)",
-        "flag_values": np.arange(len(names), dtype=np.int32),
-        "flag_meanings": " ".join(names),
+        **material_flags(names, outside_rock=True),
         "comment": "-1 marks cells without rock",
     }
     ds = xr.Dataset(

@@ -30,6 +30,20 @@ if TYPE_CHECKING:
     from pipeline.config import Scene
 
 CONVENTIONS = "CF-1.10"
+# CF (section 4.4) identifies a time coordinate by units "<unit> since <reference>". The seismic
+# time axes (dimension ``time``) count seconds from the source start, which has no calendar
+# date: files carry this nominal reference, and :func:`read_dataset` turns it back into "s".
+RELATIVE_TIME_UNITS = "seconds since 1970-01-01 00:00:00"
+# What each stage's file holds, for the CF ``title`` where the stage sets none.
+STAGE_TITLES = {
+    "pack": "disc packing",
+    "fault": "DEM snapshots of disc positions, velocities and broken bonds",
+    "grid": "strain fields gridded from the DEM snapshots",
+    "rockphys": "P-wave, S-wave velocity and density models",
+    "seismic": "synthetic shot gathers",
+    "ensemble": "ensemble statistics",
+    "study": "speed-against-accuracy study",
+}
 
 
 class InputError(ValueError):
@@ -121,6 +135,103 @@ def provenance(
     return attrs
 
 
+OUTSIDE_ROCK = -1  # material index of a grid cell without rock
+
+
+def material_flags(names: Iterable[str], outside_rock: bool = False) -> dict[str, object]:
+    """CF flag attributes of a material-index variable.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Material names in index order (0, 1, ...).
+    outside_rock : bool
+        Whether the variable also holds :data:`OUTSIDE_ROCK` (-1) for cells without rock; it is
+        then declared as the flag ``outside_rock`` (a meaning, not missing data).
+
+    Returns
+    -------
+    dict
+        ``flag_values`` (int32) and ``flag_meanings``.
+    """
+    names = list(names)
+    values = np.arange(len(names), dtype=np.int32)
+    if outside_rock:
+        values = np.concatenate([np.array([OUTSIDE_ROCK], dtype=np.int32), values])
+        names = ["outside_rock", *names]
+    return {"flag_values": values, "flag_meanings": " ".join(names)}
+
+
+def _title(stage: str, scene: Scene | None, realization: int | None) -> str:
+    what = STAGE_TITLES.get(stage, f"{stage} stage output")
+    if scene is not None:
+        what += f" of scene {scene.name}"
+    if realization is not None:
+        what += f", realization {int(realization)}"
+    return what
+
+
+def cf_encoding(ds: xr.Dataset, encoding: Mapping[str, Mapping] | None = None) -> dict[str, dict]:
+    """NetCDF encoding of ``ds`` that keeps the file CF-clean.
+
+    Floats are compressed (zlib level 4) where ``encoding`` says nothing of a variable;
+    coordinates never get a ``_FillValue`` (CF 2.5.1 forbids one on coordinate variables, and
+    xarray would write NaN on every float), nor do float data variables without NaN.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset to write.
+    encoding : mapping, optional
+        Per-variable encodings from the caller; they win over the defaults here.
+
+    Returns
+    -------
+    dict
+        Encoding for :meth:`xarray.Dataset.to_netcdf`.
+    """
+    out: dict[str, dict] = {}
+    for name, var in ds.variables.items():
+        enc: dict = {}
+        if name in ds.data_vars and var.dtype.kind in "fiu" and var.ndim > 0:
+            enc.update(zlib=True, complevel=4)
+        if var.dtype.kind == "f" and (name in ds.coords or not np.isnan(var.values).any()):
+            enc["_FillValue"] = None
+        enc.update((encoding or {}).get(name, {}))
+        if enc:
+            out[str(name)] = enc
+    return out
+
+
+def cf_attributes(ds: xr.Dataset) -> xr.Dataset:
+    """Attributes and coordinates a CF checker expects that the stages need not spell out.
+
+    A dimension without a coordinate variable gets its 0-based index as one (int32). A
+    dimension coordinate ``time`` in seconds becomes a CF time coordinate (``standard_name``
+    time, ``axis`` T, units :data:`RELATIVE_TIME_UNITS`, the reference explained in a comment).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Modified in place.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds``.
+    """
+    for dim, size in list(ds.sizes.items()):
+        if dim not in ds.variables:  # an index dimension: give it its index as coordinate
+            ds.coords[dim] = (dim, np.arange(size, dtype=np.int32), {"units": "1", "long_name": f"{dim} index"})
+    time = ds.variables.get("time")
+    if time is not None and time.dims == ("time",) and time.attrs.get("units") == "s":
+        attrs = time.attrs
+        note = "the reference date in units is nominal: time counts from the source start"
+        attrs.update(units=RELATIVE_TIME_UNITS, standard_name="time", axis="T")
+        attrs["comment"] = f"{attrs['comment']}; {note}" if attrs.get("comment") else note
+    return ds
+
+
 def write_dataset(
     ds: xr.Dataset,
     path: str | Path,
@@ -145,7 +256,8 @@ def write_dataset(
     scene, realization, seed, inputs
         Provenance: the resolved scene, realization index, seed, and the files read.
     encoding : mapping, optional
-        Passed to :meth:`xarray.Dataset.to_netcdf` (default: zlib level 4 on floats).
+        Per-variable encodings passed to :meth:`xarray.Dataset.to_netcdf`, over the defaults
+        of :func:`cf_encoding`.
 
     Returns
     -------
@@ -160,13 +272,12 @@ def write_dataset(
     path = Path(path)
     _check_attributes(ds)
     out = ds.copy()
-    out.attrs = {**ds.attrs, **provenance(stage, scene, realization, seed, inputs)}
-    if encoding is None:
-        encoding = {
-            name: {"zlib": True, "complevel": 4}
-            for name, var in out.data_vars.items()
-            if var.dtype.kind in "fiu" and var.ndim > 0
-        }
+    for var in out.variables.values():
+        var.attrs = dict(var.attrs)  # cf_attributes must not change the caller's attributes
+    out.attrs = {"title": _title(stage, scene, realization), **ds.attrs}
+    out.attrs.update(provenance(stage, scene, realization, seed, inputs))
+    cf_attributes(out)
+    encoding = cf_encoding(out, encoding)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
@@ -207,10 +318,13 @@ def read_dataset(path: str | Path, required: Mapping[str, VarSpec] | None = None
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     try:
-        with xr.open_dataset(path, engine="netcdf4") as handle:
+        with xr.open_dataset(path, engine="netcdf4", decode_times=False) as handle:
             ds = handle.load()
     except (OSError, ValueError) as exc:
         raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
+    for var in ds.variables.values():
+        if var.attrs.get("units") == RELATIVE_TIME_UNITS:
+            var.attrs["units"] = "s"
     for name, spec in (required or {}).items():
         if name not in ds.variables:
             raise InputError(f"{path}: required variable '{name}' is missing")

@@ -47,7 +47,7 @@ import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
 from pipeline.config import ConfigError, Scene, load_scene
-from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+from pipeline.io import InputError, VarSpec, material_flags, read_dataset, write_dataset
 
 log = logging.getLogger("pipeline.rockphys")
 
@@ -379,7 +379,7 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
                 {
                     "units": "1",
                     "long_name": "dominant material index (-1 outside rock)",
-                    "flag_meanings": names,
+                    **material_flags(scene.material_names, outside_rock=True),
                 },
             ),
             "volumetric_strain_clamped_count": (

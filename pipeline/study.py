@@ -272,8 +272,8 @@ def _traces(files: list[dict[str, Path]]) -> list[tuple[np.ndarray, np.ndarray]]
     out = []
     for chain in files:
         if "seismic" in chain:
-            with xr.open_dataset(chain["seismic"]) as ds:
-                out.append((ds["time"].values.astype(float), ds["traces"].values.astype(float)))
+            ds = read_dataset(chain["seismic"])  # time in seconds (xarray alone decodes the CF time)
+            out.append((ds["time"].values.astype(float), ds["traces"].values.astype(float)))
     return out
 
 

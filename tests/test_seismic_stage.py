@@ -11,10 +11,11 @@ import xarray as xr
 import yaml
 from devito import configuration
 
+from pipeline.io import read_dataset
 from pipeline.seismic.driver import main
 from pipeline.seismic.model import resample_model
 from pipeline.seismic.plot import plot_gather
-from pipeline.seismic.segy import COORD_SCALAR, segy_paths
+from pipeline.seismic.segy import COORD_SCALAR, SEGY_REVISION, segy_paths
 
 configuration["log-level"] = "WARNING"
 
@@ -74,7 +75,7 @@ def test_stage_writes_shots_and_segy_round_trip(tmp_path, scene_dict, model_path
     out, segy_dir = tmp_path / "shots.nc", tmp_path / "segy"
     rc = main(["--scene", str(scene), "--input", str(model_path), "--out", str(out), "--segy", str(segy_dir)])
     assert rc == 0
-    ds = xr.load_dataset(out)
+    ds = read_dataset(out)  # time in seconds; xarray alone decodes the CF time coordinate
     assert ds["traces"].dims == ("shot", "component", "receiver", "time")
     assert ds.sizes["shot"] == 2 and ds.sizes["receiver"] == 56 and list(ds["component"].values) == ["pressure"]
     for name in ("traces", "source_x", "source_depth", "receiver_x", "receiver_depth", "wavelet", "time"):
@@ -113,8 +114,35 @@ def test_stage_writes_shots_and_segy_round_trip(tmp_path, scene_dict, model_path
                 )
                 assert h[segyio.TraceField.FieldRecord] == k + 1 and h[segyio.TraceField.TraceNumber] == i + 1
                 assert h[segyio.TraceField.TRACE_SAMPLE_INTERVAL] == dt_us
+            # the revision the headers claim: SEG-Y rev 1 (bytes 3501-3502 = 0x0100), fixed length
+            assert (f.bin[segyio.BinField.SEGYRevision], f.bin[segyio.BinField.SEGYRevisionMinor]) == SEGY_REVISION
+            assert SEGY_REVISION == (1, 0) and f.bin[segyio.BinField.TraceFlag] == 1
+            assert f.bin[segyio.BinField.ExtendedHeaders] == 0 and f.bin[segyio.BinField.MeasurementSystem] == 1
+            text = segyio.tools.wrap(f.text[0]).splitlines()
+            assert text[38].startswith("C39 SEG Y REV1") and text[39].startswith("C40 END TEXTUAL HEADER")
+        _check_with_obspy(path, ds, k)
     png = plot_gather(out, 1, tmp_path / "gather.png")
     assert png.is_file() and png.stat().st_size > 5000
+
+
+def _check_with_obspy(path: Path, ds: xr.Dataset, k: int) -> None:
+    """A second, independent SEG-Y reader (ObsPy) sees the same revision, samples and geometry."""
+    from obspy.io.segy.segy import _read_segy
+
+    segy = _read_segy(str(path), unpack_headers=True)
+    assert segy.binary_file_header.seg_y_format_revision_number == 0x0100  # rev 1, as 2-byte field
+    assert segy.binary_file_header.data_sample_format_code == 5
+    assert segy.binary_file_header.number_of_data_traces_per_ensemble == ds.sizes["receiver"]
+    assert len(segy.traces) == ds.sizes["receiver"]
+    dt_us = int(round(ds.attrs["dt"] * 1e6))
+    for i, trace in enumerate(segy.traces):
+        h = trace.header
+        assert h.sample_interval_in_ms_for_this_trace == dt_us  # ObsPy's name; the unit is us
+        assert h.number_of_samples_in_this_trace == ds.sizes["time"]
+        scal = -h.scalar_to_be_applied_to_all_coordinates
+        assert h.source_coordinate_x / scal == pytest.approx(ds["source_x"].values[k], abs=0.01)
+        assert h.group_coordinate_x / scal == pytest.approx(ds["receiver_x"].values[i], abs=0.01)
+        np.testing.assert_array_equal(trace.data, ds["traces"].values[k, 0, i].astype(np.float32))
 
 
 def test_stage_elastic_components_on_faulted_model(tmp_path, scene_dict, model_path):

@@ -7,7 +7,11 @@ x coordinates and ``SourceY``/``GroupY`` = 0, all multiplied by 100 with
 whole metres (the scalar does not apply to it); ``SourceDepth`` = source depth and
 ``ReceiverGroupElevation`` = -receiver depth (both x 100, ``ElevationScalar = -100``;
 depths below the initial free surface); ``TRACE_SAMPLE_INTERVAL`` in microseconds,
-``TRACE_SAMPLE_COUNT``; binary header ``Interval``, ``Samples``, ``Format = 5`` (IEEE float).
+``TRACE_SAMPLE_COUNT``; binary header ``Interval``, ``Samples``, ``Format = 5`` (IEEE float),
+``Traces`` data traces per shot and no auxiliary ones, ``MeasurementSystem = 1`` (metres), and
+the revision fields of SEG-Y rev 1 (bytes 3501-3502 = 0x0100, fixed trace length flag 1, no
+extended textual headers); the textual header ends with the rev 1 lines C39 ``SEG Y REV1``
+and C40 ``END TEXTUAL HEADER``.
 """
 
 from __future__ import annotations
@@ -18,10 +22,12 @@ import numpy as np
 import segyio
 import xarray as xr
 
-__all__ = ["COORD_SCALAR", "write_segy", "segy_paths"]
+__all__ = ["COORD_SCALAR", "SEGY_REVISION", "write_segy", "segy_paths"]
 
 #: SEG-Y coordinate and elevation scalar: negative = divide by its magnitude.
 COORD_SCALAR = -100
+#: The SEG-Y revision the files follow (major, minor): binary header bytes 3501 and 3502.
+SEGY_REVISION = (1, 0)
 
 
 def segy_paths(ds: xr.Dataset, folder: str | Path) -> list[Path]:
@@ -51,7 +57,9 @@ def write_segy(ds: xr.Dataset | str | Path, folder: str | Path) -> list[Path]:
         If the sample interval is not a whole number of microseconds.
     """
     if not isinstance(ds, xr.Dataset):
-        ds = xr.load_dataset(ds)
+        from pipeline.io import read_dataset
+
+        ds = read_dataset(ds)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     t = ds["time"].values
@@ -83,9 +91,24 @@ def write_segy(ds: xr.Dataset | str | Path, folder: str | Path) -> list[Path]:
                     f"dx {ds.attrs.get('dx')} m",
                     3: f"source x {sx:.2f} m depth {sd:.2f} m; coordinates x{scale} scalar {COORD_SCALAR}",
                     4: "depths below the initial free surface; offsets in whole metres",
+                    39: f"SEG Y REV{SEGY_REVISION[0]}",
+                    40: "END TEXTUAL HEADER",
                 }
                 f.text[0] = segyio.tools.create_text_header(text)
-                f.bin.update({segyio.BinField.Interval: dt_us, segyio.BinField.Samples: nt, segyio.BinField.Format: 5})
+                f.bin.update(
+                    {
+                        segyio.BinField.Interval: dt_us,
+                        segyio.BinField.Samples: nt,
+                        segyio.BinField.Format: 5,
+                        segyio.BinField.Traces: nrec,
+                        segyio.BinField.AuxTraces: 0,
+                        segyio.BinField.MeasurementSystem: 1,
+                        segyio.BinField.SEGYRevision: SEGY_REVISION[0],
+                        segyio.BinField.SEGYRevisionMinor: SEGY_REVISION[1],
+                        segyio.BinField.TraceFlag: 1,
+                        segyio.BinField.ExtendedHeaders: 0,
+                    }
+                )
                 data = np.asarray(ds["traces"].values[k, c], dtype=np.float32)
                 for i in range(nrec):
                     f.header[i] = {
