@@ -24,7 +24,7 @@ import yaml
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
 
 #: Products a scene may request, in chain order.
-PRODUCTS = ("packing", "dem", "strain", "model", "shots", "ensemble", "report")
+PRODUCTS = ("packing", "dem", "strain", "model", "shots", "ensemble", "report", "vtk")
 
 
 class ConfigError(ValueError):

@@ -53,6 +53,7 @@ def planned_jobs(tmp_path: Path, scene_dict: dict) -> dict[str, int]:
         (["shots"], ["pack", "fault", "grid", "rockphys", "seismic"]),
         (["report"], ["pack", "fault", "grid", "rockphys", "ensemble", "report"]),  # no seismic: not asked
         (["shots", "report"], ["pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"]),
+        (["vtk"], ["pack", "fault", "grid", "vtk"]),  # the VTK series reads dem.nc and strain.nc
     ],
 )
 def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):

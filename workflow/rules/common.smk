@@ -48,6 +48,8 @@ def final_targets():
         targets.append(f"{RESULTS}/ensemble.nc")
     if SCENE.wants("report"):
         targets.append(f"{RESULTS}/report/index.html")
+    if SCENE.wants("vtk"):
+        targets += expand(f"{RESULTS}/r{{k}}/vtk", k=REALIZATIONS)
     return targets
 
 

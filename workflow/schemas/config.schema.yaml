@@ -204,4 +204,4 @@ properties:
     type: array
     minItems: 1
     uniqueItems: true
-    items: {enum: [packing, dem, strain, model, shots, ensemble, report]}
+    items: {enum: [packing, dem, strain, model, shots, ensemble, report, vtk]}
