@@ -24,6 +24,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from .conftest import DEFAULT_SCENE, ROOT
@@ -109,3 +110,59 @@ def test_cfchecker_finds_no_error_beyond_its_limits(chain_files, name, tmp_path)
     errors = [line for line in run.stdout.splitlines() if line.startswith("ERROR:")]
     beyond = [e for e in errors if not any(p.search(e) for p in CFCHECKER_LIMITS)]
     assert not beyond, f"{name}.nc: " + " | ".join(beyond)
+
+
+def test_vtk_series_of_the_default_chain_opens_in_vtk(chain_files, tmp_path):
+    """The optional output on the real chain's dem.nc and strain.nc: VTK's own reader opens
+    every snapshot, with the disc count and the broken bonds of dem.nc."""
+    vtk = pytest.importorskip("vtk")
+    import xarray as xr
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    out = tmp_path / "vtk"
+    s = str(DEFAULT_SCENE)
+    _stage(
+        "pipeline.vtk",
+        "--scene",
+        s,
+        "--input",
+        str(chain_files["dem"]),
+        "--strain",
+        str(chain_files["strain"]),
+        "--out",
+        str(out),
+    )
+    with xr.open_dataset(chain_files["dem"]) as dem:
+        broken = dem["broken_bonds"].values
+    files = sorted(out.glob("*.vtu"))
+    assert len(files) == broken.shape[0] and (out / "particles.pvd").is_file()
+    for k, path in enumerate(files):
+        reader = vtk.vtkXMLUnstructuredGridReader()
+        reader.SetFileName(str(path))
+        reader.Update()
+        grid = reader.GetOutput()
+        assert grid.GetNumberOfPoints() == broken.shape[1]
+        np.testing.assert_array_equal(vtk_to_numpy(grid.GetPointData().GetArray("broken_bonds")), broken[k])
+
+
+def test_the_checks_can_fail(tmp_path):
+    """Negative control: plain xarray output (NaN _FillValue on a float coordinate, a dimension
+    named time in seconds, flag_meanings without flag_values) fails both checkers."""
+    pytest.importorskip("compliance_checker")
+    import xarray as xr
+
+    ds = xr.Dataset(
+        {
+            "material": (("x",), np.zeros(3, np.int32), {"units": "1", "long_name": "m", "flag_meanings": "rock"}),
+            "p": (("time",), np.zeros(4), {"units": "1", "long_name": "p"}),
+        },
+        coords={
+            "x": ("x", [0.0, 1.0, 2.0], {"units": "m", "long_name": "x"}),
+            "time": ("time", np.arange(4.0), {"units": "s", "long_name": "t"}),
+        },
+        attrs={"Conventions": "CF-1.10", "title": "control"},
+    )
+    path = tmp_path / "plain.nc"
+    ds.to_netcdf(path)
+    failures = " ".join(_compliance_failures(path))
+    assert "_FillValue" in failures and "standard_name='time'" in failures and "flag" in failures

@@ -10,6 +10,7 @@ realizations and not in others.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -344,7 +345,6 @@ def test_ensemble_attributes_are_cf(ensemble_ds):
     for name in (
         "vp_mean",
         "vp_std",
-        "vp_quantile",
         "fault_zone_probability",
         "traces_std",
         "volumetric_strain_count",
@@ -353,6 +353,18 @@ def test_ensemble_attributes_are_cf(ensemble_ds):
     ):
         assert "cell_methods" in ensemble_ds[name].attrs, name
     assert ensemble_ds["vp_mean"].attrs["cell_methods"].startswith("realization: mean")
+    # CF 7.3: each name is a dimension of the variable or a standard name (realization, time),
+    # each method one of CF Appendix E; quantiles have no CF method, so they carry none
+    cf_methods = {"point", "sum", "mean", "maximum", "minimum", "mid_range", "standard_deviation", "variance"}
+    cf_methods |= {"mode", "median", "sum_of_squares", "root_mean_square"}
+    for name, var in ensemble_ds.data_vars.items():
+        text = re.sub(r"\([^)]*\)", "", var.attrs.get("cell_methods", ""))
+        for names, method in re.findall(r"((?:\w+:\s*)+)(\w+)", text):
+            assert method in cf_methods, (name, method)
+            for dim in re.findall(r"(\w+):", names):
+                assert dim in var.dims or dim in ("realization", "time"), (name, dim)
+        assert "comment:" not in var.attrs.get("cell_methods", ""), name
+    assert "cell_methods" not in ensemble_ds["vp_quantile"].attrs
 
 
 # ------------------------------------------------------------------------------------------

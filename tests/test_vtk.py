@@ -19,6 +19,8 @@ from pipeline import strain as sk
 from pipeline import vtk as pv
 from pipeline.io import write_dataset
 
+from .conftest import DEFAULT_SCENE
+
 vtk = pytest.importorskip("vtk")
 from vtk.util.numpy_support import vtk_to_numpy  # noqa: E402
 
@@ -64,7 +66,7 @@ def read_vtu(path):
 
 def test_series_read_back_by_vtk_with_exact_strain(dem_path, tmp_path):
     out = tmp_path / "vtk"
-    assert pv.main(["--scene", "config/config.yaml", "--input", str(dem_path), "--out", str(out)]) == 0
+    assert pv.main(["--scene", str(DEFAULT_SCENE), "--input", str(dem_path), "--out", str(out)]) == 0
     collection = ET.parse(out / pv.PVD_NAME).getroot()
     assert collection.get("type") == "Collection"
     entries = collection.find("Collection").findall("DataSet")
@@ -102,7 +104,7 @@ def test_strain_options_come_from_strain_file(dem_path, tmp_path):
 
     ds = xr.Dataset(attrs={"neighbour_factor": 1.2, "min_neighbours": 50, "min_isotropy": 0.05})
     write_dataset(ds, strain, stage="grid")
-    args = ["--scene", "config/config.yaml", "--input", str(dem_path), "--strain", str(strain), "--out", str(out)]
+    args = ["--scene", str(DEFAULT_SCENE), "--input", str(dem_path), "--strain", str(strain), "--out", str(out)]
     assert pv.main(args) == 0
     _, _, data = read_vtu(out / pv.snapshot_name(1))
     assert (data["strain_flag"] == sk.FLAG_TOO_FEW).all()  # nobody has 50 neighbours
