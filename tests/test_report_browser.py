@@ -96,8 +96,7 @@ def browser(tmp_path_factory):
 
 
 def test_report_renders_in_chromium_without_errors(browser, report_index):
-    browser.get(report_index.as_uri())
-    browser.execute_script("return document.readyState")
+    browser.get(report_index.as_uri())  # returns once the page and its images have loaded
     images = browser.execute_script(
         "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth]);"
     )
