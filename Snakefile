@@ -38,6 +38,7 @@ include: "workflow/rules/image.smk"
 include: "workflow/rules/ensemble.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/study.smk"
+include: "workflow/rules/vtk.smk"
 
 
 rule all:

@@ -246,4 +246,4 @@ properties:
     type: array
     minItems: 1
     uniqueItems: true
-    items: {enum: [packing, dem, strain, model, shots, image, ensemble, report]}
+    items: {enum: [packing, dem, strain, model, shots, image, ensemble, report, vtk]}
