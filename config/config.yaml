@@ -2,7 +2,7 @@
 # in a few minutes. Coordinates: x to the right, z upward (height above the model base);
 # z = 0 is the base, z = domain.height the initial free surface. Lengths in metres.
 name: demo
-description: Small homogeneous 60-degree normal fault for a quick look on a laptop CPU.
+description: Small homogeneous 60-degree normal fault (shear-fault regime, Pi 0.32) for a quick look on a laptop CPU.
 domain:
   width: 240.0
   height: 60.0
@@ -10,11 +10,12 @@ particles:
   distribution: uniform        # diameters uniform in [diameter_min, diameter_max]
   diameter_min: 2.0
   diameter_max: 4.0
-# Scaled from the paper's scene (500 m cover, K = 7.8 GPa, r0 = 0.05 R_min) so that the small
-# cover behaves alike: K / (rho g H) is the paper's (~640), and the bond strength K r0 against
-# the bending stress of the hanging wall (~ rho g L^2 / H) is the paper's too. With the paper's
-# own K and r0 this 60 m cover is ~8x stronger relative to its weight and hangs on the
-# footwall as a cantilever instead of faulting.
+# The material is in the shear-fault regime of the regime map (README "Failure regimes"):
+# Pi = (K r0 / 2 R_mean) / (rho_p g H) = 0.47 MPa / 1.47 MPa = 0.32, the same Pi as the
+# faulting paper scenes (config/scenes/paper_*.yaml: T = 3.9 MPa over a 500 m cover), so this
+# 60 m cover fails as they do: a closed, inclined shear band with the hanging wall going down
+# with its base. K / (rho g H) is the paper's (~640). With the paper's printed r0 = 0.05 R_min
+# the bonds would hold 35 times more (Pi 11): the cover hangs as a cantilever.
 materials:
   rock:
     stiffness_repulsion: 1.0e9   # K_r^- [Pa] (force per metre thickness per metre overlap)
@@ -40,7 +41,7 @@ snapshots:
 dem:
   gravity: 9.81                  # [m/s2]; 0 switches gravity off
   damping: 100.0                 # nu [kg/s per metre thickness]
-  bond_range_factor: 0.01        # r0 = factor * R_min (see the note on materials)
+  bond_range_factor: 0.0014      # r0 = factor * R_min = 1.4 mm (Pi 0.32: see the note on materials)
   bonds: true
   friction: true
   wall_friction: 0.3             # friction of the rigid boundary segments

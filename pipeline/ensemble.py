@@ -44,7 +44,10 @@ the horizontal towards the hanging wall; ``fault_dip_lower`` / ``fault_dip_upper
 lower and upper halves), ``fault_zone_width`` (perpendicular to the band, median along dip;
 the profile along dip in ``fault_zone_width_profile(realization, throw, z)``), ``fault_throw``
 (offset of marker-band boundaries), ``surface_throw`` (offset of the free surface),
-``broken_bonds`` and ``broken_bond_fraction`` (from dem.nc). For each metric ``m``:
+``broken_bonds`` and ``broken_bond_fraction`` (from dem.nc), ``clamped_fraction`` (from
+model.nc: the fraction of rock cells whose volumetric strain the rock-physics law clamped to
+[-1, 1]). Where no band is found the dip and width are NaN, ``fault_fit_flag`` says why and
+``fault_not_found_count(throw)`` counts those realizations. For each metric ``m``:
 ``m_mean(throw)``, ``m_std(throw)`` over realizations (NaN-aware, ``ddof = 1``) and
 ``m_sem_decay(n_realizations, throw)``. A smaller dynamic friction gives a flatter fault
 (the paper): compare ``fault_dip_mean`` between scenes (``friction_dynamic`` attribute).
@@ -424,6 +427,7 @@ METRICS = {
     "surface_throw": ("m", "offset of the free surface across the fault"),
     "broken_bonds": ("1", "number of broken bonds"),
     "broken_bond_fraction": ("1", "fraction of the initial bonds broken"),
+    "clamped_fraction": ("1", "fraction of the rock cells whose volumetric strain the rock-physics law clamped"),
 }
 
 
@@ -490,6 +494,8 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             m_rock = m["rock_mask"].values == 1
             for f in ("vp", "vs", "rho"):
                 stacks[f][r_i] = np.where(m_rock, m[f].values, np.nan)
+            if "volumetric_strain_clamped_fraction" in m:
+                metric["clamped_fraction"][r_i] = m["volumetric_strain_clamped_fraction"].values.astype(float)
         # Fault metrics, per throw
         shear = stacks["max_shear_strain"][r_i]
         marker = np.where(mask, s["marker_layer"].values, -1)
@@ -667,6 +673,8 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     for m, (units, name) in METRICS.items():
         if m.startswith("broken_bond") and not have_dem:
             continue
+        if m == "clamped_fraction" and "model" not in kinds:
+            continue
         if m == "surface_throw" and not have_surface:
             continue
         vals = metric[m]
@@ -700,6 +708,15 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             "quality flag of the fault-band fit",
             flag_values=np.arange(4, dtype=np.int8),
             flag_meanings=metrics.FLAG_MEANINGS,
+        ),
+    )
+    data["fault_not_found_count"] = (
+        ("throw",),
+        (fit_flag != metrics.FLAG_OK).sum(axis=0).astype(np.int32),
+        _attrs(
+            "1",
+            "realizations in which no fault band was found (fault_dip NaN; fault_fit_flag says why)",
+            f"{over}: sum",
         ),
     )
     data["fault_centre_x"] = (

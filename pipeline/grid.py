@@ -17,7 +17,18 @@ Recipe (docs/design.md §4.2)::
    fraction is ``sum_p a_pc / h^2`` over all particles (overlapping discs count twice, so it
    integrates exactly to the total disc area inside the window).
 4. Rock mask: a cell is rock when its centre lies between the lowest and the highest disc
-   point of its column (the deformed free surface, :func:`pipeline.strain.column_extent`).
+   point of its column (the deformed free surface, :func:`pipeline.strain.column_extent`)
+   and at most half of it is open. Open space is what lies farther than
+   ``OPENING_GAP_FACTOR R_min`` (half the smallest radius) from every disc inside the
+   assembly (:func:`pipeline.strain.opening_fraction`): the pores of a dense packing are
+   smaller, a crack that particles have opened is wider. A mostly open cell inside the
+   assembly (an open crack, a gap the hanging wall has left) is no rock: its strains are
+   NaN, and the rock-physics stage gives it the scene's fill (``rockphys.fill_above_surface``,
+   air or water) like the space above the surface; ``open_fraction`` and ``open_cells`` record
+   it per throw. The strain of the rock cells along the walls of an opening is the strain of
+   the particles there, whose reference neighbourhoods straddle it: their best-fit
+   deformation gradient includes the opening as dilation, so the walls carry a large
+   positive ``eps_v`` over about one neighbourhood (two to three radii).
    Rock cells without any valid-strain particle area take the value of the nearest cell
    that has one (counted per throw in ``filled_cells``).
 5. Dominant material and marker band per cell by overlapped area. Marker bands are the
@@ -48,6 +59,8 @@ log = logging.getLogger("pipeline.grid")
 DEFAULT_MARKER_BANDS = 10
 #: corner evaluations per chunk of particles in the overlap kernel (bounds memory)
 _CHUNK_CORNERS = 4_000_000
+#: A cell inside the assembly that is more open than this is an opening, not rock.
+MAX_OPEN_FRACTION = 0.5
 
 DEM_REQUIRED = {
     "throw": VarSpec("m", ("throw",)),
@@ -143,6 +156,10 @@ class GriddedThrow:
         Highest disc point per column [m] (NaN where no disc).
     filled_cells : int
         Rock cells given the nearest valid cell's strain.
+    open_fraction : ndarray, shape (nz, nx)
+        Fraction of the cell that is open space inside the assembly.
+    open_cells : int
+        Cells inside the assembly that are more than half open (not rock).
     """
 
     volumetric_strain: NDArray[np.float64]
@@ -153,6 +170,8 @@ class GriddedThrow:
     rock_mask: NDArray[np.int8]
     free_surface: NDArray[np.float64]  # (nx,)
     filled_cells: int
+    open_fraction: NDArray[np.float64]
+    open_cells: int
 
 
 def marker_band(z_initial: NDArray[np.float64], height: float, bands: int) -> NDArray[np.int32]:
@@ -189,6 +208,7 @@ def grid_particles(
     grid: GridSpec,
     n_materials: int,
     n_markers: int,
+    opening_gap: float | None = None,
 ) -> GriddedThrow:
     """Area-weighted averages of particle fields on the grid, with the rock mask.
 
@@ -204,6 +224,9 @@ def grid_particles(
         Target grid.
     n_materials, n_markers : int
         Number of material indices and marker bands.
+    opening_gap : float, optional
+        Open space is farther than this from every disc [m] (default
+        ``OPENING_GAP_FACTOR`` times the smallest radius); cells more than half open are no rock.
 
     Returns
     -------
@@ -250,8 +273,12 @@ def grid_particles(
 
     top, bottom = sk.column_extent(x, z, radius, grid.x_min, grid.spacing, grid.nx)
     zc = grid.z[:, None]
+    gap = sk.OPENING_GAP_FACTOR * float(radius.min()) if opening_gap is None else float(opening_gap)
+    open_fraction = sk.opening_fraction(x, z, radius, grid.x_min, grid.z_min, grid.spacing, grid.nx, grid.nz, gap)
     with np.errstate(invalid="ignore"):
-        rock = (zc <= top[None, :]) & (zc >= bottom[None, :])
+        inside = (zc <= top[None, :]) & (zc >= bottom[None, :])
+    opening = inside & (open_fraction > MAX_OPEN_FRACTION)
+    rock = inside & ~opening
 
     filled = 0
     need = rock & ~has_valid
@@ -279,6 +306,8 @@ def grid_particles(
         rock_mask=rock.astype(np.int8),
         free_surface=top,
         filled_cells=filled,
+        open_fraction=open_fraction,
+        open_cells=int(opening.sum()),
     )
 
 
@@ -345,10 +374,12 @@ def compute_strain(
         "material": np.empty(shape3, dtype=np.int32),
         "marker_layer": np.empty(shape3, dtype=np.int32),
         "rock_mask": np.empty(shape3, dtype=np.int8),
+        "open_fraction": np.empty(shape3),
     }
     free_surface = np.empty((nt, grid.nx))
     flagged = np.empty(nt, dtype=np.int64)
     filled = np.empty(nt, dtype=np.int64)
+    opened = np.empty(nt, dtype=np.int64)
     for t in range(nt):
         t1 = time.perf_counter()
         eps_p, gam_p, flag = sk.particle_strain(nb, x_all[0], z_all[0], x_all[t], z_all[t])
@@ -360,6 +391,7 @@ def compute_strain(
         free_surface[t] = g.free_surface
         flagged[t] = int((flag != sk.FLAG_OK).sum())
         filled[t] = g.filled_cells
+        opened[t] = g.open_cells
         log.info(
             "throw %g m: %d flagged particles, %d filled cells (%.2f s)",
             throws[t],
@@ -368,7 +400,18 @@ def compute_strain(
             time.perf_counter() - t1,
         )
 
-    return build_strain_dataset(out, free_surface, flagged, filled, throws, grid, scene, opt, nb)
+    ds = build_strain_dataset(out, free_surface, flagged, filled, throws, grid, scene, opt, nb)
+    ds["open_cells"] = (
+        ("throw",),
+        opened,
+        {
+            "units": "count",
+            "long_name": "cells inside the particle assembly more than half open (cracks, gaps): not rock",
+        },
+    )
+    ds.attrs["opening_gap"] = sk.OPENING_GAP_FACTOR * float(radius.min())
+    ds.attrs["max_open_fraction"] = MAX_OPEN_FRACTION
+    return ds
 
 
 def build_strain_dataset(
@@ -446,6 +489,21 @@ def build_strain_dataset(
                 },
             ),
             "material": (dims3, fields["material"], mat_attrs),
+            **(
+                {
+                    "open_fraction": (
+                        dims3,
+                        fields["open_fraction"],
+                        {
+                            "units": "1",
+                            "long_name": "fraction of the cell farther than opening_gap from every disc, "
+                            "inside the particle assembly",
+                        },
+                    )
+                }
+                if "open_fraction" in fields
+                else {}
+            ),
             "marker_layer": (
                 dims3,
                 fields["marker_layer"],
@@ -461,7 +519,7 @@ def build_strain_dataset(
                 fields["rock_mask"],
                 {
                     "units": "1",
-                    "long_name": "rock mask (1 rock, 0 above the free surface or outside the particles)",
+                    "long_name": "rock mask (1 rock, 0 above the free surface, outside the particles or open)",
                     "flag_values": np.array([0, 1], dtype=np.int8),
                     "flag_meanings": "no_rock rock",
                 },

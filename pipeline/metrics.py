@@ -17,12 +17,21 @@ Main fault band and its dip (:func:`fit_fault_band`)
    width ``strip`` (default three cells) perpendicular to the line; the strip with the most
    cells is the main fault. Antithetic bands (dipping the other way) are never candidates,
    shorter synthetic splays and diffuse near-surface damage collect fewer cells.
-3. Line fit: in every grid row the band's centre is the shear-weighted mean ``x`` of the
-   candidate cells within ``D`` (perpendicular) of the current line; the centres are fitted
-   by weighted least squares ``x_c(z) = a + b z`` (weights: the row's total shear), then
-   ``D = max(3 rms, 2 h)`` from the perpendicular rms distance of the selected cells, and
+3. Line fit: in every grid row the band's core is the run of contiguous cells around the
+   highest-shear candidate within ``D`` (perpendicular) of the current line whose shear is
+   at least :data:`CORE_FRACTION` (half) of that peak and above the threshold (its full
+   width at half maximum; gaps of up to :data:`MAX_GAP` cells without rock, an open crack
+   inside the band, are bridged); the row's centre is the shear-weighted mean ``x`` of the
+   core. The centres are fitted by weighted least squares ``x_c(z) = a + b z`` (weights:
+   the core's total shear), then ``D = max(3 rms, 2 h)`` from the perpendicular rms
+   distance of the core cells, and
    the selection and fit are repeated (five passes; the first with ``D`` a tenth of the
-   window height). Fitting row centres rather than a 2D principal axis keeps the estimate
+   window height). Taking the whole core, not only its cells near the line, makes a row's
+   centre independent of where the trial line crosses the band: a line the detection laid
+   diagonally across a wide band is turned onto the band's axis in the first pass instead
+   of being confirmed by the cells it already passes through; the half-maximum cut keeps
+   a weaker splay or antithetic band that touches the main one out of its centre. Fitting
+   row centres rather than a 2D principal axis keeps the estimate
    free of the bias the horizontal base and free surface would give a principal-axis fit
    of a truncated band. Quality gates: the fitted rows must span at least ``MIN_EXTENT``
    (0.3) of the rock's height and at least ``MIN_COVERAGE`` (0.6) of the ``2 h`` long bins
@@ -70,6 +79,10 @@ DIP_MAX = 95.0
 DIP_STEP = 0.5
 #: Passes of the row-centre line fit.
 FIT_PASSES = 5
+#: Widest gap without rock (cells) bridged inside a row's band core.
+MAX_GAP = 2
+#: A row's band core: contiguous cells with shear at least this fraction of its peak.
+CORE_FRACTION = 0.5
 #: Fewest candidate cells (and fitted rows) for a fit.
 MIN_CELLS = 10
 MIN_ROWS = 3
@@ -78,7 +91,7 @@ MIN_ROWS = 3
 MIN_EXTENT = 0.3
 MIN_COVERAGE = 0.6
 #: A band is at least this many times longer than its rms width sqrt(12) rms.
-MIN_SLENDERNESS = 4.0
+MIN_SLENDERNESS = 3.0
 #: Fit flags (``BandFit.flag``) and their meanings (CF flag_meanings).
 FLAG_OK, FLAG_TOO_FEW, FLAG_SHORT, FLAG_GAPPY = 0, 1, 2, 3
 FLAG_MEANINGS = "ok too_few_band_cells band_too_short band_discontinuous"
@@ -174,6 +187,41 @@ def _hough(px: FloatArray, pz: FloatArray, rise: float, strip: float, angles: Fl
     return float(angles[a]), float(offset)
 
 
+def _row_cores(
+    g: FloatArray,
+    cand: NDArray[np.bool_],
+    cell_of: NDArray[np.int64],
+    iz: NDArray[np.int64],
+    ix: NDArray[np.int64],
+    near: NDArray[np.bool_],
+    threshold: float,
+) -> NDArray[np.bool_]:
+    """Candidates in each row's band core (see the module docstring), as a mask over candidates."""
+    nx = g.shape[1]
+    out = np.zeros(iz.size, bool)
+    void = ~np.isfinite(g)
+    for row in np.unique(iz[near]):
+        in_row = np.flatnonzero(near & (iz == row))
+        peak_col = int(ix[in_row[np.argmax(g[row, ix[in_row]])]])
+        cut = max(threshold, CORE_FRACTION * float(g[row, peak_col]))
+        line = g[row]
+        member = cand[row] & (np.nan_to_num(line, nan=-np.inf) >= cut)
+        for step in (-1, 1):
+            j, gap = peak_col, 0
+            while 0 <= j + step < nx:
+                k = j + step
+                if member[k]:
+                    out[cell_of[row, k]] = True
+                    gap = 0
+                elif void[row, k] and gap < MAX_GAP:
+                    gap += 1
+                else:
+                    break
+                j = k
+        out[cell_of[row, peak_col]] = True
+    return out
+
+
 def _row_fit(zr: FloatArray, xr_: FloatArray, wr: FloatArray) -> tuple[float, float]:
     """Weighted least squares ``x = a + b z``; returns (a, b)."""
     w = wr / wr.sum()
@@ -238,6 +286,8 @@ def fit_fault_band(
     iz, ix = np.nonzero(cand)
     px, pz, pw = x[ix], z[iz], g[iz, ix]
     pw = np.minimum(pw, np.quantile(pw, 0.99))  # a few extreme cells must not steer the fit
+    cell_of = np.full(g.shape, -1, np.int64)
+    cell_of[iz, ix] = np.arange(iz.size)
     angles = np.arange(dip_min, dip_max + 1e-9, DIP_STEP)
     dip0, offset = _hough(px, pz, rise, strip, angles)
     t = math.radians(dip0)
@@ -251,9 +301,10 @@ def fit_fault_band(
     for _ in range(FIT_PASSES):
         norm = math.hypot(1.0, slope)
         dist = ((px - x_c) - slope * (pz - z_c)) / norm  # perpendicular distance
-        sel = np.abs(dist) <= half
-        if sel.sum() < MIN_CELLS:
+        near = np.abs(dist) <= half
+        if near.sum() < MIN_CELLS:
             return NO_FIT
+        sel = _row_cores(g, cand, cell_of, iz, ix, near, threshold)
         zs, xs, ws = pz[sel], px[sel], pw[sel]
         rows, inv = np.unique(zs, return_inverse=True)
         wts = np.bincount(inv, weights=ws)

@@ -326,6 +326,9 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
         "below": f.extended_below.sum(axis=(1, 2)).astype(np.int64),
     }
     clamped = count["low"] + count["high"]
+    rock_cells = (np.asarray(strain["rock_mask"].values) == 1).sum(axis=(1, 2)).astype(np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        clamped_fraction = np.where(rock_cells > 0, clamped / np.maximum(rock_cells, 1), np.nan)
     dims = ("throw", "z", "x")
     rp = scene.rockphys
     fill = rp.fill_above_surface
@@ -388,6 +391,14 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
                 {
                     "units": "count",
                     "long_name": "rock cells with volumetric strain outside [-1, 1], clamped",
+                },
+            ),
+            "volumetric_strain_clamped_fraction": (
+                ("throw",),
+                clamped_fraction,
+                {
+                    "units": "1",
+                    "long_name": "fraction of the rock cells whose volumetric strain is outside [-1, 1], clamped",
                 },
             ),
             "clamped_low_count": (

@@ -417,6 +417,82 @@ def column_extent(
     return top, bottom
 
 
+#: An opening is space farther than this many times the smallest radius from every disc: the
+#: pores of a dense packing are smaller (three touching equal discs leave a pore whose centre
+#: lies 0.155 R from them), a crack or a gap that particles have left is wider.
+OPENING_GAP_FACTOR = 0.5
+#: Sub-samples per cell side used to measure the open fraction of a cell.
+OPENING_SUBSAMPLES = 4
+_OPENING_NEIGHBOURS = 16
+_OPENING_CHUNK = 200_000
+
+
+def opening_fraction(
+    xc: FloatArray,
+    zc: FloatArray,
+    radius: FloatArray,
+    x_min: float,
+    z_min: float,
+    spacing: float,
+    nx: int,
+    nz: int,
+    gap: float,
+    subsamples: int = OPENING_SUBSAMPLES,
+) -> FloatArray:
+    """Fraction of each grid cell that is open space inside the particle assembly.
+
+    Every cell is sampled at ``subsamples**2`` points (centres of a regular sub-grid). A
+    point is open when it lies farther than ``gap`` from the surface of every disc and
+    between the lowest and the highest disc point of its sub-column (strips of width
+    ``spacing / subsamples``), so the space above the free surface and below the base is
+    never counted as an opening.
+
+    Parameters
+    ----------
+    xc, zc, radius : ndarray, shape (n,)
+        Disc centres and radii [m].
+    x_min, z_min, spacing : float
+        Lower-left corner of the grid and cell size [m].
+    nx, nz : int
+        Number of cells along x and z.
+    gap : float
+        Distance from the nearest disc surface beyond which a point is open [m], > 0.
+    subsamples : int
+        Sample points per cell side.
+
+    Returns
+    -------
+    ndarray, shape (nz, nx)
+        Open fraction of every cell, in [0, 1].
+    """
+    if gap <= 0.0:
+        raise ValueError(f"gap must be > 0, got {gap}")
+    s = int(subsamples)
+    h = float(spacing) / s
+    fine_x = x_min + (np.arange(nx * s) + 0.5) * h
+    fine_z = z_min + (np.arange(nz * s) + 0.5) * h
+    top, bottom = column_extent(xc, zc, radius, x_min, h, nx * s)
+    inside = (fine_z[:, None] <= top[None, :]) & (fine_z[:, None] >= bottom[None, :])
+    iz, ix = np.nonzero(inside)
+    open_ = np.zeros(inside.shape, bool)
+    if iz.size and xc.size:
+        tree = cKDTree(np.column_stack([xc, zc]))
+        reach = float(radius.max()) + gap
+        points = np.column_stack([fine_x[ix], fine_z[iz]])
+        k = min(_OPENING_NEIGHBOURS, xc.size)
+        free = np.ones(iz.size, bool)
+        for start in range(0, iz.size, _OPENING_CHUNK):
+            sl = slice(start, start + _OPENING_CHUNK)
+            dist, idx = tree.query(points[sl], k=k, distance_upper_bound=reach)
+            dist, idx = dist.reshape(-1, k), idx.reshape(-1, k)
+            found = idx < xc.size
+            surface = np.where(found, dist - radius[np.minimum(idx, xc.size - 1)], np.inf)
+            # k centres all within reach: the point is inside the assembly's solid, not open
+            free[sl] = ~((surface <= gap).any(axis=1) | found[:, -1])
+        open_[iz[free], ix[free]] = True
+    return open_.reshape(nz, s, nx, s).mean(axis=(1, 3))
+
+
 # ----------------------------------------------------------- synthetic particle sets
 
 

@@ -8,7 +8,7 @@ import sys
 import pytest
 import yaml
 
-from pipeline.config import ConfigError, load_scene, scene_from_dict
+from pipeline.config import ConfigError, load_scene, read_yaml, scene_from_dict
 
 from .conftest import ROOT
 
@@ -30,8 +30,17 @@ def test_default_and_paper_scenes_validate():
 
 
 def test_paper_scenes_match_the_paper():
+    """The *_as_printed scenes hold the printed values; the faulting ones differ only in r0."""
     for name in ("paper_homogeneous_mu03", "paper_homogeneous_mu01", "paper_layered"):
-        s = load_scene(ROOT / "config" / "scenes" / f"{name}.yaml")
+        printed = read_yaml(ROOT / "config" / "scenes" / f"{name}_as_printed.yaml")
+        faulting = read_yaml(ROOT / "config" / "scenes" / f"{name}.yaml")
+        assert faulting["dem"].pop("bond_range_factor") == 0.0015
+        assert printed["dem"].pop("bond_range_factor") == 0.05
+        for data in (printed, faulting):
+            del data["name"], data["description"]
+        assert printed == faulting
+    for name in ("paper_homogeneous_mu03", "paper_homogeneous_mu01", "paper_layered"):
+        s = load_scene(ROOT / "config" / "scenes" / f"{name}_as_printed.yaml")
         assert (s.domain.width, s.domain.height) == (2000.0, 500.0)
         assert (s.particles.diameter_min, s.particles.diameter_max) == (1.25, 2.5)
         assert s.bond_range == pytest.approx(0.05 * 0.625)

@@ -1,0 +1,84 @@
+# AS PRINTED in the paper (K = 7.8 GPa, r0 = 0.05 R_min): kept to record that these values do
+# not fault. Measured outcome (one GPU run of the homogeneous scene with these parameters, the
+# DEM stage's verification run): the hanging wall went down 26 m of the 100 m throw, a
+# cantilever hanging on the footwall with almost no broken bonds: no fault.
+# Why: Pi = (K r0 / 2 R_mean) / (rho_p g H) = 130 MPa / 12.3 MPa = 10.6, deep in the
+# cantilever regime of the regime map (Pi >= ~10, README "Failure regimes"); a bond strength of
+# 130 MPa is ten times the tensile strength of strong rock. The faulting scene is
+# config/scenes/paper_homogeneous_mu03.yaml.
+# The paper's homogeneous scene (figure 2): mu_d = 0.3. Full size: GPU.
+# Coordinates: x right, z up (height above the base). Loading rate 1 m/s (quasi-static:
+# << the P speed of the assembly, ~1.7 km/s); the paper does not state its rate.
+name: paper_homogeneous_mu03_as_printed
+description: Paper homogeneous scene, mu_d = 0.3, 60-degree normal fault, 100 m throw (parameters as printed, does not fault).
+domain:
+  width: 2000.0
+  height: 500.0
+particles:
+  distribution: uniform
+  diameter_min: 1.25
+  diameter_max: 2.5
+materials:
+  rock:
+    stiffness_repulsion: 7.8e9
+    stiffness_attraction: 7.8e9
+    stiffness_tangential: 7.8e9
+    friction_static: 0.8
+    friction_dynamic: 0.3
+    particle_density: 2500.0
+    vp0: 3000.0
+    rho0: 2300.0
+layers:
+  - material: rock
+    top: 500.0
+fault:
+  x0: 800.0
+  dip: 60.0
+  dip_direction: right
+  direction: normal
+  throw: 100.0
+  rate: 1.0
+snapshots:
+  throws: [15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 100.0]
+dem:
+  gravity: 9.81
+  damping: 100.0
+  bond_range_factor: 0.05
+  bonds: true
+  friction: true
+  wall_friction: 0.3
+numerics:
+  dt_safety: 0.1
+  mass_scaling: 1.0
+  precision: float64
+  skin: 0.2
+  neighbour_capacity: 16
+  settle_ke_tolerance: 1.0e-4
+  settle_max_time: 60.0
+  checkpoint_every: 200000
+grid:
+  spacing: 4.0
+  window: {x_min: 0.0, x_max: 2000.0, z_min: 0.0, z_max: 500.0}
+rockphys:
+  vp_law: paper_quadratic
+  density_law: mass_conservation
+  fill_above_surface: air
+acquisition:
+  shots: {first: 500.0, last: 1500.0, count: 5}
+  source_depth: 5.0
+  receivers: {first: 20.0, last: 1980.0, spacing: 10.0, depth: 5.0}
+  peak_frequency: 20.0
+  record_length: 1.0
+  components: [pressure]
+  physics: acoustic
+  dx: 4.0
+  space_order: 8
+  min_points_per_wavelength: 5.0
+  absorbing_width: 200.0
+  top: free_surface
+realizations:
+  seeds: [11, 12, 13, 14]
+ensemble:
+  quantiles: [0.05, 0.5, 0.95]
+  fault_zone_threshold: {max_shear_strain: 0.05, volumetric_strain: 0.02}
+outputs: [packing, dem, strain, model, shots, ensemble, report]

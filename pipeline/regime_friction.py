@@ -1,0 +1,347 @@
+"""The dynamic-friction test: does a smaller mu_d give a flatter fault? (``pipeline.regime friction``)
+
+Runs two or more scenes (the paper's homogeneous scenes differ only in mu_d) over the same
+seeds through pack, fault and grid, measures every run (:func:`pipeline.regime.measure`) and
+compares the fault dips at every snapshot throw: mean, standard error, and Welch's t-test
+(unequal variances) between the first two scenes. Runs without a fault band (dip NaN) are
+counted and left out of the statistics, never given a dip.
+
+Optionally (``--layered``) a layered scene is run for a few seeds through rock physics, for
+the paper's figure 4 Vp panels. ``--estimate`` prints the cost estimate (particles,
+particle-steps, seconds at a stated particle-step rate) and runs nothing.
+
+Runs are independent processes (``--jobs``; on a GPU they share the device) and cached under
+``--workdir`` per scene and seed: a call cut off by a time limit resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import contextlib
+import json
+import logging
+import math
+import multiprocessing
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from pipeline.config import ConfigError, Scene, load_scene
+
+LOG = logging.getLogger("pipeline.regime")
+
+#: Solid fraction of a dense packing of discs, for the particle-count estimate.
+PACKED_FRACTION = 0.84
+#: Settling time [s] measured on the 60 m default cover; scaled with sqrt(height).
+SETTLE_TIME_60M = 0.42
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (dotted scene keys; values read as YAML) to a dict."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set: expected KEY=VALUE, got '{item}'")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def scene_with(path: str | Path, overrides: dict[str, Any], seeds: list[int]) -> Scene:
+    """The scene of ``path`` with ``overrides`` and ``seeds`` (ConfigError names the file)."""
+    base = load_scene(path)
+    try:
+        return base.replace(**overrides, **{"realizations.seeds": list(seeds)})
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: --set: {exc}") from None
+
+
+def estimate_cost(scene: Scene) -> dict[str, float]:
+    """Particles, time step and particle-steps of one realization, estimated before running.
+
+    The particle count is ``PACKED_FRACTION W H / (pi <R^2>)`` (uniform diameters); the time
+    step ``dt_safety sqrt(m_min / K_max)`` with ``m_min`` the lightest disc's mass (times
+    the mass scaling); the faulting steps are the slip to the largest throw over
+    ``rate tau``; settling is taken as :data:`SETTLE_TIME_60M` scaled with ``sqrt(H / 60 m)``.
+    """
+    p, d = scene.particles, scene.domain
+    r1, r2 = p.radius_min, p.radius_max
+    mean_r2 = (r1**2 + r1 * r2 + r2**2) / 3.0
+    n = PACKED_FRACTION * d.width * d.height / (math.pi * mean_r2)
+    rho = min(m.particle_density for m in scene.materials.values())
+    k = max(
+        max(m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential) for m in scene.materials.values()
+    )
+    m_min = rho * math.pi * r1**2 * scene.numerics.mass_scaling
+    tau = scene.numerics.dt_safety * math.sqrt(m_min / k)
+    slip = scene.fault.slip_for_throw(scene.fault.throw)
+    fault_steps = slip / (scene.fault.rate * tau)
+    settle_steps = SETTLE_TIME_60M * math.sqrt(d.height / 60.0) / tau
+    return {
+        "particles": n,
+        "timestep": tau,
+        "steps": fault_steps + settle_steps,
+        "particle_steps": n * (fault_steps + settle_steps),
+    }
+
+
+def _run_one(scene_yaml: str, realization: int, workdir: str, device: str, with_model: bool) -> dict[str, Any]:
+    """One realization in a worker process: chain, measures (and model.nc when asked)."""
+    from dataclasses import asdict
+
+    import yaml
+
+    from pipeline import regime
+    from pipeline.config import scene_from_dict
+
+    scene = scene_from_dict(yaml.safe_load(scene_yaml), source="friction test")
+    t0 = time.perf_counter()
+    dem_path, strain_path, wall = regime.run_chain(scene, realization, Path(workdir), device)
+    with xr.open_dataset(dem_path) as dem, xr.open_dataset(strain_path) as strain:
+        m = regime.measure(dem.load(), strain.load(), scene)
+    m.dem_wall_time = wall
+    out = asdict(m)
+    out["strain"] = str(strain_path)
+    if with_model:
+        from pipeline import rockphys
+        from pipeline.io import write_dataset
+
+        model_path = strain_path.with_name("model.nc")
+        if not model_path.exists():
+            with xr.open_dataset(strain_path) as strain:
+                ds = rockphys.compute_model(strain.load(), scene, source=str(strain_path))
+            write_dataset(ds, model_path, stage="rockphys", scene=scene, realization=realization, inputs=[strain_path])
+        out["model"] = str(model_path)
+    out["wall_time"] = time.perf_counter() - t0
+    return out
+
+
+def run_scenes(
+    scenes: list[Scene], workdir: Path, device: str, jobs: int, with_model: list[bool]
+) -> list[list[dict[str, Any]]]:
+    """Every realization of every scene, ``jobs`` at a time; results per scene, in seed order."""
+    tasks = [(i, k) for i, s in enumerate(scenes) for k in range(len(s.realizations.seeds))]
+    results: list[list[dict[str, Any] | None]] = [[None] * len(s.realizations.seeds) for s in scenes]
+    if jobs <= 1:
+        for i, k in tasks:
+            results[i][k] = _run_one(scenes[i].to_yaml(), k, str(workdir), device, with_model[i])
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = {
+                pool.submit(_run_one, scenes[i].to_yaml(), k, str(workdir), device, with_model[i]): (i, k)
+                for i, k in tasks
+            }
+            for fut in concurrent.futures.as_completed(futures):
+                i, k = futures[fut]
+                results[i][k] = fut.result()
+                LOG.info("%s seed %d done", scenes[i].name, scenes[i].seed_of(k))
+    return [[r for r in per if r is not None] for per in results]
+
+
+def dip_statistics(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-throw dip and subsidence statistics of one scene's runs."""
+    from pipeline.regime import mean_se
+
+    throws = runs[0]["throws"]
+    out: dict[str, Any] = {"throws": throws, "seeds": [r["seed"] for r in runs]}
+    for key in ("dip", "dip_lower", "dip_upper", "width", "subsidence", "broken_fraction", "opening"):
+        values = np.array([r[key] for r in runs], float)  # (run, throw)
+        stats = [mean_se(values[:, t]) for t in range(len(throws))]
+        out[key] = {
+            "values": [[None if not math.isfinite(v) else v for v in row] for row in values.tolist()],
+            "mean": [s[0] for s in stats],
+            "se": [s[1] for s in stats],
+            "n": [s[2] for s in stats],
+        }
+    out["no_fault"] = [int(sum(not math.isfinite(r["dip"][t]) for r in runs)) for t in range(len(throws))]
+    out["regimes"] = {reg: sum(r["regime"] == reg for r in runs) for reg in {r["regime"] for r in runs}}
+    return out
+
+
+def welch(a: list[float | None], b: list[float | None]) -> dict[str, float]:
+    """Welch's t-test of two samples (None/NaN dropped): difference of means, t, p."""
+    from scipy import stats
+
+    x = np.array([v for v in a if v is not None and math.isfinite(v)], float)
+    y = np.array([v for v in b if v is not None and math.isfinite(v)], float)
+    if x.size < 2 or y.size < 2:
+        return {"difference": math.nan, "t": math.nan, "p": math.nan, "n_a": int(x.size), "n_b": int(y.size)}
+    res = stats.ttest_ind(x, y, equal_var=False)
+    return {
+        "difference": float(x.mean() - y.mean()),
+        "t": float(res.statistic),
+        "p": float(res.pvalue),
+        "n_a": int(x.size),
+        "n_b": int(y.size),
+    }
+
+
+def compare(stats_a: dict[str, Any], stats_b: dict[str, Any]) -> list[dict[str, float]]:
+    """Welch's test of the dips of two scenes at every common throw (dip of a minus dip of b)."""
+    out = []
+    for t, throw in enumerate(stats_a["throws"]):
+        if throw not in stats_b["throws"]:
+            continue
+        u = stats_b["throws"].index(throw)
+        a = [row[t] for row in stats_a["dip"]["values"]]
+        b = [row[u] for row in stats_b["dip"]["values"]]
+        out.append({"throw": throw, **welch(a, b)})
+    return out
+
+
+def _nan_to_none(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_nan_to_none(v) for v in obj]
+    return obj
+
+
+def write_json(obj: Any, out: Path) -> Path:
+    """Write ``obj`` as JSON atomically (NaN as null)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(_nan_to_none(obj), fh, indent=1)
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return out
+
+
+def vp_panels(models: list[Path], path: Path, title: str) -> Path:
+    """Vp at the largest throw of several realizations, one panel each (the paper's figure 4)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(models)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n), squeeze=False)
+    for ax, model in zip(axes[:, 0], models, strict=True):
+        with xr.open_dataset(model) as ds:
+            last = ds.isel(throw=-1)
+            vp = np.where(last["rock_mask"].values == 1, last["vp"].values, np.nan)
+            x, z = ds["x"].values, ds["z"].values
+            h = float(np.median(np.diff(x)))
+            im = ax.imshow(
+                vp,
+                origin="lower",
+                extent=(x[0] - h / 2, x[-1] + h / 2, z[0] - h / 2, z[-1] + h / 2),
+                cmap="viridis",
+                aspect="equal",
+            )
+            ax.set_title(f"seed {ds.attrs.get('seed', '?')}, throw {float(last['throw']):g} m", fontsize=8)
+            ax.set_ylabel("z [m]")
+            fig.colorbar(im, ax=ax, label="Vp [m/s]", shrink=0.8)
+    axes[-1, 0].set_xlabel("x [m]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _friction(args: argparse.Namespace) -> None:
+    overrides = parse_overrides(args.set or [])
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    scenes = [scene_with(p, overrides, seeds) for p in args.scene]
+    if len(scenes) < 2:
+        raise ConfigError("--scene: give at least two scenes to compare")
+    layered = scene_with(args.layered, overrides, seeds[: args.layered_seeds]) if args.layered else None
+    everything = scenes + ([layered] if layered is not None else [])
+    estimate = {s.name: estimate_cost(s) for s in everything}
+    total = sum(estimate[s.name]["particle_steps"] * len(s.realizations.seeds) for s in everything)
+    plan = {
+        "scenes": {s.name: {"seeds": list(s.realizations.seeds), **estimate[s.name]} for s in everything},
+        "particle_steps_total": total,
+        "seconds_at_rate": total / args.rate_estimate,
+        "rate_estimate": args.rate_estimate,
+    }
+    print(json.dumps(plan, indent=1))
+    if args.estimate:
+        return
+    from pipeline import plotting
+    from pipeline.regime import pi_number
+
+    workdir = Path(args.workdir or Path(args.out).with_suffix("").as_posix() + "_work")
+    t0 = time.perf_counter()
+    results = run_scenes(everything, workdir, args.device, args.jobs, [False] * len(scenes) + [True])
+    wall = time.perf_counter() - t0
+    summary: dict[str, Any] = {
+        "device": args.device,
+        "overrides": overrides,
+        "wall_time": wall,
+        "plan": plan,
+        "scenes": {},
+    }
+    for s, runs in zip(scenes, results, strict=False):
+        summary["scenes"][s.name] = {
+            "friction_dynamic": runs[0]["friction_dynamic"],
+            "pi": pi_number(s),
+            "tensile_strength": runs[0]["tensile_strength"],
+            "particles": runs[0]["particles"],
+            "steps": runs[0]["steps"],
+            "dem_wall_time": [r["dem_wall_time"] for r in runs],
+            **dip_statistics(runs),
+        }
+    a, b = (summary["scenes"][s.name] for s in scenes[:2])
+    summary["welch"] = {"a": scenes[0].name, "b": scenes[1].name, "by_throw": compare(a, b)}
+    out = Path(args.out)
+    if args.figures:
+        fig_dir = Path(args.figures)
+        for s, runs in zip(scenes, results, strict=False):
+            with xr.open_dataset(runs[0]["strain"]) as strain:
+                strain = strain.load()
+            for field in ("volumetric_strain", "max_shear_strain"):
+                plotting.strain_panels(strain, fig_dir / f"{s.name}_{field}.png", field=field, scene=s)
+        if layered is not None:
+            vp_panels(
+                [Path(r["model"]) for r in results[-1]],
+                fig_dir / f"{layered.name}_vp.png",
+                f"{layered.name}: Vp of {len(results[-1])} realizations",
+            )
+    if layered is not None:
+        summary["layered"] = {"name": layered.name, **dip_statistics(results[-1])}
+    write_json(summary, out)
+    for row in summary["welch"]["by_throw"]:
+        print(
+            f"throw {row['throw']:g} m: dip({summary['welch']['a']}) - dip({summary['welch']['b']}) = "
+            f"{row['difference']:.2f} deg, p = {row['p']:.3g} (n = {row['n_a']}, {row['n_b']})"
+        )
+
+
+def add_friction_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``friction`` subcommand of ``python -m pipeline.regime``."""
+    p = sub.add_parser("friction", help="compare fault dips of scenes over many seeds (Welch's t-test)")
+    p.add_argument("--scene", action="append", required=True, help="scene YAML (twice or more; first two compared)")
+    p.add_argument("--seeds", type=int, default=8, help="realizations per scene (default 8)")
+    p.add_argument("--first-seed", type=int, default=1, help="seeds are first-seed, first-seed + 1, ...")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene override for every scene")
+    p.add_argument("--layered", help="layered scene run through rock physics for Vp panels")
+    p.add_argument("--layered-seeds", type=int, default=3, help="realizations of the layered scene")
+    p.add_argument("--device", default="cpu", help="device of the DEM stage (cpu, cuda)")
+    p.add_argument("--jobs", type=int, default=1, help="realizations run at once (processes)")
+    p.add_argument("--workdir", help="cache of the runs (default: beside --out)")
+    p.add_argument("--out", required=True, help="JSON summary")
+    p.add_argument("--figures", help="folder for the strain and Vp panels")
+    p.add_argument("--estimate", action="store_true", help="print the cost estimate only")
+    p.add_argument(
+        "--rate-estimate", type=float, default=3.5e9, help="particle-steps per second assumed by the estimate"
+    )
+    p.set_defaults(func=_friction)
