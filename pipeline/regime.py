@@ -61,7 +61,7 @@ import xarray as xr
 from pipeline import grid, metrics, pack
 from pipeline.cli import stage_entry
 from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_yaml, read_yaml_file
-from pipeline.io import write_dataset
+from pipeline.io import InputError, write_dataset
 
 LOG = logging.getLogger("pipeline.regime")
 MAP_SCHEMA = SCHEMA_PATH.with_name("regime_map.schema.yaml")
@@ -548,6 +548,49 @@ def plot_map(rows: Sequence[dict[str, Any]], out: Path) -> Path:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def report_section(table: Path, out_dir: Path) -> str:
+    """HTML section of a regime-map table for the report: the rule, the table and the figure."""
+    import html
+
+    rows = read_csv(table)
+    if not rows:
+        raise InputError(f"{table}: no rows")
+    figure = plot_map(rows, Path(out_dir) / f"regime_map_{Path(table).stem}.png")
+    points = summary(rows)
+    stress = rows[0]["lithostatic_stress"]
+    head = [
+        "Pi",
+        "T [MPa]",
+        "T / rho g H",
+        "mu_d",
+        "runs",
+        "regime (counts sf/bc/ca/un)",
+        "subsidence / throw",
+        "broken bonds",
+        "opening",
+        "dip [deg] (n)",
+        "width [m]",
+    ]
+    body = []
+    for line in markdown_table(points, stress).splitlines()[2:]:
+        cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
+        body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    return (
+        '<h2 id="regimes">Failure regimes</h2><p>'
+        + html.escape(
+            f"Classification at the largest throw: cantilever if the hanging wall subsides less than "
+            f"{MIN_SUBSIDENCE} of the throw; block and crack if open space is at least {MAX_OPENING} of the "
+            "fault's horizontal extension; shear fault if a through-going band is found; unclassified "
+            "otherwise. T is the lattice tensile strength K r0 / (2 R_mean); mean ± standard error over seeds."
+        )
+        + "</p><table><tr>"
+        + "".join(f"<th>{html.escape(h)}</th>" for h in head)
+        + "</tr>"
+        + "".join(body)
+        + f'</table><figure><img src="{html.escape(figure.name)}" alt="regime map"></figure>'
+    )
 
 
 # ------------------------------------------------------------------------ command line

@@ -766,6 +766,7 @@ def metrics_tables(ens: xr.Dataset) -> str:
             "surface_throw",
             "broken_bonds",
             "broken_bond_fraction",
+            "clamped_fraction",
         )
         if m in ens
     ]
@@ -891,6 +892,13 @@ def study_sections(studies: Sequence[Path], out_dir: Path) -> str:
     return '<h2 id="study">Speed against accuracy</h2>' + "".join(parts) if parts else ""
 
 
+def regime_sections(tables: Sequence[Path], out_dir: Path) -> str:
+    """HTML of the failure-regime maps (:func:`pipeline.regime.report_section`)."""
+    from pipeline.regime import report_section
+
+    return "".join(report_section(Path(t), out_dir) for t in tables)
+
+
 def build_report(
     scene: Scene,
     ens_path: Path,
@@ -898,6 +906,7 @@ def build_report(
     files: Sequence[Path] = (),
     compare: Sequence[Path] = (),
     studies: Sequence[Path] = (),
+    regime_maps: Sequence[Path] = (),
 ) -> Path:
     """Write ``index.html`` and its figures into ``out_dir`` (which must exist, empty).
 
@@ -915,6 +924,8 @@ def build_report(
         ensemble.nc files of other scenes for the dip-against-friction figure.
     studies : sequence of Path
         study.nc files (:mod:`pipeline.study`): their tables and Pareto figures.
+    regime_maps : sequence of Path
+        Regime-map tables (:mod:`pipeline.regime`): their table and figure.
 
     Returns
     -------
@@ -1018,6 +1029,7 @@ def build_report(
         ),
         _section("dip_vs_friction", written, "no other scene given (--compare)"),
         study_sections(studies, out_dir),
+        regime_sections(regime_maps, out_dir),
         '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
         f"pipeline.report {html.escape(__version__)}.</p>",
@@ -1050,7 +1062,15 @@ def _run(args: argparse.Namespace) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        build_report(scene, ens_path, tmp, files, [Path(p) for p in args.compare], [Path(p) for p in args.study])
+        build_report(
+            scene,
+            ens_path,
+            tmp,
+            files,
+            [Path(p) for p in args.compare],
+            [Path(p) for p in args.study],
+            [Path(p) for p in args.regime_map],
+        )
         os.chmod(tmp, 0o755)
         if out.exists():
             old = out.with_name(f".{out.name}.old")
@@ -1085,6 +1105,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=[],
         metavar="STUDY",
         help="study.nc of pipeline.study: its table and Pareto figures (repeatable)",
+    )
+    parser.add_argument(
+        "--regime-map",
+        action="append",
+        default=[],
+        metavar="CSV",
+        help="regime-map table of pipeline.regime (docs/regime_map.csv): its table and figure (repeatable)",
     )
     parser.add_argument(
         "files", nargs="*", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc, dem.nc files"

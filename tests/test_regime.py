@@ -197,3 +197,14 @@ def test_metric_reports_no_fault_for_the_real_cantilever(bands):
 def test_metric_finds_the_real_crack_steep(bands):
     fit = metrics.fit_fault_band(bands["x"], bands["z"], bands["block_and_crack"], 0.05, "right")
     assert fit.ok and fit.dip > 80.0, fit
+
+
+def test_report_section_of_a_map(tmp_path):
+    m = regime.RunMeasure(pi=0.3, friction_dynamic=0.3, seed=1, tensile_strength=3e5, lithostatic_stress=1e6)
+    m.throws, m.subsidence, m.broken_fraction, m.opening = [12.0], [1.0], [0.2], [0.01]
+    m.dip = m.dip_lower = m.dip_upper = [74.0]
+    m.width, m.flag, m.regime = [8.0], [0], "shear_fault"
+    table = regime.write_csv(regime.table_rows([m]), tmp_path / "map.csv")
+    html = regime.report_section(table, tmp_path)
+    assert '<h2 id="regimes">' in html and "<td>shear_fault (1/0/0/0)</td>" in html
+    assert (tmp_path / "regime_map_map.png").exists()
