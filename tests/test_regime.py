@@ -208,3 +208,41 @@ def test_report_section_of_a_map(tmp_path):
     html = regime.report_section(table, tmp_path)
     assert '<h2 id="regimes">' in html and "<td>shear_fault (1/0/0/0)</td>" in html
     assert (tmp_path / "regime_map_map.png").exists()
+
+
+@pytest.mark.slow
+def test_friction_command_end_to_end(tmp_path, scene_dict):
+    """Two tiny scenes (mu_d 0.3 and 0.1), two seeds each, a layered one for Vp panels."""
+    import json
+
+    import yaml
+
+    from pipeline.regime import main
+
+    small = {
+        "domain": {"width": 80.0, "height": 20.0},
+        "layers": [{"material": "rock", "top": 20.0}],
+        "fault": {**scene_dict["fault"], "x0": 30.0, "throw": 4.0},
+        "snapshots": {"throws": [2.0, 4.0]},
+        "grid": {"spacing": 2.0, "window": {"x_min": 0.0, "x_max": 80.0, "z_min": 0.0, "z_max": 20.0}},
+        "outputs": ["packing", "dem", "strain", "model"],
+    }
+    paths = []
+    for name, mu in (("tiny_mu03", 0.3), ("tiny_mu01", 0.1)):
+        data = {**scene_dict, **small, "name": name}
+        data.pop("acquisition")
+        data["materials"] = {"rock": {**scene_dict["materials"]["rock"], "friction_dynamic": mu}}
+        paths.append(tmp_path / f"{name}.yaml")
+        paths[-1].write_text(yaml.safe_dump(data))
+    out = tmp_path / "summary.json"
+    args = ["friction", "--scene", str(paths[0]), "--scene", str(paths[1]), "--layered", str(paths[0])]
+    args += ["--seeds", "2", "--layered-seeds", "2", "--out", str(out), "--figures", str(tmp_path / "fig")]
+    assert main(args) == 0
+    summary = json.loads(out.read_text())
+    assert set(summary["scenes"]) == {"tiny_mu03", "tiny_mu01"}
+    assert summary["scenes"]["tiny_mu01"]["friction_dynamic"] == 0.1
+    assert summary["scenes"]["tiny_mu03"]["throws"] == [2.0, 4.0]
+    assert [r["throw"] for r in summary["welch"]["by_throw"]] == [2.0, 4.0]
+    assert len(summary["scenes"]["tiny_mu03"]["dip"]["values"]) == 2
+    for name in ("tiny_mu03_volumetric_strain.png", "tiny_mu01_max_shear_strain.png", "tiny_mu03_vp.png"):
+        assert (tmp_path / "fig" / name).stat().st_size > 5_000
