@@ -16,6 +16,9 @@ particles:
 # 60 m cover fails as they do: a closed, inclined shear band with the hanging wall going down
 # with its base. K / (rho g H) is the paper's (~640). With the paper's printed r0 = 0.05 R_min
 # the bonds would hold 35 times more (Pi 11): the cover hangs as a cantilever.
+# A rock this weak needs a slow loading: at fault.rate 2 m/s the loading's stress waves break
+# the bonds all through the hanging wall (most of them by 1 m of throw), at 0.5 m/s they do
+# not (measured on a 120 x 30 m cover, README "Failure regimes").
 materials:
   rock:
     stiffness_repulsion: 1.0e9   # K_r^- [Pa] (force per metre thickness per metre overlap)
@@ -35,7 +38,7 @@ fault:
   dip_direction: right           # the hanging wall lies on this side of the fault
   direction: normal              # normal | reverse
   throw: 12.0                    # largest vertical displacement modelled [m]
-  rate: 2.0                      # loading velocity along the fault [m/s]
+  rate: 0.5                      # loading velocity along the fault [m/s]: quasi-static for this rock (see below)
 snapshots:
   throws: [3.0, 6.0, 9.0, 12.0]  # vertical throws at which positions are saved [m]
 dem:

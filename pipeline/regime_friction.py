@@ -128,7 +128,9 @@ def run_scenes(
     scenes: list[Scene], workdir: Path, device: str, jobs: int, with_model: list[bool]
 ) -> list[list[dict[str, Any]]]:
     """Every realization of every scene, ``jobs`` at a time; results per scene, in seed order."""
-    tasks = [(i, k) for i, s in enumerate(scenes) for k in range(len(s.realizations.seeds))]
+    # seed by seed, alternating scenes: a run cut short still has every scene's first seeds
+    most = max(len(s.realizations.seeds) for s in scenes)
+    tasks = [(i, k) for k in range(most) for i, s in enumerate(scenes) if k < len(s.realizations.seeds)]
     results: list[list[dict[str, Any] | None]] = [[None] * len(s.realizations.seeds) for s in scenes]
     if jobs <= 1:
         for i, k in tasks:
