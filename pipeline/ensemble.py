@@ -46,8 +46,12 @@ the profile along dip in ``fault_zone_width_profile(realization, throw, z)``), `
 (offset of marker-band boundaries), ``surface_throw`` (offset of the free surface),
 ``broken_bonds`` and ``broken_bond_fraction`` (from dem.nc), ``clamped_fraction`` (from
 model.nc: the fraction of rock cells whose volumetric strain the rock-physics law clamped to
-[-1, 1]). Where no band is found the dip and width are NaN, ``fault_fit_flag`` says why and
-``fault_not_found_count(throw)`` counts those realizations. For each metric ``m``:
+[-1, 1]), ``hanging_wall_subsidence`` (from dem.nc: median downward displacement over the
+throw of the discs starting more than the domain height into the hanging wall; below
+``metrics.MIN_SUBSIDENCE`` = 0.8 no fault formed, the hanging wall hangs: dip, width and
+throw are NaN and ``fault_fit_flag`` is 4). Where no band is found the dip and width are
+NaN, ``fault_fit_flag`` says why and ``fault_not_found_count(throw)`` counts those
+realizations. For each metric ``m``:
 ``m_mean(throw)``, ``m_std(throw)`` over realizations (NaN-aware, ``ddof = 1``) and
 ``m_sem_decay(n_realizations, throw)``. A smaller dynamic friction gives a flatter fault
 (the paper): compare ``fault_dip_mean`` between scenes (``friction_dynamic`` attribute).
@@ -125,6 +129,8 @@ SHOTS_SPEC = {
 DEM_SPEC = {
     "broken_bonds_total": VarSpec(None, ("throw",)),
     "throw": VarSpec("m"),
+    "x": VarSpec("m", ("throw", "particle")),
+    "z": VarSpec("m", ("throw", "particle")),
 }
 SPECS = {"strain": STRAIN_SPEC, "model": MODEL_SPEC, "shots": SHOTS_SPEC, "dem": DEM_SPEC}
 
@@ -428,6 +434,7 @@ METRICS = {
     "broken_bonds": ("1", "number of broken bonds"),
     "broken_bond_fraction": ("1", "fraction of the initial bonds broken"),
     "clamped_fraction": ("1", "fraction of the rock cells whose volumetric strain the rock-physics law clamped"),
+    "hanging_wall_subsidence": ("1", "median downward displacement of the hanging wall over the throw"),
 }
 
 
@@ -524,12 +531,34 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             d_throw = d["throw"].values.astype(float)
             total = d["broken_bonds_total"].values.astype(float)
             n_bonds = _initial_bonds(d)
+            f = scene.fault
+            d_x0, d_z0 = d["x"].values[0], d["z"].values[0]
             for t_i, t in enumerate(throws):
                 hit = np.nonzero(np.isclose(d_throw, t, rtol=0, atol=1e-6 * max(1.0, abs(t))))[0]
                 if hit.size:
                     metric["broken_bonds"][r_i, t_i] = total[hit[0]]
                     if n_bonds:
                         metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
+                    sub = metrics.hanging_wall_subsidence(
+                        d_x0,
+                        d_z0,
+                        d["z"].values[hit[0]],
+                        float(t),
+                        f.x0,
+                        scene.domain.height,
+                        1.0 if dip_dir == "right" else -1.0,
+                    )
+                    sub = sub if f.direction == "normal" else -sub
+                    metric["hanging_wall_subsidence"][r_i, t_i] = sub
+                    if metrics.no_fault_where_hanging(metrics.NO_FIT, sub).flag == metrics.FLAG_HANGING:
+                        for m in ("fault_dip", "fault_dip_lower", "fault_dip_upper", "fault_zone_width"):
+                            metric[m][r_i, t_i] = math.nan
+                        for m in ("fault_throw", "surface_throw"):
+                            metric[m][r_i, t_i] = math.nan
+                        for c in centre.values():
+                            c[r_i, t_i] = math.nan
+                        width_profile[r_i, t_i] = math.nan
+                        fit_flag[r_i, t_i] = metrics.FLAG_HANGING
         if "shots" in real.files:
             p_path = real.files["shots"]
             p = read_dataset(p_path, SHOTS_SPEC)
@@ -671,7 +700,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     # Metrics
     have_dem = "dem" in kinds
     for m, (units, name) in METRICS.items():
-        if m.startswith("broken_bond") and not have_dem:
+        if (m.startswith("broken_bond") or m == "hanging_wall_subsidence") and not have_dem:
             continue
         if m == "clamped_fraction" and "model" not in kinds:
             continue
@@ -706,7 +735,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         _attrs(
             "1",
             "quality flag of the fault-band fit",
-            flag_values=np.arange(4, dtype=np.int8),
+            flag_values=np.arange(5, dtype=np.int8),
             flag_meanings=metrics.FLAG_MEANINGS,
         ),
     )

@@ -92,9 +92,13 @@ MIN_EXTENT = 0.3
 MIN_COVERAGE = 0.6
 #: A band is at least this many times longer than its rms width sqrt(12) rms.
 MIN_SLENDERNESS = 3.0
-#: Fit flags (``BandFit.flag``) and their meanings (CF flag_meanings).
-FLAG_OK, FLAG_TOO_FEW, FLAG_SHORT, FLAG_GAPPY = 0, 1, 2, 3
-FLAG_MEANINGS = "ok too_few_band_cells band_too_short band_discontinuous"
+#: Fit flags (``BandFit.flag``) and their meanings (CF flag_meanings). ``FLAG_HANGING`` is set
+#: by :func:`no_fault_where_hanging` from the particle motion, not by the strain fit.
+FLAG_OK, FLAG_TOO_FEW, FLAG_SHORT, FLAG_GAPPY, FLAG_HANGING = 0, 1, 2, 3, 4
+FLAG_MEANINGS = "ok too_few_band_cells band_too_short band_discontinuous hanging_wall_does_not_follow"
+#: A hanging wall that subsides less than this fraction of the throw hangs on the footwall:
+#: no fault formed (a cantilever), whatever the strain map shows.
+MIN_SUBSIDENCE = 0.8
 
 
 @dataclass(frozen=True)
@@ -352,6 +356,43 @@ def fit_fault_band(
         z_bottom=float(rows.min()),
         z_top=float(rows.max()),
     )
+
+
+def no_fault_where_hanging(fit: BandFit, subsidence: float) -> BandFit:
+    """No fault (dip NaN, ``FLAG_HANGING``) where the hanging wall did not follow the throw.
+
+    Parameters
+    ----------
+    fit : BandFit
+        From :func:`fit_fault_band`.
+    subsidence : float
+        Median downward displacement of the hanging wall over the throw (NaN: unknown, the
+        fit is returned unchanged).
+
+    Returns
+    -------
+    BandFit
+        ``fit``, or a no-fit with ``FLAG_HANGING`` when ``subsidence < MIN_SUBSIDENCE``: a
+        cantilever bends, and its bending strain can look like an inclined band.
+    """
+    if np.isfinite(subsidence) and subsidence < MIN_SUBSIDENCE:
+        return _no_fit(FLAG_HANGING)
+    return fit
+
+
+def hanging_wall_subsidence(
+    x0: FloatArray, z0: FloatArray, z: FloatArray, throw: float, x_tip: float, height: float, side: float
+) -> float:
+    """Median downward displacement over ``throw`` of the discs deep in the hanging wall.
+
+    The discs are those that start more than ``height`` from the basement fault tip ``x_tip``
+    on the hanging-wall side (``side`` +1 right, -1 left): off the fault whatever way it
+    propagates. ``z0``, ``z``: initial and current heights [m]. NaN for a zero throw.
+    """
+    hanging = side * (np.asarray(x0) - x_tip) > height
+    if throw == 0 or not hanging.any():
+        return math.nan
+    return float(-np.median(np.asarray(z)[hanging] - np.asarray(z0)[hanging]) / throw)
 
 
 def _crossing(xa: float, ga: float, xb: float, gb: float, thr: float) -> float:

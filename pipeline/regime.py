@@ -69,7 +69,7 @@ MAP_SCHEMA = SCHEMA_PATH.with_name("regime_map.schema.yaml")
 #: Regimes, in the order of the classification rule.
 REGIMES = ("shear_fault", "block_and_crack", "cantilever", "unclassified")
 #: A hanging wall that subsides less than this fraction of the throw hangs (cantilever).
-MIN_SUBSIDENCE = 0.8
+MIN_SUBSIDENCE = metrics.MIN_SUBSIDENCE
 #: Open space of at least this fraction of the horizontal extension is an open crack.
 MAX_OPENING = 0.25
 #: Largest Pi at which every run of the regime map shear-faulted (docs/regime_map.csv,
@@ -218,12 +218,15 @@ def hanging_wall_subsidence(dem: xr.Dataset, scene: Scene) -> np.ndarray:
     """
     f, h = scene.fault, scene.domain.height
     side = 1.0 if f.dip_direction == "right" else -1.0
-    x0 = dem["x"].values[0]
-    hanging = side * (x0 - f.x0) > h
-    dz = dem["z"].values[1:, hanging] - dem["z"].values[0, hanging]
-    sign = -1.0 if f.direction == "normal" else 1.0
+    sign = 1.0 if f.direction == "normal" else -1.0
+    x0, z0 = dem["x"].values[0], dem["z"].values[0]
     throws = dem["throw"].values[1:]
-    return sign * np.median(dz, axis=1) / throws
+    return np.array(
+        [
+            sign * metrics.hanging_wall_subsidence(x0, z0, dem["z"].values[k + 1], t, f.x0, h, side)
+            for k, t in enumerate(throws)
+        ]
+    )
 
 
 def measure(dem: xr.Dataset, strain: xr.Dataset, scene: Scene, material: str | None = None) -> RunMeasure:
@@ -254,13 +257,13 @@ def measure(dem: xr.Dataset, strain: xr.Dataset, scene: Scene, material: str | N
         opened = float(s["open_cells"]) if "open_cells" in s else math.nan
         m.opening.append(opened * cell / extension)
         fit = metrics.fit_fault_band(x, z, s["max_shear_strain"].values, thr, f.dip_direction)
+        fit = metrics.no_fault_where_hanging(fit, m.subsidence[k])
         width, _ = metrics.band_width(x, z, s["max_shear_strain"].values, thr, fit)
         m.dip.append(fit.dip)
         m.dip_lower.append(fit.dip_lower)
         m.dip_upper.append(fit.dip_upper)
         m.width.append(width)
         m.flag.append(int(fit.flag))
-        del k
     m.regime = classify(m.subsidence[-1], m.opening[-1], m.dip[-1])
     return m
 
