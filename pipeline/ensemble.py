@@ -129,8 +129,6 @@ SHOTS_SPEC = {
 DEM_SPEC = {
     "broken_bonds_total": VarSpec(None, ("throw",)),
     "throw": VarSpec("m"),
-    "x": VarSpec("m", ("throw", "particle")),
-    "z": VarSpec("m", ("throw", "particle")),
 }
 SPECS = {"strain": STRAIN_SPEC, "model": MODEL_SPEC, "shots": SHOTS_SPEC, "dem": DEM_SPEC}
 
@@ -532,13 +530,16 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             total = d["broken_bonds_total"].values.astype(float)
             n_bonds = _initial_bonds(d)
             f = scene.fault
-            d_x0, d_z0 = d["x"].values[0], d["z"].values[0]
+            positions = "x" in d and "z" in d  # particle positions: the hanging wall's motion
+            d_x0, d_z0 = (d["x"].values[0], d["z"].values[0]) if positions else (None, None)
             for t_i, t in enumerate(throws):
                 hit = np.nonzero(np.isclose(d_throw, t, rtol=0, atol=1e-6 * max(1.0, abs(t))))[0]
                 if hit.size:
                     metric["broken_bonds"][r_i, t_i] = total[hit[0]]
                     if n_bonds:
                         metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
+                    if not positions:
+                        continue
                     sub = metrics.hanging_wall_subsidence(
                         d_x0,
                         d_z0,

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import ensemble, metrics
+from pipeline import ensemble, grid, metrics
 from pipeline.io import write_dataset
 
 MARKER_THICKNESS = 10.0  # [m] initial thickness of the synthetic marker bands
@@ -625,3 +625,43 @@ def test_real_grid_and_rockphys_outputs(tmp_path, scene):
     np.testing.assert_allclose(ds["fault_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)), atol=h)
     np.testing.assert_allclose(ds["surface_throw"].values[:, moved], np.broadcast_to(throws[moved], (2, 4)), atol=h / 2)
     assert np.nanmin(ds["vp_mean"].values) > 1000.0  # no air fill in the rock statistics
+
+
+def test_cantilever_gets_no_dip(tmp_path, scene):
+    """A dem.nc whose hanging wall stays up: dip NaN, flag 4, counted; a following one keeps it."""
+    from pipeline import metrics as fm
+    from pipeline.ensemble import build_ensemble, collect_inputs
+    from pipeline.io import write_dataset as wd
+
+    rng = np.random.default_rng(2)
+    x0, z0 = rng.uniform(0, 240, 400), rng.uniform(0, 60, 400)
+    throws = np.array([0.0, 6.0, 12.0])
+    g = grid.GridSpec.from_scene(scene)
+    xx, zz = np.meshgrid(g.x, g.z)
+    band = 0.4 * np.exp(-0.5 * (((xx - 90.0) * np.sin(1.2) + zz * np.cos(1.2)) / 4.0) ** 2)
+    paths = []
+    for k, follow in enumerate((1.0, 0.4)):
+        z = np.stack([z0 - follow * t * (x0 > 90.0) for t in throws])
+        x = np.stack([x0] * 3)
+        folder = tmp_path / f"r{k}"
+        dem = grid.dem_dataset(throws, x, z, np.full(400, 1.0), np.zeros(400, np.int64))
+        dem["broken_bonds_total"] = (("throw",), np.array([0, 5, 9]), {"units": "1", "long_name": "broken"})
+        paths.append(wd(dem, folder / "dem.nc", stage="fault", scene=scene, realization=k))
+        fields = {
+            "volumetric_strain": np.stack([band * 0.1] * 3),
+            "max_shear_strain": np.stack([band] * 3),
+            "solid_fraction": np.ones((3, g.nz, g.nx)),
+            "material": np.zeros((3, g.nz, g.nx), np.int32),
+            "marker_layer": np.broadcast_to((zz // 6).astype(np.int32), (3, g.nz, g.nx)).copy(),
+            "rock_mask": np.ones((3, g.nz, g.nx), np.int8),
+        }
+        st = grid.build_strain_dataset(
+            fields, np.full((3, g.nx), 60.0), np.zeros(3, int), np.zeros(3, int), throws, g, scene, grid.StrainOptions()
+        )
+        paths.append(wd(st, folder / "strain.nc", stage="grid", scene=scene, realization=k))
+    ens = build_ensemble(scene, collect_inputs(paths))
+    dips = ens["fault_dip"].values[:, -1]
+    assert np.isfinite(dips[0]) and np.isnan(dips[1])
+    assert ens["fault_fit_flag"].values[1, -1] == fm.FLAG_HANGING
+    assert ens["fault_not_found_count"].values[-1] == 1
+    assert ens["hanging_wall_subsidence"].values[:, -1] == pytest.approx([1.0, 0.4])
