@@ -160,6 +160,8 @@ class RunMeasure:
         Classification at the largest throw (:func:`classify`).
     particles, steps : int
         Particle count and DEM time steps of the run.
+    loading_rate : float
+        ``fault.rate`` of the run [m/s].
     dem_wall_time : float
         Wall time of the DEM stage [s] (0 when reused from the cache).
     """
@@ -182,6 +184,7 @@ class RunMeasure:
     particles: int = 0
     steps: int = 0
     dem_wall_time: float = 0.0
+    loading_rate: float = math.nan
 
 
 def classify(subsidence: float, opening: float, dip: float) -> str:
@@ -241,6 +244,7 @@ def measure(dem: xr.Dataset, strain: xr.Dataset, scene: Scene, material: str | N
         lithostatic_stress=lithostatic_stress(scene, name),
         particles=int(dem.sizes["particle"]),
         steps=int(dem.attrs.get("steps_total", 0)),
+        loading_rate=scene.fault.rate,
     )
     throws = dem["throw"].values[1:].astype(float)
     m.throws = [float(t) for t in throws]
@@ -362,6 +366,7 @@ TABLE_FIELDS = (
     "pi",
     "friction_dynamic",
     "seed",
+    "loading_rate",
     "tensile_strength",
     "lithostatic_stress",
     "regime",
