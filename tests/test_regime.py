@@ -84,7 +84,7 @@ def test_estimated_steps_follow_the_driver_time_step(scene):
     tau = 0.1 * math.sqrt(2500.0 * math.pi * 1.0**2 / 1.0e9)
     assert est["timestep"] == pytest.approx(tau, rel=1e-12)
     slip = 12.0 / math.sin(math.radians(60.0))
-    assert est["steps"] == pytest.approx(slip / (2.0 * tau) + 0.42 / tau, rel=1e-9)
+    assert est["steps"] == pytest.approx(slip / (scene.fault.rate * tau) + 0.42 / tau, rel=1e-9)
 
 
 def test_welch_against_known_values():
