@@ -54,15 +54,19 @@ class Particles:
 
 @dataclass(frozen=True)
 class Material:
+    """One particle material. Stated as rock properties, its stiffnesses are None until the
+    rock laboratory (:func:`pipeline.calibrate.inversion.resolve_scene`) derives them."""
+
     name: str
-    stiffness_repulsion: float
-    stiffness_attraction: float
-    stiffness_tangential: float
+    stiffness_repulsion: float | None
+    stiffness_attraction: float | None
+    stiffness_tangential: float | None
     friction_static: float
     friction_dynamic: float
     particle_density: float
     vp0: float
     rho0: float
+    rock_properties: dict[str, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -218,6 +222,11 @@ class Scene:
         """Bond breakage gap r0 = bond_range_factor * R_min [m]."""
         return self.dem.bond_range_factor * self.particles.radius_min
 
+    @property
+    def uncalibrated_materials(self) -> tuple[str, ...]:
+        """Materials stated as rock properties whose micro-parameters are not derived yet."""
+        return tuple(n for n, m in self.materials.items() if m.stiffness_repulsion is None)
+
     def seed_of(self, realization: int) -> int:
         """Random seed of realization ``realization`` (0-based)."""
         seeds = self.realizations.seeds
@@ -353,6 +362,7 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
             f"materials.{name}.friction_dynamic",
             f"mu_d = {m['friction_dynamic']} exceeds mu_s = {m['friction_static']}",
         )
+        _check_material_form(name, m, raw.get("calibration", {}))
     previous = 0.0
     for i, layer in enumerate(raw["layers"]):
         _check(
@@ -436,9 +446,39 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
         )
 
 
+STIFFNESS_KEYS = ("stiffness_repulsion", "stiffness_attraction", "stiffness_tangential")
+
+
+def _check_material_form(name: str, m: dict[str, Any], calibration: dict[str, Any]) -> None:
+    """A material gives its three stiffnesses, or rock properties (both only once calibrated)."""
+    given = [k for k in STIFFNESS_KEYS if k in m]
+    key = f"materials.{name}"
+    rock = m.get("rock_properties")
+    if rock is None:
+        missing = [k for k in STIFFNESS_KEYS if k not in m]
+        _check(not missing, f"{key}.{missing[0] if missing else ''}", "is required (or give rock_properties)")
+        return
+    _check(
+        "tensile_strength" in rock or "cohesion" in rock,
+        f"{key}.rock_properties",
+        "needs tensile_strength or cohesion besides youngs_modulus",
+    )
+    _check(
+        not ("tensile_strength" in rock and "cohesion" in rock),
+        f"{key}.rock_properties",
+        "give tensile_strength or cohesion, not both (one bond strength is derived)",
+    )
+    if given:
+        _check(
+            name in calibration,
+            f"{key}.{given[0]}",
+            "give either the stiffnesses or rock_properties (both only in a scene the rock laboratory resolved)",
+        )
+
+
 def _build(raw: dict[str, Any]) -> Scene:
     names = list(raw["materials"])
-    materials = {n: Material(name=n, **m) for n, m in raw["materials"].items()}
+    materials = {n: Material(name=n, **{**dict.fromkeys(STIFFNESS_KEYS), **m}) for n, m in raw["materials"].items()}
     layers = []
     bottom = 0.0
     for layer in raw["layers"]:

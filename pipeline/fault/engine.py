@@ -675,6 +675,24 @@ class DEMEngine:
         self._rebuild_and_forces()
         self._check_flags()
 
+    def set_wall_motion(self, a0: np.ndarray, b0: np.ndarray, a1: np.ndarray, b1: np.ndarray) -> None:
+        """Re-anchor the boundary segments: from now on ``p0(s) = a0 + b0 s``, ``p1(s) = a1 + b1 s``.
+
+        For boundaries under feedback control (the servo-controlled walls of the rock
+        laboratory, :mod:`pipeline.calibrate`), set between batches. Arrays are (n_wall, 2)
+        in segment order. The end-point rates may not exceed those the engine was built with
+        (``Boundaries.speed_per_slip`` sizes the in-batch neighbour check); a neighbour
+        rebuild is requested.
+        """
+        rows = {"a0": a0, "b0": b0, "a1": a1, "b1": b1}
+        limit = self.boundaries.speed_per_slip * (1.0 + 1e-9)
+        for name, val in rows.items():
+            val = np.asarray(val, np.float64).reshape(self.n_wall, 2)
+            if name[0] == "b" and np.any(np.hypot(val[:, 0], val[:, 1]) > limit):
+                raise DEMError(f"wall end-point rate exceeds the bound {limit:.6g} the engine was built with")
+            self._a["wall_" + name].assign(val.astype(self.np_real))
+        self.force_rebuild()
+
     def evaluate(self) -> np.ndarray:
         """Re-evaluate the forces at the current state (rebuild if due); returns them."""
         self._rebuild_and_forces()

@@ -14,9 +14,19 @@ $defs:
   material:
     type: object
     additionalProperties: false
-    required: [stiffness_repulsion, stiffness_attraction, stiffness_tangential,
-               friction_static, friction_dynamic, particle_density, vp0, rho0]
+    # either the micro-parameters (stiffness_*) or rock_properties, from which the rock
+    # laboratory (pipeline.calibrate) derives K and the bond range r0
+    required: [friction_static, friction_dynamic, particle_density, vp0, rho0]
     properties:
+      rock_properties:
+        type: object
+        additionalProperties: false
+        required: [youngs_modulus]
+        description: "target macro-properties (2D, per metre of thickness), measured in the rock laboratory"
+        properties:
+          youngs_modulus: {$ref: "#/$defs/positive", description: "E [Pa]"}
+          tensile_strength: {$ref: "#/$defs/positive", description: "direct tensile strength [Pa]"}
+          cohesion: {$ref: "#/$defs/positive", description: "Mohr-Coulomb cohesion [Pa]"}
       stiffness_repulsion: {$ref: "#/$defs/positive", description: "K_r^- [Pa]"}
       stiffness_attraction: {$ref: "#/$defs/nonnegative", description: "K_r^+ [Pa]"}
       stiffness_tangential: {$ref: "#/$defs/nonnegative", description: "K_t [Pa]"}
@@ -43,6 +53,9 @@ properties:
       distribution: {enum: [uniform], default: uniform, description: "diameters uniform in [min, max]"}
       diameter_min: {$ref: "#/$defs/positive"}
       diameter_max: {$ref: "#/$defs/positive"}
+  calibration:
+    type: object
+    description: "written by the pipeline: rock properties and the micro-parameters derived from them, per material"
   materials:
     type: object
     minProperties: 1

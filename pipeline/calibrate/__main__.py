@@ -1,0 +1,3 @@
+from pipeline.calibrate.driver import main
+
+raise SystemExit(main())
