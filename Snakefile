@@ -37,6 +37,7 @@ include: "workflow/rules/seismic.smk"
 include: "workflow/rules/ensemble.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/study.smk"
+include: "workflow/rules/calibrate.smk"
 
 
 rule all:

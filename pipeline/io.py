@@ -112,6 +112,10 @@ def provenance(
         attrs["scene"] = scene.to_yaml()
         attrs["scene_name"] = scene.name
         attrs["scene_sha256"] = scene.sha256
+        if "calibration" in scene.raw:  # rock properties and the micro-parameters derived from them
+            import json
+
+            attrs["calibration"] = json.dumps(scene.raw["calibration"], sort_keys=True)
     if realization is not None:
         attrs["realization"] = int(realization)
         if seed is None and scene is not None:

@@ -33,6 +33,10 @@ def _run(args: argparse.Namespace) -> None:
         source = "--scene-text"
     if args.write is not None:
         out = Path(args.write)
+        if scene.uncalibrated_materials:  # materials stated as rock properties: derive K and r0
+            from pipeline.calibrate.inversion import resolve_scene
+
+            scene = resolve_scene(scene, cache_dir=out.parent / "calibration")
         out.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
         with os.fdopen(fd, "w") as fh:

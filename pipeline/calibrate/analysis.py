@@ -76,14 +76,17 @@ def elastic_constants(
     return float(1.0 / s), float(t / s)
 
 
-def peak_and_residual(eps_a: np.ndarray, sigma_a: np.ndarray, sigma_l: np.ndarray) -> tuple[float, float, float]:
-    """Peak axial stress sigma_1 [Pa], residual sigma_1 [Pa] and the axial strain at peak.
+def peak_and_residual(eps_a: np.ndarray, sigma_a: np.ndarray, sigma_l: np.ndarray) -> tuple[float, float, float, bool]:
+    """Peak axial stress sigma_1 [Pa], residual sigma_1 [Pa], the axial strain at peak, and
+    whether the peak was reached (it lies before the last :data:`RESIDUAL_TAIL` of the strain
+    range; otherwise the "peak" is the largest stress of a still hardening curve).
 
     The residual is the mean over the last :data:`RESIDUAL_TAIL` of the strain range.
     """
     peak = int(np.argmax(sigma_a - sigma_l))
     tail = eps_a >= eps_a[-1] - RESIDUAL_TAIL * (eps_a[-1] - eps_a[0])
-    return float(sigma_a[peak]), float(np.mean(sigma_a[tail])), float(eps_a[peak])
+    reached = not bool(tail[peak])
+    return float(sigma_a[peak]), float(np.mean(sigma_a[tail])), float(eps_a[peak]), reached
 
 
 def mohr_coulomb(sigma_3: np.ndarray, sigma_1: np.ndarray) -> Envelope:

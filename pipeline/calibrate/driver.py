@@ -89,6 +89,15 @@ def calibration_dataset(scene: Scene, settings: LabSettings, results: dict[str, 
             per_seed.std(axis=1, ddof=1) if seeds.size > 1 else np.zeros_like(per_seed[:, 0]),
             {"units": "Pa", "long_name": f"{long_name}, standard deviation over seeds"},
         )
+    ds["peak_reached"] = (
+        ("material", "seed", "confining_fraction"),
+        np.array([[r.peak_reached for r in results[m]] for m in names]).astype(np.int8),
+        {
+            "units": "1",
+            "long_name": "1: the compression peaked before its last tenth of strain; 0: peak_strength is the "
+            "stress at max_axial_strain of a still hardening curve",
+        },
+    )
     ds["confining_pressure"] = (
         ("material", "confining_fraction"),
         np.array([confining_pressures(scene, m, settings) for m in names]),
@@ -188,6 +197,8 @@ def settings_from_args(args: argparse.Namespace) -> LabSettings:
         changes["confining_fractions"] = tuple(args.confining)
     if args.inertial_number is not None:
         changes["inertial_number"] = args.inertial_number
+    if args.max_axial_strain is not None:
+        changes["max_axial_strain"] = args.max_axial_strain
     settings = replace(settings, **changes)
     if len(settings.confining_fractions) < 3:
         raise ConfigError(f"--confining: give at least 3 confining pressures, got {len(settings.confining_fractions)}")
@@ -231,6 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--width-diameters", type=float, help="specimen width in mean diameters (default 16)")
     parser.add_argument("--confining", type=float, nargs="+", help="confining pressures over rho_p phi g H")
     parser.add_argument("--inertial-number", type=float, help="largest inertial number of a compression")
+    parser.add_argument("--max-axial-strain", type=float, help="axial strain at which a compression ends")
     parser.add_argument("--device", default="cpu", help="Warp device (cpu, cuda, cuda:N)")
     parser.add_argument("--no-plot", action="store_true", help="write no figures")
     return parser

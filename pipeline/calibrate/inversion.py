@@ -8,7 +8,8 @@ range ``r0`` from the laboratory (:mod:`pipeline.calibrate.lab`):
 1. start from the hexagonal-lattice relations ``E = 2 K / sqrt(3)`` and
    ``sigma_t = sqrt(3) K r0 / (2 R_mean)``;
 2. measure E and the strength (direct tension for ``tensile_strength``, the Mohr-Coulomb
-   envelope of the biaxial tests for ``cohesion``) on the specimens of :data:`INVERSION_SETTINGS`;
+   envelope of the biaxial tests for ``cohesion``) on the specimens of :data:`INVERSION_SETTINGS`
+   (a tensile target needs only the middle compression, for E);
 3. update with the scalings E ~ K and strength ~ K r0 / R:
    ``K <- K E_target / E``, ``r0 <- r0 (S_target / S) (K_old / K_new)``;
 4. stop once both are within :data:`TOLERANCE` (relative) of their targets, or fail after
@@ -32,6 +33,7 @@ import logging
 import math
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,8 +55,14 @@ MAX_ITERATIONS = 8
 #: Specimens of the inversion: one seed, a smaller specimen than the measurement's default.
 INVERSION_SETTINGS = LabSettings(seeds=(1,), width_diameters=12.0)
 #: Source files whose change invalidates cached calibrations.
-_CODE = ("calibrate/lab.py", "calibrate/analysis.py", "calibrate/measure.py", "calibrate/kernels.py",
-         "fault/engine.py", "fault/kernels.py")
+_CODE = (
+    "calibrate/lab.py",
+    "calibrate/analysis.py",
+    "calibrate/measure.py",
+    "calibrate/kernels.py",
+    "fault/engine.py",
+    "fault/kernels.py",
+)
 
 
 def code_version() -> str:
@@ -107,10 +115,10 @@ def measure_targets(scene: Scene, material: str, settings: LabSettings, device: 
     }
     sigma_3 = confining_pressures(scene, material, settings)
     peaks = np.mean([r.peak_strength for r in results], axis=0)
-    try:
-        out["cohesion"] = mohr_coulomb(sigma_3, peaks).cohesion
-    except ValueError:
-        out["cohesion"] = math.nan
+    out["cohesion"] = math.nan
+    if sigma_3.size >= 2:
+        with contextlib.suppress(ValueError):
+            out["cohesion"] = mohr_coulomb(sigma_3, peaks).cohesion
     return out
 
 
@@ -135,6 +143,10 @@ def invert_material(
     r_mean = 0.25 * (scene.particles.diameter_min + scene.particles.diameter_max)
     stiffness = targets["youngs_modulus"] * math.sqrt(3.0) / 2.0
     bond_range = 2.0 * r_mean * targets[strength_key] / (math.sqrt(3.0) * stiffness)
+    if strength_key == "tensile_strength":  # E needs one compression, the strength none
+        settings = replace(
+            settings, confining_fractions=(settings.confining_fractions[len(settings.confining_fractions) // 2],)
+        )
     history = []
     for it in range(1, MAX_ITERATIONS + 1):
         trial = _with_micro(scene, material, stiffness, bond_range)
@@ -144,7 +156,13 @@ def invert_material(
         history.append({"stiffness": stiffness, "bond_range": bond_range, **got})
         log.info(
             "calibrating %s, iteration %d: K %.4g Pa, r0 %.4g m -> E %+.1f %%, %s %+.1f %%",
-            material, it, stiffness, bond_range, 100 * err_e, strength_key, 100 * err_s,
+            material,
+            it,
+            stiffness,
+            bond_range,
+            100 * err_e,
+            strength_key,
+            100 * err_s,
         )
         if abs(err_e) <= TOLERANCE and abs(err_s) <= TOLERANCE:
             return {

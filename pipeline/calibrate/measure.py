@@ -35,6 +35,7 @@ class SpecimenResult:
     cohesion: float
     friction_angle: float
     peak_strength: np.ndarray
+    peak_reached: np.ndarray
     residual_strength: np.ndarray
     inertial_number: np.ndarray
     wave_ratio: float
@@ -98,21 +99,31 @@ def measure_specimen(
     bonds = lab.bond()
     sigma_3 = confining_pressures(scene, material, settings)
     curves = [lab.biaxial(float(s3)) for s3 in sigma_3]
-    peaks, residuals, inertial = [], [], []
+    peaks, residuals, inertial, peak_reached = [], [], [], []
     for s3, c in zip(sigma_3, curves, strict=True):
         a = c.arrays()
-        peak, residual, _ = peak_and_residual(a["eps_a"], a["sigma_a"], a["sigma_l"])
+        peak, residual, _, reached = peak_and_residual(a["eps_a"], a["sigma_a"], a["sigma_l"])
+        if not reached:
+            log.warning(
+                "material %s seed %d, sigma_3 %.4g Pa: no peak within %.3g axial strain (still hardening)",
+                material,
+                seed,
+                s3,
+                settings.max_axial_strain,
+            )
+        peak_reached.append(reached)
         peaks.append(peak)
         residuals.append(residual)
         inertial.append(c.rate * lab.d_mean * math.sqrt(mat.density / s3))
     mid = curves[len(curves) // 2].arrays()
     youngs, poisson = elastic_constants(mid["sigma_a"], mid["sigma_l"], mid["fit_eps_a"], mid["fit_eps_l"])
-    try:
-        env = mohr_coulomb(sigma_3, np.array(peaks))
-        cohesion, phi = env.cohesion, env.friction_angle
-    except ValueError as exc:
-        log.warning("material %s, seed %d: no Mohr-Coulomb envelope (%s)", material, seed, exc)
-        cohesion, phi = math.nan, math.nan
+    cohesion, phi = math.nan, math.nan
+    if sigma_3.size >= 2:
+        try:
+            env = mohr_coulomb(sigma_3, np.array(peaks))
+            cohesion, phi = env.cohesion, env.friction_angle
+        except ValueError as exc:
+            log.warning("material %s, seed %d: no Mohr-Coulomb envelope (%s)", material, seed, exc)
     # tension ends past four times the breaking strain of the smallest bonded pair
     max_strain = max(4.0 * mat.bond_range / p.diameter_min, 0.005) if mat.bonds else 0.005
     tension = lab.tension(max_strain)
@@ -142,6 +153,7 @@ def measure_specimen(
         cohesion=cohesion,
         friction_angle=phi,
         peak_strength=np.array(peaks),
+        peak_reached=np.array(peak_reached),
         residual_strength=np.array(residuals),
         inertial_number=np.array(inertial),
         wave_ratio=wave_ratio,

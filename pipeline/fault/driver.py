@@ -91,6 +91,11 @@ def build_engine(scene: Scene, packing: xr.Dataset, device: str = "cpu") -> DEME
     fault = scene.fault
     max_throw = max(scene.snapshots.throws)
     r_min = scene.particles.radius_min
+    if scene.uncalibrated_materials:
+        raise ConfigError(
+            f"materials.{scene.uncalibrated_materials[0]}: stated as rock_properties; resolve the scene first "
+            "(python -m pipeline.validate --scene S.yaml --write resolved.yaml)"
+        )
     mats = [
         ContactMaterial(
             m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential, m.friction_static, m.friction_dynamic
