@@ -42,12 +42,25 @@ def test_hex_lattice_elastic_constants():
     lab, n = _lattice_lab(max_axial_strain=0.02, wave_ratio=2e-3)
     bonds = lab.bond()
     assert bonds > 2.5 * lab.n  # every touching pair bonded
-    curve = lab.biaxial(2.0e6).arrays()
+    test = lab.biaxial(2.0e6)
+    curve = test.arrays()
     assert curve["broken"][-1] == 0
     e, nu = elastic_constants(curve["sigma_a"], curve["sigma_l"], curve["fit_eps_a"], curve["fit_eps_l"])
     expected = 2.0 * K / math.sqrt(3.0) * (n - 1) / n
     assert e == pytest.approx(expected, rel=0.08)
     assert nu == pytest.approx(1.0 / 3.0, rel=0.08)
+    # quasi-static: each platen moves at most wave_ratio times the wave speed sqrt(K / rho_p)
+    assert test.wall_speed / lab.wave_speed <= 2e-3 * (1 + 1e-12)
+
+
+def test_compression_rate_obeys_both_quasi_static_caps():
+    lab, _ = _lattice_lab(inertial_number=1e-3, wave_ratio=1e-3)
+    for sigma_3 in (1e3, 1e6, 1e9):
+        rate = lab.compression_rate(sigma_3)
+        inertial = rate * lab.d_mean * math.sqrt(2500.0 / sigma_3)
+        speed = 0.5 * rate * (lab.q[1] - lab.q[0])
+        assert inertial <= 1e-3 * (1 + 1e-12) and speed / lab.wave_speed <= 1e-3 * (1 + 1e-12)
+        assert max(inertial / 1e-3, speed / lab.wave_speed / 1e-3) == pytest.approx(1.0)
 
 
 def test_hex_lattice_tensile_strength():
@@ -180,3 +193,13 @@ def test_inversion_recovers_the_targets(scene_dict, tmp_path):
     again = resolve_scene(scene, cache_dir=tmp_path, settings=st)
     assert again.materials["rock"].stiffness_repulsion == resolved.materials["rock"].stiffness_repulsion
     assert len(list(tmp_path.glob("rock-*.json"))) == 1
+
+
+def test_cli_refuses_fewer_than_three_confining_pressures(tmp_path, capsys):
+    from pipeline.calibrate.driver import main
+    from tests.conftest import DEFAULT_SCENE
+
+    out = tmp_path / "calibration.nc"
+    assert main(["--scene", str(DEFAULT_SCENE), "--out", str(out), "--confining", "0.5", "1.0"]) == 2
+    assert "--confining: give at least 3 confining pressures" in capsys.readouterr().err
+    assert not out.exists()

@@ -1,26 +1,28 @@
 """Micro-parameters from rock properties: the laboratory run backwards, cached per material.
 
 A material may be stated by its target macro-properties (``rock_properties``: Young's modulus
-and a tensile strength or a cohesion) instead of its stiffnesses. The inversion derives one
-stiffness ``K`` (``K_r^- = K_r^+ = K_t = K``, the form of the shipped scenes) and the bond
-range ``r0`` from the laboratory (:mod:`pipeline.calibrate.lab`):
+and a tensile strength or a cohesion) instead of its stiffnesses. The inversion keeps the
+scene's bond range ``r0`` (it decides which pairs are bonded: changing it changes the bond
+network, and the measured strength then jumps by tens of per cent from one r0 to the next)
+and derives the compressive stiffness ``K = K_r^- = K_t`` and the bond stiffness ``K_r^+``, so
+the bond strength is ``K_r^+ r0``:
 
-1. start from the hexagonal-lattice relations ``E = 2 K / sqrt(3)`` and
-   ``sigma_t = sqrt(3) K r0 / (2 R_mean)``;
-2. measure E and the strength (direct tension for ``tensile_strength``, the Mohr-Coulomb
+1. start from the hexagonal-lattice relations scaled by what the laboratory measures on
+   these random packings (:data:`PACKING_E`, :data:`PACKING_STRENGTH`):
+   ``E = PACKING_E 2 K / sqrt(3)``, ``S = PACKING_STRENGTH K_r^+ r0 / (2 R_mean)``;
+2. measure E and the strength S (direct tension for ``tensile_strength``, the Mohr-Coulomb
    envelope of the biaxial tests for ``cohesion``) on the specimens of :data:`INVERSION_SETTINGS`
    (a tensile target needs only the middle compression, for E);
-3. update with the scalings E ~ K and strength ~ K r0 / R:
-   ``K <- K E_target / E``, ``r0 <- r0 (S_target / S) (K_old / K_new)``;
+3. update with the scalings E ~ K and S ~ K_r^+ r0 / R: ``K <- K E_target / E``,
+   ``K_r^+ <- K_r^+ S_target / S``;
 4. stop once both are within :data:`TOLERANCE` (relative) of their targets, or fail after
    :data:`MAX_ITERATIONS`.
 
-The bond range is one number per scene in the engine, so at most one material may state a
-strength. The result is cached as JSON under ``cache_dir`` (written atomically), keyed by the
-material's targets and friction, the packing parameters, the lab settings and the code version
-(the package version and the source of the laboratory and of the engine); the resolved scene
-carries a ``calibration`` record (targets, derived K and r0, the measured values) that every
-output's provenance repeats.
+The result is cached as JSON under ``cache_dir`` (written atomically), keyed by the
+material's targets and friction, the packing parameters and r0, the lab settings and the code
+version (the package version and the source of the laboratory and of the engine); the resolved
+scene carries a ``calibration`` record (targets, derived stiffnesses, r0, the measured values)
+that every output's provenance repeats.
 """
 
 from __future__ import annotations
@@ -54,6 +56,10 @@ TOLERANCE = 0.05
 MAX_ITERATIONS = 8
 #: Specimens of the inversion: one seed, a smaller specimen than the measurement's default.
 INVERSION_SETTINGS = LabSettings(seeds=(1,), width_diameters=12.0)
+#: E of these bonded random packings over the lattice's 2K/sqrt(3) (measured: 0.35-0.38).
+PACKING_E = 0.35
+#: Tensile strength over K_r^+ r0 / (2 R_mean) (measured: 0.26-0.35).
+PACKING_STRENGTH = 0.3
 #: Source files whose change invalidates cached calibrations.
 _CODE = (
     "calibrate/lab.py",
@@ -85,6 +91,7 @@ def cache_key(scene: Scene, material: str, settings: LabSettings) -> str:
         "domain_height": scene.domain.height,
         "gravity": scene.dem.gravity,
         "bonds": scene.dem.bonds,
+        "bond_range": scene.bond_range,
         "friction_on": scene.dem.friction,
         "skin": scene.numerics.skin,
         "neighbour_capacity": scene.numerics.neighbour_capacity,
@@ -95,13 +102,12 @@ def cache_key(scene: Scene, material: str, settings: LabSettings) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
-def _with_micro(scene: Scene, material: str, stiffness: float, bond_range: float) -> Scene:
+def _with_micro(scene: Scene, material: str, stiffness: float, bond_stiffness: float) -> Scene:
     raw = copy.deepcopy(scene.raw)
     mat = raw["materials"][material]
-    for key in ("stiffness_repulsion", "stiffness_attraction", "stiffness_tangential"):
-        mat[key] = float(stiffness)
+    mat["stiffness_repulsion"] = mat["stiffness_tangential"] = float(stiffness)
+    mat["stiffness_attraction"] = float(bond_stiffness)
     mat.pop("rock_properties", None)
-    raw["dem"]["bond_range_factor"] = float(bond_range / scene.particles.radius_min)
     raw.pop("calibration", None)
     return scene_from_dict(raw, source=f"{scene.name} (calibrating {material})")
 
@@ -130,7 +136,7 @@ def invert_material(
     Returns
     -------
     dict
-        ``{"targets", "stiffness", "bond_range", "bond_range_factor", "measured", "iterations", ...}``.
+        ``{"targets", "stiffness", "bond_stiffness", "bond_range", "measured", "iterations", ...}``.
 
     Raises
     ------
@@ -141,25 +147,30 @@ def invert_material(
     targets = dict(scene.materials[material].rock_properties)
     strength_key = "tensile_strength" if "tensile_strength" in targets else "cohesion"
     r_mean = 0.25 * (scene.particles.diameter_min + scene.particles.diameter_max)
-    stiffness = targets["youngs_modulus"] * math.sqrt(3.0) / 2.0
-    bond_range = 2.0 * r_mean * targets[strength_key] / (math.sqrt(3.0) * stiffness)
+    r0 = scene.bond_range
+    if not (scene.dem.bonds and r0 > 0):
+        raise ConfigError(
+            f"materials.{material}.rock_properties: a strength needs bonds (dem.bonds, bond_range_factor > 0)"
+        )
+    stiffness = targets["youngs_modulus"] * math.sqrt(3.0) / 2.0 / PACKING_E
+    bond_stiffness = 2.0 * r_mean * targets[strength_key] / (PACKING_STRENGTH * r0)
     if strength_key == "tensile_strength":  # E needs one compression, the strength none
         settings = replace(
             settings, confining_fractions=(settings.confining_fractions[len(settings.confining_fractions) // 2],)
         )
     history = []
     for it in range(1, MAX_ITERATIONS + 1):
-        trial = _with_micro(scene, material, stiffness, bond_range)
+        trial = _with_micro(scene, material, stiffness, bond_stiffness)
         got = measure_targets(trial, material, settings, device=device)
         err_e = got["youngs_modulus"] / targets["youngs_modulus"] - 1.0
         err_s = got[strength_key] / targets[strength_key] - 1.0
-        history.append({"stiffness": stiffness, "bond_range": bond_range, **got})
+        history.append({"stiffness": stiffness, "bond_stiffness": bond_stiffness, **got})
         log.info(
-            "calibrating %s, iteration %d: K %.4g Pa, r0 %.4g m -> E %+.1f %%, %s %+.1f %%",
+            "calibrating %s, iteration %d: K %.4g Pa, K_r^+ %.4g Pa -> E %+.1f %%, %s %+.1f %%",
             material,
             it,
             stiffness,
-            bond_range,
+            bond_stiffness,
             100 * err_e,
             strength_key,
             100 * err_s,
@@ -168,8 +179,8 @@ def invert_material(
             return {
                 "targets": targets,
                 "stiffness": stiffness,
-                "bond_range": bond_range,
-                "bond_range_factor": bond_range / scene.particles.radius_min,
+                "bond_stiffness": bond_stiffness,
+                "bond_range": r0,
                 "measured": got,
                 "iterations": it,
                 "tolerance": TOLERANCE,
@@ -177,9 +188,8 @@ def invert_material(
             }
         if not (np.isfinite(err_e) and np.isfinite(err_s)):
             break
-        new_k = stiffness * targets["youngs_modulus"] / got["youngs_modulus"]
-        bond_range = bond_range * (targets[strength_key] / got[strength_key]) * (stiffness / new_k)
-        stiffness = new_k
+        stiffness *= targets["youngs_modulus"] / got["youngs_modulus"]
+        bond_stiffness *= targets[strength_key] / got[strength_key]
     raise StageError(
         f"materials.{material}: the rock laboratory did not reach the rock_properties within "
         f"{100 * TOLERANCE:.0f} % in {len(history)} iterations (last: {history[-1]})"
@@ -202,41 +212,31 @@ def _write_json(path: Path, doc: dict) -> None:
 def resolve_scene(
     scene: Scene, cache_dir: str | Path, device: str = "cpu", settings: LabSettings = INVERSION_SETTINGS
 ) -> Scene:
-    """The scene with every material stated as rock properties given its derived K and r0.
+    """The scene with every material stated as rock properties given its derived stiffnesses.
 
     A scene without such materials is returned unchanged. Derived values come from the cache
     when its key matches, else from :func:`invert_material` (then cached).
 
-    Raises
-    ------
-    ConfigError
-        More than one material states rock properties (the bond range is one per scene).
     """
     names = scene.uncalibrated_materials
     if not names:
         return scene
-    if len(names) > 1:
-        raise ConfigError(
-            f"materials: {', '.join(names)} give rock_properties, but the bond range r0 is one per scene: "
-            "state at most one material as rock properties"
-        )
-    name = names[0]
-    key = cache_key(scene, name, settings)
-    path = Path(cache_dir) / f"{name}-{key[:16]}.json"
-    if path.is_file():
-        doc = json.loads(path.read_text())
-        log.info("calibration of %s from the cache %s", name, path)
-    else:
-        doc = invert_material(scene, name, settings, device=device)
-        doc["key"] = key
-        doc["code_version"] = code_version()
-        _write_json(path, doc)
     raw = copy.deepcopy(scene.raw)
-    mat = raw["materials"][name]
-    for k in ("stiffness_repulsion", "stiffness_attraction", "stiffness_tangential"):
-        mat[k] = float(doc["stiffness"])
-    raw["dem"]["bond_range_factor"] = float(doc["bond_range_factor"])
-    record = {k: doc[k] for k in ("targets", "stiffness", "bond_range", "bond_range_factor", "measured", "iterations")}
-    record.update(tolerance=doc["tolerance"], key=doc["key"], code_version=doc["code_version"])
-    raw.setdefault("calibration", {})[name] = record
+    for name in names:
+        key = cache_key(scene, name, settings)
+        path = Path(cache_dir) / f"{name}-{key[:16]}.json"
+        if path.is_file():
+            doc = json.loads(path.read_text())
+            log.info("calibration of %s from the cache %s", name, path)
+        else:
+            doc = invert_material(scene, name, settings, device=device)
+            doc["key"] = key
+            doc["code_version"] = code_version()
+            _write_json(path, doc)
+        mat = raw["materials"][name]
+        mat["stiffness_repulsion"] = mat["stiffness_tangential"] = float(doc["stiffness"])
+        mat["stiffness_attraction"] = float(doc["bond_stiffness"])
+        record = {k: doc[k] for k in ("targets", "stiffness", "bond_stiffness", "bond_range", "measured", "iterations")}
+        record.update(tolerance=doc["tolerance"], key=doc["key"], code_version=doc["code_version"])
+        raw.setdefault("calibration", {})[name] = record
     return scene_from_dict(raw, source=f"{scene.name} (calibrated)")
