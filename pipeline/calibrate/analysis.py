@@ -17,8 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Elastic part of a compression curve: deviator between these fractions of its peak.
-ELASTIC_WINDOW = (0.1, 0.5)
+#: Elastic part of a compression curve: deviator between these fractions of its peak. The
+#: lower part of the rise: on the bonded packings the deviator keeps hardening for several per
+#: cent of strain while bonds break and contacts slide, and a window up to half the peak (PFC's
+#: E50) measured the dilatancy of that hardening (Poisson's ratios above 0.6).
+ELASTIC_WINDOW = (0.05, 0.25)
 #: Residual strength: mean deviator over this last fraction of the axial strain range.
 RESIDUAL_TAIL = 0.1
 
