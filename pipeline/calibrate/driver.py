@@ -239,7 +239,7 @@ def run(args: argparse.Namespace) -> Path:
 def build_parser() -> argparse.ArgumentParser:
     parser = stage_parser("calibrate", __doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", help="specimen packing seeds (default 1 2 3)")
-    parser.add_argument("--width-diameters", type=float, help="specimen width in mean diameters (default 16)")
+    parser.add_argument("--width-diameters", type=float, help="specimen width in mean diameters (default 10)")
     parser.add_argument("--confining", type=float, nargs="+", help="confining pressures over rho_p phi g H")
     parser.add_argument("--inertial-number", type=float, help="largest inertial number of a compression")
     parser.add_argument("--max-axial-strain", type=float, help="axial strain at which a compression ends")

@@ -55,7 +55,7 @@ TOLERANCE = 0.05
 #: Laboratory iterations before the inversion gives up.
 MAX_ITERATIONS = 8
 #: Specimens of the inversion: one seed, a smaller specimen than the measurement's default.
-INVERSION_SETTINGS = LabSettings(seeds=(1,), width_diameters=12.0)
+INVERSION_SETTINGS = LabSettings(seeds=(1,), width_diameters=8.0)
 #: E of these bonded random packings over the lattice's 2K/sqrt(3) (measured: 0.35-0.38).
 PACKING_E = 0.35
 #: Tensile strength over K_r^+ r0 / (2 R_mean) (measured: 0.26-0.35).

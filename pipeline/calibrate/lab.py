@@ -72,7 +72,9 @@ class LabSettings:
         bonds the cover under its own weight: mid-depth is half of it).
     inertial_number : float
         Largest inertial number ``I = eps_rate d_mean sqrt(rho_p / sigma_3)`` of a
-        compression (quasi-static below ~1e-3, GDR MiDi 2004).
+        compression (the dense-flow literature calls I < 1e-3 quasi-static, GDR MiDi 2004;
+        the default 5e-3 keeps a specimen to minutes on 2 CPU cores; pass 1e-3 for the strict
+        limit).
     wave_ratio : float
         Largest wall speed over the wave speed ``sqrt(K / rho_p)``.
     max_axial_strain : float
@@ -91,14 +93,14 @@ class LabSettings:
         Thickness of each grip of the tension test, in largest diameters.
     """
 
-    width_diameters: float = 16.0
+    width_diameters: float = 10.0
     aspect: float = 2.0
     seeds: tuple[int, ...] = (1, 2, 3)
     confining_fractions: tuple[float, ...] = (0.25, 0.5, 1.0)
     bonding_fraction: float = 0.5
-    inertial_number: float = 1.0e-3
+    inertial_number: float = 5.0e-3
     wave_ratio: float = 1.0e-3
-    max_axial_strain: float = 0.03
+    max_axial_strain: float = 0.06
     damping_ratio: float = 0.02
     servo_gain: float = 0.5
     stress_tolerance: float = 0.01
