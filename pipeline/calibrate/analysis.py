@@ -17,11 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Elastic part of a compression curve: deviator between these fractions of its peak. The
-#: lower part of the rise: on the bonded packings the deviator keeps hardening for several per
-#: cent of strain while bonds break and contacts slide, and a window up to half the peak (PFC's
-#: E50) measured the dilatancy of that hardening (Poisson's ratios above 0.6).
-ELASTIC_WINDOW = (0.05, 0.25)
+#: Elastic part of a compression curve: the samples before BREAKAGE_FRACTION of the bonds
+#: have broken (on the bonded packings the deviator keeps hardening for several per cent of
+#: strain while bonds break and contacts slide; a window up to half of that peak, PFC's E50,
+#: measured the dilatancy of the hardening), and within them the deviator rise between these
+#: fractions of its largest value.
+ELASTIC_WINDOW = (0.1, 0.5)
+BREAKAGE_FRACTION = 0.02
 #: Residual strength: mean deviator over this last fraction of the axial strain range.
 RESIDUAL_TAIL = 0.1
 
@@ -113,6 +115,13 @@ def mohr_coulomb(sigma_3: np.ndarray, sigma_1: np.ndarray) -> Envelope:
     phi = math.asin(sin_phi)
     cohesion = intercept * (1.0 - sin_phi) / (2.0 * math.cos(phi))
     return Envelope(float(cohesion), float(math.degrees(phi)), float(intercept), float(slope))
+
+
+def elastic_end(broken: np.ndarray, bonds: int, fraction: float = BREAKAGE_FRACTION) -> int:
+    """Number of leading samples before ``fraction`` of the ``bonds`` have broken (all if none)."""
+    broken = np.asarray(broken)
+    past = np.nonzero(broken - broken[0] > fraction * max(bonds, 1))[0]
+    return int(past[0]) if past.size else int(broken.size)
 
 
 def affine_strain(ref: np.ndarray, cur: np.ndarray) -> np.ndarray:

@@ -8,7 +8,9 @@ and sets each wall's velocity:
 
 * a wall under stress control moves outward at ``v = G (sigma - sigma_target)``, with the gain
   ``G = alpha L / (N_c K dt_batch)`` (``N_c`` discs touching, ``L`` its loaded length): in one
-  batch the stress error falls by the fraction ``alpha`` if the discs did not move (PFC's servo);
+  batch the stress error falls by the fraction ``alpha`` if the discs did not move (PFC's servo),
+  plus an integral term (:data:`INTEGRAL_FRACTION`) that removes the lag error of a wall that
+  must keep moving (a dilating specimen);
 * a platen under strain control moves inward at a constant speed.
 
 Every wall speed is capped: ``v <= v_max`` keeps the loading quasi-static (see
@@ -44,6 +46,8 @@ from pipeline.fault.engine import ContactMaterial, DEMEngine
 BOTTOM, TOP, LEFT, RIGHT = 0, 1, 2, 3
 #: Outward unit normal of each wall (bottom, top, left, right).
 OUTWARD = np.array([[0.0, -1.0], [0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]])
+#: Integral action of the servo: fraction of the proportional speed accumulated per batch.
+INTEGRAL_FRACTION = 0.1
 #: Inertia factor of the grip discs of the tension test (their acceleration is negligible).
 GRIP_MASS_FACTOR = 1.0e8
 
@@ -193,6 +197,7 @@ class RockLab:
         xl, xr, zb, zt = (float(v) for v in box)
         self.q = np.array([zb, zt, xl, xr])  # wall coordinate (along its normal) at anchor time
         self.v = np.zeros(4)  # outward wall speeds
+        self.v_int = np.zeros(4)  # integral part of the servo speed (per pair, first wall)
         self.s_anchor = 0.0
         span = max(xr - xl, zt - zb)
         self.extent = (xl - span, xr + span, zb - span, zt + span)
@@ -325,7 +330,12 @@ class RockLab:
                 sigma[list(pair)] = 0.0
             gain = 2.0 * self.settings.servo_gain * lengths[pair[0]] / (touching * self.stiffness * dt)
             mean = 0.5 * (sigma[pair[0]] + sigma[pair[1]])
-            self.v[list(pair)] = float(np.clip(gain * (mean - target), -cap, cap))
+            # proportional + integral: the integral carries the steady wall speed of a specimen
+            # that dilates under load, which a proportional servo follows only with a lag error
+            self.v_int[pair[0]] = float(
+                np.clip(self.v_int[pair[0]] + INTEGRAL_FRACTION * gain * (mean - target), -cap, cap)
+            )
+            self.v[list(pair)] = float(np.clip(gain * (mean - target) + self.v_int[pair[0]], -cap, cap))
         self._set_walls()
         return sigma
 
@@ -370,6 +380,7 @@ class RockLab:
     def _restore(self, state: dict) -> None:
         self.engine.set_state(state["engine"])
         self.q, self.v, self.s_anchor = state["q"].copy(), state["v"].copy(), state["s"]
+        self.v_int[:] = 0.0
         self._set_walls()
 
     def compression_rate(self, sigma_3: float) -> float:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.calibrate.analysis import elastic_constants, mohr_coulomb, peak_and_residual
+from pipeline.calibrate.analysis import elastic_constants, elastic_end, mohr_coulomb, peak_and_residual
 from pipeline.calibrate.lab import Curve, LabSettings, RockLab, SpecimenMaterial
 from pipeline.config import Scene
 from pipeline.fault.engine import ContactMaterial
@@ -116,7 +116,10 @@ def measure_specimen(
         residuals.append(residual)
         inertial.append(c.rate * lab.d_mean * math.sqrt(mat.density / s3))
     mid = curves[len(curves) // 2].arrays()
-    youngs, poisson = elastic_constants(mid["sigma_a"], mid["sigma_l"], mid["fit_eps_a"], mid["fit_eps_l"])
+    end = max(elastic_end(mid["broken"], bonds), 8)
+    youngs, poisson = elastic_constants(
+        mid["sigma_a"][:end], mid["sigma_l"][:end], mid["fit_eps_a"][:end], mid["fit_eps_l"][:end]
+    )
     cohesion, phi = math.nan, math.nan
     if sigma_3.size >= 2:
         try:
