@@ -145,6 +145,15 @@ def test_small_normal_fault_run(case, tmp_path):
     ):
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
     assert ds.attrs["settle_steps"] > 0 and ds.attrs["settle_ke_ratio"] < 1e-3
+    # settling and the relaxation after bonding end in static equilibrium, and say so
+    tol = scene.numerics.settle_force_ratio
+    assert ds.attrs["settle_force_ratio_tolerance"] == tol
+    assert 0 < ds.attrs["settle_force_ratio"] < tol and 0 < ds.attrs["relax_force_ratio"] < tol
+    # bonds are born at rest length: pairs with a gap start in tension, the energy jumps
+    assert ds.attrs["elastic_energy_bonded"] > ds.attrs["elastic_energy_settled"]
+    assert ds.attrs["relax_steps"] % driver.CHUNK == 0  # 0 if bonding left it in equilibrium
+    assert ds.attrs["elastic_energy_relaxed"] == pytest.approx(ds["elastic_energy"].values[0], rel=1e-12)
+    assert ds.attrs["settle_damping"] > 1e3 * ds.attrs["fault_damping"] > 0
     assert ds.attrs["n_bonds_initial"] > 2 * ds.sizes["particle"]
     tau, rate, dip = ds.attrs["timestep"], scene.fault.rate, math.radians(scene.fault.dip)
     # the boundary reached each throw to within one step's slip
@@ -156,7 +165,10 @@ def test_small_normal_fault_run(case, tmp_path):
     hanging = x0 > trace + 15.0
     footwall = x0 < X0 - 15.0
     assert hanging.sum() > 100 and footwall.sum() > 100
-    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.05)
+    # 10 %: with the Coulomb cap reset to the dynamic limit, a crack sliding slowly re-sticks
+    # after each reset (its mean friction lies between mu_d and mu_s), and this 30 m block
+    # hangs on the crack 0.3 m behind the base at 4 m of throw (measured 3.70 m)
+    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.10)
     assert np.abs(np.mean(dz[footwall])) < 0.05 * THROWS[-1]
     broken = ds["broken_bonds"].values[-1] > 0
     assert ds["broken_bonds_total"].values[0] == 0 and ds["broken_bonds_total"].values[-1] > 5

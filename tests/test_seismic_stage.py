@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,8 @@ import xarray as xr
 import yaml
 from devito import configuration
 
-from pipeline.seismic.driver import main
-from pipeline.seismic.model import resample_model
+from pipeline.seismic.driver import main, simulate
+from pipeline.seismic.model import FDModel, resample_model
 from pipeline.seismic.plot import plot_gather
 from pipeline.seismic.segy import COORD_SCALAR, segy_paths
 
@@ -52,6 +53,12 @@ def fault_model(throws=(0.0, 6.0, 12.0)) -> xr.Dataset:
     )
 
 
+@pytest.fixture(autouse=True)
+def _operator_cache(tmp_path_factory, monkeypatch):
+    """The stage's on-disk operator cache in a directory of this test session."""
+    monkeypatch.setenv("FAULTDEM_OPERATOR_CACHE", str(tmp_path_factory.getbasetemp() / "operators"))
+
+
 @pytest.fixture()
 def model_path(tmp_path) -> Path:
     path = tmp_path / "model.nc"
@@ -84,6 +91,12 @@ def test_stage_writes_shots_and_segy_round_trip(tmp_path, scene_dict, model_path
     assert ds.attrs["dt"] == pytest.approx(112e-6) and ds.attrs["dt_vmax"] == 3750.0 and ds.attrs["vp_max"] == 3000.0
     assert ds.attrs["space_order"] == 4
     assert ds.attrs["resampled"] == 1  # 2 m model cells onto the 1 m FD grid
+    # Devito's operator time apart from the one-off costs and the stage's own time
+    a = ds.attrs
+    assert 0 < a["operator_seconds"] <= a["wall_seconds"] <= a["stage_seconds"]
+    assert a["operator_source"] in ("built", "cache", "in-process")
+    for name in ("operator_build_seconds", "operator_compile_seconds", "operator_cache_load_seconds"):
+        assert a[name] >= 0
     np.testing.assert_allclose(ds["source_x"], [60.0, 180.0])
     # footwall shot 2 m below the initial surface, hanging-wall shot 2 m below the dropped one
     np.testing.assert_allclose(ds["source_depth"], [2.0, 14.0])
@@ -184,3 +197,46 @@ def test_resample_model_piecewise_and_surface():
     # a node on a cell edge takes the cell below it: node depth 2 m is the second cell row
     cells = ds["vp"].values[::-1]  # top row first
     assert fdm.vp[30, 2] == cells[1, 15]
+
+
+@dataclass(frozen=True)
+class _Survey:
+    """The acquisition fields :func:`simulate` reads (the default scene's, on a short record)."""
+
+    shot_x: tuple = (40.0,)
+    source_depth: float = 2.0
+    receiver_x: tuple = (40.0, 60.0, 80.0, 120.0)
+    receiver_depth: float = 2.0
+    peak_frequency: float = 40.0
+    record_length: float = 0.06
+    components: tuple = ("pressure",)
+    physics: str = "acoustic"
+    dx: float = 1.0
+    space_order: int = 4
+    min_points_per_wavelength: float = 6.0
+    absorbing_width: float = 20.0
+    top: str = "free_surface"
+
+
+@pytest.mark.parametrize("physics", ["acoustic", "elastic"])
+def test_survey_under_air_equals_survey_without_air(physics):
+    """A survey 2 m below the rock surface under 12 m of air (the subsided hanging wall of the
+    default scene) records the direct wave and its surface ghost (one pulse at this depth)
+    as the same survey 2 m below a flat free surface without air: peak amplitude within 1 %
+    and peak time within one sample on every trace (measured: equal to float32 rounding,
+    acoustic; 0.3 % and 0 samples, elastic). Sources and receivers measured from the last
+    air node instead gave 2.1 times the amplitude."""
+    survey, nx, rock, air = _Survey(physics=physics), 161, 41, 12
+    traces, depths = [], []
+    for n_air in (0, air):
+        vp = np.full((nx, rock + n_air), 3000.0)
+        rho = np.full(vp.shape, 2300.0)
+        vp[:, :n_air] = rho[:, :n_air] = 0.0
+        fdm = FDModel(vp, vp / np.sqrt(3.0), rho, 0.0, 0.0, 1.0, (1.0, 1.0))
+        result = simulate(fdm, survey, vmax=3750.0)
+        traces.append(result["traces"][0, 0])
+        depths.append((result["source_depth"][0], result["receiver_depth"]))
+    assert depths[1][0] == depths[0][0] + air and np.allclose(depths[1][1], depths[0][1] + air)
+    for flat, under_air in zip(*traces, strict=True):
+        assert abs(np.abs(under_air).max() / np.abs(flat).max() - 1) < 1e-2
+        assert abs(int(np.argmax(np.abs(under_air))) - int(np.argmax(np.abs(flat)))) <= 1

@@ -6,8 +6,15 @@ scene's ``acquisition.dx`` over the region of interest (the model window), check
 largest velocity, build one solver, run every shot with it, write ``shots.nc``.
 
 Sources and receivers sit ``source_depth`` / ``receivers.depth`` below the *local* free
-surface (the first non-air node of their column), so a survey follows the fault scarp; where
-nothing has subsided that is the nominal depth below the initial surface.
+surface (the first non-air node of their column, where both solvers put the surface: the
+acoustic ``p = 0`` node, the elastic free-surface node, like the flat surface row), so a
+survey follows the fault scarp; where nothing has subsided that is the nominal depth below
+the initial surface.
+
+Cost: a solver is built once per configuration and process, and an on-disk operator cache
+(:mod:`pipeline.seismic.opcache`) lets a later process load the built Operator instead of
+lowering it again. ``shots.nc`` records Devito's operator time apart from the build, compile,
+cache-load and stage times; the logged throughput uses the operator time.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import xarray as xr
 
 from pipeline.seismic.analytic import ricker, ricker_upper_frequency, zero_dc
 from pipeline.seismic.model import FDModel, resample_model
+from pipeline.seismic.opcache import OperatorCache
 from pipeline.seismic.solver import (
     DispersionError,
     GridLayout,
@@ -37,24 +45,23 @@ log = logging.getLogger("pipeline.seismic")
 
 __all__ = ["main", "run", "select_model", "scene_vmax", "simulate", "shots_dataset"]
 
-#: Largest factor of the paper's quadratic law: Vp(e = -1) = 1.25 Vp0.
-VP_LAW_MAX_FACTOR = 1.25
-
 _SOLVERS: dict[tuple, Solver] = {}
 
 
 def scene_vmax(scene) -> float:
     """Upper bound of Vp over every realization of a scene [m/s].
 
-    ``1.25 * max(vp0)`` (the quadratic law's maximum, at eps_v = -1), and the fill above the
-    surface (water 1500 m/s; rock: the top layer's vp0). dt is fixed from this bound, so all
-    realizations of a scene share dt, the time axis and one compiled Operator.
+    Asked of the rock-physics stage's own law and fill (:mod:`pipeline.rockphys`): the
+    largest Vp of the P-velocity law over its strain range for every material (the paper's
+    quadratic law: ``1.25 vp0`` at ``e = -1``) and the fill above the surface (water
+    1500 m/s; rock: the top layer's vp0). dt is fixed from this bound, so all realizations
+    of a scene share dt, the time axis and one compiled Operator.
     """
-    v = VP_LAW_MAX_FACTOR * max(m.vp0 for m in scene.materials.values())
-    fill = scene.rockphys.fill_above_surface
-    if fill == "water":
-        v = max(v, 1500.0)
-    return float(v)
+    from pipeline.rockphys import STRAIN_LIMITS, fill_values, vp_paper_quadratic
+
+    strain = np.linspace(STRAIN_LIMITS[0], STRAIN_LIMITS[1], 2001)  # both ends included
+    v = max(float(np.max(vp_paper_quadratic(strain, m.vp0))) for m in scene.materials.values())
+    return float(max(v, fill_values(scene)[0]))
 
 
 MODEL_SPEC = {"vp": ("m s-1",), "vs": ("m s-1",), "rho": ("kg m-3",)}
@@ -113,6 +120,7 @@ def simulate(
     allow_coarse: bool = False,
     shot_x: Sequence[float] | None = None,
     vmax: float | None = None,
+    cache: OperatorCache | None = None,
 ) -> dict:
     """Run every shot of an acquisition on one FD model with one solver.
 
@@ -132,12 +140,16 @@ def simulate(
         Velocity that fixes dt and the C-PML (default: the model's largest Vp); the driver
         passes :func:`scene_vmax` so that every realization uses the same dt. A model faster
         than it raises ValueError.
+    cache : OperatorCache, optional
+        On-disk Operator cache for a solver this process has not built yet.
 
     Returns
     -------
     dict
         ``traces`` (shot, component, receiver, time), geometry, ``wavelet``, ``time`` and
-        ``settings`` (solver parameters and timings).
+        ``settings`` (solver parameters and timings: ``operator_seconds``, Devito's run time
+        of the shots; ``wall_seconds``, from solver set-up to the last shot, with the
+        build/compile/cache load of a new solver, recorded apart).
 
     Raises
     ------
@@ -166,22 +178,34 @@ def simulate(
     r_depth = fdm.surface_depth(rx) + acq.receiver_depth
     comps = tuple(acq.components)
     key = (physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads)
+    t_start = time.perf_counter()
     solver = _SOLVERS.get(key)
+    reused = solver is not None
     if solver is None:  # one solver (one Operator) per configuration and process
-        solver = _SOLVERS[key] = Solver(physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads)
+        solver = _SOLVERS[key] = Solver(
+            physics, layout, so, dt, nt, vmax, f0, rx.size, comps, nthreads=nthreads, cache=cache
+        )
+    op_before = solver.operator_seconds
     solver.set_model(layout.pad(fdm.vp), layout.pad(fdm.vs), layout.pad(fdm.rho))
     time_axis = dt * np.arange(nt)
     wavelet = zero_dc(ricker(time_axis, f0), dt, f0)
     traces = np.zeros((sx.size, len(comps), rx.size, nt), dtype=np.float32)
     rec_xz = np.column_stack([rx, r_depth])
-    t_start = time.perf_counter()
     for k in range(sx.size):
         t0 = time.perf_counter()
         out = solver.shot((sx[k], s_depth[k]), rec_xz, wavelet)
         for c, comp in enumerate(comps):
             traces[k, c] = out[comp]
-        log.info("shot %d/%d at x = %.1f m: %.2f s", k + 1, sx.size, sx[k], time.perf_counter() - t0)
+        log.info(
+            "shot %d/%d at x = %.1f m: %.2f s (operator %.3f s)",
+            k + 1,
+            sx.size,
+            sx[k],
+            time.perf_counter() - t0,
+            solver.last_operator_seconds,
+        )
     wall = time.perf_counter() - t_start
+    operator_seconds = solver.operator_seconds - op_before
     nx, nz = layout.shape
     settings = {
         "physics": physics,
@@ -208,8 +232,10 @@ def simulate(
         "free_surface_method": "image method (acoustic); stress imaging (elastic)"
         if acq.top == "free_surface"
         else "none",
-        "air_treatment": "vacuum (zero buoyancy and moduli) in nodes with vp <= 0 or rho <= 0; "
-        "elastic: top rock node of each column treated as a free-surface node",
+        "air_treatment": "vacuum (zero buoyancy and moduli) in nodes with vp <= 0 or rho <= 0; the free "
+        "surface on the rock nodes next to vacuum (acoustic: p = 0 there and the image method in "
+        "columns open to the sky; elastic: free-surface nodes)",
+        "buoyancy_averaging": "1/mean(rho) of the two nodes at each velocity node",
         "source_type": solver.source,
         "grid_shape": f"{nx} {nz}",
         "region_of_interest": f"x {layout.x0:g} to {layout.x0 + (layout.nx_roi - 1) * fdm.dx:g} m, "
@@ -217,7 +243,12 @@ def simulate(
         "model_spacing": f"{fdm.model_spacing[0]:g} {fdm.model_spacing[1]:g}",
         "resampled": int(not np.allclose(fdm.model_spacing, fdm.dx)),
         "nthreads": nthreads,
-        "operator_build_seconds": float(solver.build_seconds or 0.0),
+        # the solver's one-off costs are paid by the first model that uses it in a process
+        "operator_source": "in-process" if reused else solver.operator_source,
+        "operator_build_seconds": 0.0 if reused else solver.build_seconds,
+        "operator_compile_seconds": 0.0 if reused else solver.compile_seconds,
+        "operator_cache_load_seconds": 0.0 if reused else solver.cache_load_seconds,
+        "operator_seconds": operator_seconds,
         "wall_seconds": wall,
         "grid_point_updates": float(nx * nz) * nt * sx.size,
         "source_depth_nominal": float(acq.source_depth),
@@ -301,6 +332,7 @@ def shots_dataset(result: dict, throw: float | None = None) -> xr.Dataset:
 
 def run(args: argparse.Namespace) -> Path:
     """Do the stage's work for parsed arguments (see :func:`main`)."""
+    stage_start = time.perf_counter()
     from devito import configuration
 
     from pipeline.config import ConfigError, load_scene
@@ -326,11 +358,20 @@ def run(args: argparse.Namespace) -> Path:
         raise InputError(f"{args.input}: {exc}") from None
     nthreads = args.threads or int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
     try:
-        result = simulate(fdm, acq, nthreads=nthreads, allow_coarse=args.allow_coarse, vmax=scene_vmax(scene))
+        result = simulate(
+            fdm,
+            acq,
+            nthreads=nthreads,
+            allow_coarse=args.allow_coarse,
+            vmax=scene_vmax(scene),
+            cache=OperatorCache.default(),
+        )
     except DispersionError as exc:
         raise ConfigError(f"acquisition.dx: {exc}") from None
     except ValueError as exc:
         raise ConfigError(f"acquisition: {exc}") from None
+    # everything of this stage but writing the file (import of the stage's modules included)
+    result["settings"]["stage_seconds"] = time.perf_counter() - stage_start
     ds = shots_dataset(result, throw)
     realization, seed = getattr(args, "realization", None), None
     with xr.open_dataset(args.input) as model_attrs:  # provenance carried down the chain
@@ -347,15 +388,22 @@ def run(args: argparse.Namespace) -> Path:
         write_segy(ds, args.segy)
     s = result["settings"]
     log.info(
-        "%s so%d dx=%g m dt=%.3g s nt=%d, %d shots, %.1f s, %.3g Mpt/s -> %s",
+        "%s so%d dx=%g m dt=%.3g s nt=%d, %d shots: operator %.2f s (%.3g Mpt/s, %d thread(s)), "
+        "operator %s (build %.2f s, compile %.2f s, cache load %.2f s), stage %.2f s -> %s",
         s["physics"],
         s["space_order"],
         s["dx"],
         s["dt"],
         s["nt"],
         len(result["source_x"]),
-        s["wall_seconds"],
-        s["grid_point_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,
+        s["operator_seconds"],
+        s["grid_point_updates"] / max(s["operator_seconds"], 1e-9) / 1e6,
+        s["nthreads"],
+        s["operator_source"],
+        s["operator_build_seconds"],
+        s["operator_compile_seconds"],
+        s["operator_cache_load_seconds"],
+        s["stage_seconds"],
         out,
     )
     return out
