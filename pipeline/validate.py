@@ -33,7 +33,7 @@ def _run(args: argparse.Namespace) -> None:
         source = "--scene-text"
     if args.write is not None:
         out = Path(args.write)
-        if scene.uncalibrated_materials:  # materials stated as rock properties: derive K and r0
+        if scene.uncalibrated_materials:  # materials stated as rock properties: derive their stiffnesses
             from pipeline.calibrate.inversion import resolve_scene
 
             scene = resolve_scene(scene, cache_dir=out.parent / "calibration")
