@@ -153,6 +153,7 @@ def _small_scene(scene_dict: dict, bonds: bool) -> object:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="the laboratory overestimates unbonded strength: measured c = 0.47-0.81 MPa, sigma_1 / sigma_3 = 23 "
     "at sigma_3 = 0.3 MPa (8-diameter specimen, I = 5e-3); cause not found yet",
 )
