@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 
 import yaml
 
@@ -29,6 +30,10 @@ def _run(args: argparse.Namespace) -> None:
         scene = scene_from_dict(data, source="--scene-text")
         source = "--scene-text"
     if args.write is not None:
+        if scene.uncalibrated_materials:  # materials stated as rock properties: derive their stiffnesses
+            from pipeline.calibrate.inversion import resolve_scene
+
+            scene = resolve_scene(scene, cache_dir=Path(args.write).parent / "calibration")
         atomic_write_text(args.write, f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n" + scene.to_yaml())
     print(
         f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "

@@ -20,9 +20,19 @@ $defs:
   material:
     type: object
     additionalProperties: false
-    required: [stiffness_repulsion, stiffness_attraction, stiffness_tangential,
-               friction_static, friction_dynamic, particle_density, vp0, rho0]
+    # either the micro-parameters (stiffness_*) or rock_properties, from which the rock
+    # laboratory (pipeline.calibrate) derives K and the bond range r0
+    required: [friction_static, friction_dynamic, particle_density, vp0, rho0]
     properties:
+      rock_properties:
+        type: object
+        additionalProperties: false
+        required: [youngs_modulus]
+        description: "target macro-properties (2D, per metre of thickness), measured in the rock laboratory"
+        properties:
+          youngs_modulus: {$ref: "#/$defs/positive", description: "E [Pa]"}
+          tensile_strength: {$ref: "#/$defs/positive", description: "direct tensile strength [Pa]"}
+          cohesion: {$ref: "#/$defs/positive", description: "Mohr-Coulomb cohesion [Pa]"}
       stiffness_repulsion: {$ref: "#/$defs/stiffness", exclusiveMinimum: 0, description: "K_r^- [Pa]"}
       stiffness_attraction: {$ref: "#/$defs/stiffness", description: "K_r^+ [Pa]"}
       stiffness_tangential: {$ref: "#/$defs/stiffness", description: "K_t [Pa]"}
@@ -52,6 +62,9 @@ properties:
       distribution: {enum: [uniform], default: uniform, description: "diameters uniform in [min, max]"}
       diameter_min: {$ref: "#/$defs/length"}
       diameter_max: {$ref: "#/$defs/length"}
+  calibration:
+    type: object
+    description: "written by the pipeline: rock properties and the micro-parameters derived from them, per material"
   materials:
     type: object
     minProperties: 1
