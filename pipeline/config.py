@@ -669,6 +669,17 @@ def _nodes(extent: float, step: float) -> float:
     return float(_ratio(extent, step) // 1.0) + 1.0 if step > 0.0 else math.inf
 
 
+def _stiffness_bound(material: dict[str, Any]) -> float:
+    """Largest contact stiffness of a material [Pa]; for rock properties, an upper estimate from E.
+
+    The rock laboratory measures E ~ 0.6 K on the shipped packings (a hexagonal lattice of normal
+    springs has E = 2K/sqrt(3)); 2E bounds K from above, so the time step is not overestimated.
+    """
+    if "stiffness_repulsion" in material:
+        return max(material[k] for k in STIFFNESS_KEYS)
+    return 2.0 * material["rock_properties"]["youngs_modulus"]
+
+
 def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
     """Estimate particle count, DEM steps, grid points and memory of a validated raw scene."""
     d, p, num = raw["domain"], raw["particles"], raw["numerics"]
@@ -677,7 +688,7 @@ def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
     particles = _ratio(PACKING_FRACTION * d["width"] * d["height"], math.pi * mean_r2)
     r_min = 0.5 * dmin
     mats = raw["materials"].values()
-    k_max = max(max(m["stiffness_repulsion"], m["stiffness_attraction"], m["stiffness_tangential"]) for m in mats)
+    k_max = max(_stiffness_bound(m) for m in mats)
     m_min = min(m["particle_density"] for m in mats) * math.pi * r_min * r_min * num["mass_scaling"]
     tau = num["dt_safety"] * math.sqrt(_ratio(m_min, k_max))
     f = raw["fault"]
