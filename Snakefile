@@ -5,7 +5,7 @@
 import os
 import sys
 
-from snakemake.utils import min_version, validate
+from snakemake.utils import min_version
 
 min_version("8.0")
 
@@ -17,7 +17,7 @@ if not config:
 from pipeline.config import coerce_yaml11_floats
 
 coerce_yaml11_floats(config)  # Snakemake's YAML loader reads 7.8e9 as a string
-validate(config, "workflow/schemas/config.schema.yaml")
+# validated (against workflow/schemas/config.schema.yaml and beyond) in workflow/rules/common.smk
 
 
 # Stage commands call `python` of the environment Snakemake runs in.
@@ -28,7 +28,7 @@ report: "workflow/report/workflow.rst"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/scene.smk"
+include: "workflow/rules/study.smk"  # registers its jobs before the stage rules read JOBS
 include: "workflow/rules/pack.smk"
 include: "workflow/rules/fault.smk"
 include: "workflow/rules/grid.smk"
@@ -36,7 +36,6 @@ include: "workflow/rules/rockphys.smk"
 include: "workflow/rules/seismic.smk"
 include: "workflow/rules/ensemble.smk"
 include: "workflow/rules/report.smk"
-include: "workflow/rules/study.smk"
 
 
 rule all:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import math
 import re
@@ -21,10 +22,12 @@ from typing import Any
 import jsonschema
 import yaml
 
+from pipeline import stages
+
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
 
-#: Products a scene may request, in chain order.
-PRODUCTS = ("packing", "dem", "strain", "model", "shots", "ensemble", "report")
+#: Products a scene may request, in chain order (owned by the stage registry).
+PRODUCTS = stages.PRODUCTS
 
 
 class ConfigError(ValueError):
@@ -287,8 +290,12 @@ def read_yaml(path: str | Path) -> Any:
         return yaml.load(fh, Loader=SceneLoader)  # noqa: S506 - SafeLoader subclass
 
 
+@functools.cache
 def _load_schema() -> dict[str, Any]:
-    return read_yaml(SCHEMA_PATH)
+    """The scene schema, read once per process (parsing it dominates a scene's validation)."""
+    schema = read_yaml(SCHEMA_PATH)
+    schema["properties"]["outputs"]["items"] = {"enum": list(PRODUCTS)}  # the registry owns the names
+    return schema
 
 
 def _fill_defaults(validator_class: type) -> type:

@@ -6,8 +6,9 @@ FILES are the per-realization products: ``strain.nc`` (required for every realiz
 ``model.nc`` and, optionally, ``shots.nc`` and ``dem.nc``. Each file is identified by its
 global attributes, not its name: ``stage`` gives the kind (grid -> strain, rockphys -> model,
 seismic -> shots, fault -> dem) and ``realization`` the realization. A kind given for one
-realization must be given for all, at most once each; all files must come from the same
-scene (same ``scene_sha256``) and share the grid, throws and acquisition. packing.nc files
+realization must be given for all, at most once each; each file must agree with the scene on
+the key paths its writer read (:func:`pipeline.stages.sections_read`), and all share the grid,
+throws and acquisition. packing.nc files
 (stage ``pack``) are skipped, so that ``r*/*.nc`` can be passed as it is.
 
 Per-cell statistics (dims ``throw, z, x``)
@@ -74,15 +75,15 @@ import numpy as np
 import xarray as xr
 from numpy.typing import NDArray
 
-from pipeline import metrics
+from pipeline import metrics, stages
 from pipeline.cli import stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
 from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
 
 LOG = logging.getLogger("pipeline.ensemble")
 
-#: Kind of a per-realization file, from its ``stage`` global attribute.
-KIND_OF_STAGE = {"grid": "strain", "rockphys": "model", "seismic": "shots", "fault": "dem"}
+#: Kind (product) of a per-realization file the ensemble reads, from its ``stage`` global attribute.
+KIND_OF_STAGE = {s: stages.stage(s).product for s in stages.stage("ensemble").upstream}
 #: Per-realization files that may be among the inputs (a glob of r<k>/*.nc) but are not read.
 IGNORED_STAGES = {"pack"}
 #: Fields summarised per cell: name -> (kind of file, units, long name).
@@ -142,16 +143,19 @@ class Realization:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list[Realization]:
+def collect_inputs(paths: Iterable[str | Path], scene: Scene | None = None) -> list[Realization]:
     """Group per-realization files by their ``realization`` and ``stage`` attributes.
 
     Parameters
     ----------
     paths : iterable of str or Path
         strain.nc, model.nc, shots.nc, dem.nc files of any realizations, in any order.
-    same_scene : bool
-        Refuse files of different scenes (default). The study turns this off: its cached
-        upstream files come from scenes that differ only in downstream sections.
+    scene : Scene, optional
+        Each file must agree with it on the scene key paths its writer depends on
+        (:func:`pipeline.stages.sections_read`) and on its realization's seed. Without it,
+        the files must agree with the scene recorded in the most downstream of them. Key
+        paths a writer does not read may differ: a seismic edit re-runs only the seismic
+        stage, and its shots.nc then sits beside model.nc files of the earlier scene.
 
     Returns
     -------
@@ -166,7 +170,7 @@ def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list
         some realizations only, or no strain.nc at all.
     """
     groups: dict[int, Realization] = {}
-    scenes: dict[str, Path] = {}
+    recorded: list[tuple[Path, str, dict]] = []
     for raw in paths:
         path = Path(raw)
         if not path.is_file():
@@ -193,13 +197,19 @@ def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list
         entry.files[kind] = path
         if "seed" in attrs:
             entry.seed = int(attrs["seed"])
-        scenes.setdefault(str(attrs.get("scene_sha256", "")), path)
+        if "scene" in attrs:
+            recorded.append((path, str(stage), _recorded_scene(path, attrs["scene"])))
     if not groups:
         raise InputError("no input files")
-    if same_scene and len(scenes) > 1:
-        (_, a), (_, b) = list(scenes.items())[:2]
-        raise InputError(f"{b}: from a different scene than {a} (scene_sha256 differs)")
+    _check_scenes(recorded, scene)
     realizations = [groups[k] for k in sorted(groups)]
+    if scene is not None:
+        for r in realizations:
+            if r.seed is not None and r.index < len(scene.realizations.seeds) and r.seed != scene.seed_of(r.index):
+                raise InputError(
+                    f"{next(iter(r.files.values()))}: realization {r.index} has seed {r.seed}, "
+                    f"the scene's realizations.seeds give {scene.seed_of(r.index)}"
+                )
     kinds = set().union(*(r.files for r in realizations))
     for r in realizations:
         if "strain" not in r.files:
@@ -212,6 +222,36 @@ def collect_inputs(paths: Iterable[str | Path], same_scene: bool = True) -> list
                 f"(other realizations have one; e.g. beside {some})"
             )
     return realizations
+
+
+def _recorded_scene(path: Path, text: str) -> dict:
+    import yaml
+
+    from pipeline.config import SceneLoader
+
+    try:
+        raw = yaml.load(text, Loader=SceneLoader)  # noqa: S506 - SafeLoader subclass
+    except yaml.YAMLError:
+        raise InputError(f"{path}: global attribute 'scene' is not valid YAML") from None
+    if not isinstance(raw, dict):
+        raise InputError(f"{path}: global attribute 'scene' is not a mapping")
+    return raw
+
+
+def _check_scenes(recorded: list[tuple[Path, str, dict]], scene: Scene | None) -> None:
+    """Every file agrees with ``scene`` (or the most downstream file) on what its writer read."""
+    if not recorded:
+        return
+    if scene is not None:
+        reference, ref_raw = "the scene given", scene.raw
+    else:
+        order = [s.name for s in stages.STAGES]
+        ref_path, _, ref_raw = max(recorded, key=lambda item: order.index(item[1]))
+        reference = str(ref_path)
+    for path, stage, raw in recorded:
+        for key in stages.sections_read(stage):
+            if stages.lookup(raw, key) != stages.lookup(ref_raw, key):
+                raise InputError(f"{path}: made with another scene: '{key}' differs from {reference}")
 
 
 _REALIZATION_DIR = re.compile(r"^r(\d+)$")
@@ -896,20 +936,12 @@ def _global_attrs(
 
 def _run(args: argparse.Namespace) -> None:
     scene = load_scene(args.scene)
-    realizations = collect_inputs(args.files)
+    realizations = collect_inputs(args.files, scene)
     with xr.open_dataset(realizations[0].files["strain"], engine="netcdf4") as handle:
-        name, sha = handle.attrs.get("scene_name"), handle.attrs.get("scene_sha256")
+        name = handle.attrs.get("scene_name")
     if name is not None and name != scene.name:
         raise InputError(f"{realizations[0].files['strain']}: from scene '{name}', not '{scene.name}'")
     ds = build_ensemble(scene, realizations)
-    if sha is not None and sha != scene.sha256:
-        LOG.warning(
-            "the inputs were made with a different resolution of scene '%s' (sha256 %s, --scene has %s)",
-            scene.name,
-            sha,
-            scene.sha256,
-        )
-        ds.attrs["inputs_scene_sha256"] = sha
     inputs = [p for r in realizations for p in r.files.values()]
     write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs)
     fin = ds["fault_dip"].isel(throw=-1).values

@@ -2,28 +2,28 @@
 
 A study (``config/studies/*.yaml``, schema ``workflow/schemas/study.schema.yaml``) names a
 base scene, the overrides that make its finest (reference) setting, several seeds, and
-knobs, each a list of settings (dotted scene keys). Every setting runs the chain for every
-seed; results are cached per stage by the scene sections that stage depends on, so a grid
-or seismic knob reuses the DEM runs.
+knobs, each a list of settings (dotted scene keys). Every setting is a scene variant whose
+stages are Snakemake jobs (``snakemake --cores 2 study``, ``workflow/rules/study.smk``): a
+job's folder, ``results/studies/runs/<stage>-<key>/``, is named by the digest of what its
+result depends on (:func:`pipeline.stages.slice_key`), so settings that differ only
+downstream share the upstream runs (a seismic knob reuses the DEM runs), across studies too.
+:func:`plan_study` is the one place that says which job each setting needs; the workflow
+registers those jobs and ``python -m pipeline.study`` reads their files back.
 
-Cost: wall time, peak resident memory (of the stage processes), particle-steps, grid-point
-updates. Error, against the reference's ensemble mean on the reference grid: normalised
-L2 misfit of the ensemble-mean volumetric strain, maximum shear strain and Vp fields;
-fault dip and zone-width error; trace misfit. DEM is chaotic, so particle paths are never
-compared; each error comes with the misfit that seed noise alone would give
-(``*_noise``), so a reader can tell error from noise.
+Cost: wall time and peak resident memory of the stage jobs (their Snakemake benchmark files),
+particle-steps, grid-point updates. Error, against the reference's ensemble mean on the
+reference grid: normalised L2 misfit of the ensemble-mean volumetric strain, maximum shear
+strain and Vp fields; fault dip and zone-width error; trace misfit. DEM is chaotic, so
+particle paths are never compared; each error comes with the misfit that seed noise alone
+would give (``*_noise``), so a reader can tell error from noise.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
+import csv
 import logging
 import math
-import os
-import subprocess
-import sys
-import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -35,22 +35,15 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from pipeline.cli import StageError, stage_entry
+from pipeline import stages
+from pipeline.cli import stage_entry
 from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_yaml, read_yaml_file
-from pipeline.io import read_dataset, write_dataset
+from pipeline.io import InputError, read_dataset, write_dataset
 
 LOG = logging.getLogger("pipeline.study")
 STUDY_SCHEMA = SCHEMA_PATH.with_name("study.schema.yaml")
-
-#: Chain stages in order, the file each writes, and the scene sections its result depends on.
-STAGES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("pack", "packing.nc", ("domain", "particles", "materials", "layers")),
-    ("fault", "dem.nc", ("fault", "snapshots", "dem", "numerics")),
-    ("grid", "strain.nc", ("grid",)),
-    ("rockphys", "model.nc", ("rockphys",)),
-    ("seismic", "shots.nc", ("acquisition",)),
-)
-UPTO = {"strain": "grid", "model": "rockphys", "shots": "seismic"}
+#: Folder (relative to the working directory) of the study jobs, shared by all studies.
+RUNS_DIR = Path("results/studies/runs")
 
 
 @dataclass(frozen=True)
@@ -60,6 +53,7 @@ class Setting:
     knob: str
     label: str
     overrides: dict[str, Any]
+    scene: Scene | None = field(default=None, repr=False, compare=False)  # the variant, once built
 
 
 @dataclass(frozen=True)
@@ -87,43 +81,129 @@ def load_study(path: str | Path) -> Study:
         raise ConfigError(f"{path}: {where}: {errors[0].message}")
     base = load_scene((path.parent / raw["scene"]).resolve())
     reference = dict(raw["reference"])
+    upto = raw.get("upto", "model")
     settings = []
     for knob, spec in raw["knobs"].items():
         for i, overrides in enumerate(spec["settings"]):
             label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in overrides.items())
-            settings.append(Setting(knob, label, dict(overrides)))
             try:
-                _scene_for(base, reference, overrides, raw["seeds"])
+                variant = _scene_for(base, reference, overrides, raw["seeds"], upto)
             except ConfigError as exc:
                 raise ConfigError(f"{path}: knobs.{knob}.settings.{i}: {exc}") from None
+            settings.append(Setting(knob, label, dict(overrides), variant))
     return Study(
         raw["name"],
         raw.get("description", ""),
         base,
         tuple(raw["seeds"]),
-        raw.get("upto", "model"),
+        upto,
         reference,
         tuple(settings),
         path,
     )
 
 
-def _scene_for(base: Scene, reference: dict[str, Any], overrides: dict[str, Any], seeds: Sequence[int]) -> Scene:
-    changes = {**reference, **overrides, "realizations.seeds": list(seeds)}
-    if "acquisition" not in base.raw:
-        changes["outputs"] = [p for p in base.outputs if p != "shots"]
+def last_stage(upto: str) -> str:
+    """The last per-realization stage of a study's ``upto`` product (``model`` -> rockphys)."""
+    return stages.of_product(upto).name
+
+
+def _scene_for(
+    base: Scene, reference: dict[str, Any], overrides: dict[str, Any], seeds: Sequence[int], upto: str
+) -> Scene:
+    """The scene variant of one setting: its chain up to ``upto``, then the ensemble."""
+    chain = stages.chain_to(last_stage(upto))
+    changes = {
+        **reference,
+        **overrides,
+        "realizations.seeds": list(seeds),
+        "outputs": [stages.stage(n).product for n in chain] + ["ensemble"],
+    }
     return base.replace(**changes)
 
 
-def _stage_key(scene: Scene, stage: str, seed: int) -> str:
-    sections: list[str] = []
-    for name, _, deps in STAGES:
-        sections += deps
-        if name == stage:
-            break
-    subset = {s: scene.raw.get(s) for s in sections}
-    text = yaml.safe_dump({"sections": subset, "seed": seed}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+@dataclass(frozen=True)
+class StudyJob:
+    """One stage job a study needs: its folder (named by its slice key) and scene variant."""
+
+    stage: str
+    folder: Path
+    scene: Scene
+    realization: int | None
+    inputs: dict[str, Any]
+
+    @property
+    def output(self) -> Path:
+        return self.folder / stages.stage(self.stage).filename
+
+    @property
+    def scene_file(self) -> Path:
+        return self.folder / "scene.yaml"
+
+    @property
+    def benchmark(self) -> Path:
+        return self.folder / "benchmark" / f"{self.stage}.tsv"
+
+
+@dataclass(frozen=True)
+class SettingPlan:
+    """The jobs of one setting: per seed, stage -> job; and its ensemble job."""
+
+    setting: Setting
+    scene: Scene
+    chains: tuple[dict[str, StudyJob], ...]
+    ensemble: StudyJob
+
+    def files(self) -> list[dict[str, Path]]:
+        """Per seed, stage -> output file."""
+        return [{name: job.output for name, job in chain.items()} for chain in self.chains]
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """Every setting's jobs (the reference first) and the distinct jobs they share."""
+
+    study: Study
+    settings: tuple[SettingPlan, ...]
+    jobs: dict[Path, StudyJob]
+
+    def outputs(self) -> list[Path]:
+        """Every file the study reads: each setting's per-seed files and ensemble."""
+        out = []
+        for plan in self.settings:
+            out += [job.output for chain in plan.chains for job in chain.values()] + [plan.ensemble.output]
+        return list(dict.fromkeys(out))
+
+
+def plan_study(study: Study, runs: Path = RUNS_DIR) -> StudyPlan:
+    """The jobs each setting of ``study`` needs, in folders ``runs/<stage>-<key>``.
+
+    Two settings whose scenes agree on what a stage depends on (:func:`pipeline.stages.slice_of`)
+    get the same job for it.
+    """
+    jobs: dict[Path, StudyJob] = {}
+
+    def job(scene: Scene, name: str, realization: int | None, inputs: dict[str, Any]) -> StudyJob:
+        folder = Path(runs) / f"{name}-{stages.slice_key(scene, name, realization)}"
+        planned = StudyJob(name, folder, scene, realization, inputs)
+        return jobs.setdefault(planned.output, planned)
+
+    chain = stages.chain_to(last_stage(study.upto))
+    plans = []
+    for setting in (Setting("reference", "reference", {}), *study.settings):
+        scene = setting.scene or _scene_for(study.scene, study.reference, setting.overrides, study.seeds, study.upto)
+        chains = []
+        for k in range(len(study.seeds)):
+            by_stage: dict[str, StudyJob] = {}
+            for name in chain:
+                inputs = {stages.stage(u).product: str(by_stage[u].output) for u in stages.stage(name).upstream}
+                by_stage[name] = job(scene, name, k, inputs)
+            chains.append(by_stage)
+        ens_inputs = {
+            stages.stage(u).product: [str(c[u].output) for c in chains] for u in stages.upstream_of("ensemble", scene)
+        }
+        plans.append(SettingPlan(setting, scene, tuple(chains), job(scene, "ensemble", None, ens_inputs)))
+    return StudyPlan(study, tuple(plans), jobs)
 
 
 @dataclass
@@ -137,67 +217,44 @@ class RunCost:
     stage_wall: dict[str, float] = field(default_factory=dict)
 
 
-def _run_stage(cmd: list[str], log_path: Path) -> tuple[float, float]:
-    """Run one stage process; return (wall seconds, peak RSS bytes). StageError on failure."""
-    start = time.perf_counter()
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - start
-    code = os.waitstatus_to_exitcode(status)
-    proc.returncode = code
-    if code != 0:
-        tail = log_path.read_text().strip().splitlines()[-3:]
-        raise StageError(f"{' '.join(cmd[2:4])} failed (exit {code}): {' | '.join(tail)}")
-    return wall, usage.ru_maxrss * 1024.0
+def read_benchmark(path: Path) -> tuple[float, float]:
+    """(wall seconds, peak RSS bytes) of a Snakemake benchmark file; NaN where not measured.
 
-
-def run_chain(scene: Scene, realization: int, cache: Path, upto: str, device: str = "cpu") -> tuple[dict, RunCost]:
-    """Run (or reuse from ``cache``) the chain of one realization up to stage ``upto``.
-
-    Returns the path of each stage's file and the cost of the stages actually run (a
-    cached stage costs what it cost when it ran, read back from its ``.cost`` file).
+    Snakemake samples memory once a second: a job shorter than that has no RSS (NA).
     """
-    seed = scene.seed_of(realization)
-    files: dict[str, Path] = {}
+    try:
+        with open(path, newline="") as fh:
+            row = next(csv.DictReader(fh, delimiter="\t"))
+    except (FileNotFoundError, StopIteration):
+        LOG.warning("%s: no benchmark record; cost not known", path)
+        return float("nan"), float("nan")
+
+    def number(key: str) -> float:
+        try:
+            return float(row.get(key, "NA"))
+        except ValueError:
+            return float("nan")
+
+    return number("s"), number("max_rss") * 1024.0**2  # Snakemake records MiB
+
+
+def chain_cost(chain: dict[str, StudyJob]) -> RunCost:
+    """The cost of one realization's chain, from its jobs' benchmarks and files."""
     cost = RunCost()
-    previous: Path | None = None
-    for stage, filename, _ in STAGES:
-        key = _stage_key(scene, stage, seed)
-        folder = cache / stage / key
-        folder.mkdir(parents=True, exist_ok=True)
-        out = folder / filename
-        cost_file = folder / "cost.yaml"
-        if not (out.exists() and cost_file.exists()):
-            scene_file = folder / "scene.yaml"
-            scene_file.write_text(scene.to_yaml())
-            cmd = [sys.executable, "-m", f"pipeline.{stage}", "--scene", str(scene_file), "--out", str(out)]
-            if stage == "pack":
-                cmd += ["--realization", str(realization)]
-            else:
-                cmd += ["--input", str(previous)]
-            if stage == "fault":
-                cmd += ["--device", device]
-            if stage == "seismic":  # coarse settings are the point of a dx/space-order sweep
-                cmd += ["--threads", "1", "--allow-coarse"]
-            LOG.info("%s seed %d: running %s", scene.name, seed, stage)
-            wall, rss = _run_stage(cmd, folder / f"{stage}.log")
-            cost_file.write_text(yaml.safe_dump({"wall_time": wall, "peak_memory": rss}))
-        measured = yaml.safe_load(cost_file.read_text())
-        cost.stage_wall[stage] = measured["wall_time"]
-        cost.wall_time += measured["wall_time"]
-        cost.peak_memory = max(cost.peak_memory, measured["peak_memory"])
-        files[stage] = out
-        previous = out
-        if stage == UPTO[upto]:
-            break
-    with xr.open_dataset(files["fault"]) as dem:
-        steps = float(dem.attrs.get("steps_total", 0))
-        cost.particle_steps = steps * dem.sizes["particle"]
-    if "seismic" in files:
-        with xr.open_dataset(files["seismic"]) as shots:
+    rss = []
+    for name, job in chain.items():
+        wall, peak = read_benchmark(job.benchmark)
+        cost.stage_wall[name] = wall
+        cost.wall_time += wall
+        rss.append(peak)
+    finite = [r for r in rss if math.isfinite(r)]
+    cost.peak_memory = max(finite) if finite else float("nan")
+    with xr.open_dataset(chain["fault"].output) as dem:
+        cost.particle_steps = float(dem.attrs.get("steps_total", 0)) * dem.sizes["particle"]
+    if "seismic" in chain:
+        with xr.open_dataset(chain["seismic"].output) as shots:
             cost.grid_point_updates = float(shots.attrs.get("grid_point_updates", 0))
-    return files, cost
+    return cost
 
 
 def _final(ds: xr.Dataset, name: str) -> xr.DataArray:
@@ -300,15 +357,6 @@ def trace_misfit(traces: list[tuple[np.ndarray, np.ndarray]], reference: list[tu
     return float(np.linalg.norm((mean - ref_mean)[valid]) / np.linalg.norm(ref_mean[valid]))
 
 
-def ensemble_of(files: list[dict[str, Path]], scene: Scene) -> xr.Dataset:
-    """The ensemble statistics and fault metrics of one setting (:mod:`pipeline.ensemble`)."""
-    from pipeline.ensemble import build_ensemble, collect_inputs
-
-    paths = [chain[stage] for chain in files for stage in ("fault", "grid", "rockphys", "seismic") if stage in chain]
-    # cached upstream files were written under scenes differing only downstream (see _stage_key)
-    return build_ensemble(scene, collect_inputs(paths, same_scene=False))
-
-
 def _final_metric(ens: xr.Dataset, name: str) -> np.ndarray:
     """Per-realization values of metric ``name`` at the final throw (NaN where not fitted)."""
     if name not in ens:
@@ -324,38 +372,38 @@ def _nan_stats(values: np.ndarray) -> tuple[float, float]:
     return mean, std
 
 
-def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
-    """Run every setting of ``study`` (and the reference) and return the study dataset."""
-    cache = workdir / "cache"
-    seeds = study.seeds
-
-    def chains(overrides: dict[str, Any]) -> tuple[list[dict[str, Path]], list[RunCost]]:
-        scene = _scene_for(study.scene, study.reference, overrides, seeds)
-        results = [run_chain(scene, k, cache, study.upto, device) for k in range(len(seeds))]
-        return [r[0] for r in results], [r[1] for r in results]
-
-    ref_files, ref_costs = chains({})
+def evaluate_study(plan: StudyPlan) -> xr.Dataset:
+    """Cost and error of every setting of a planned study whose jobs have all run."""
+    study = plan.study
+    missing = [str(p) for p in plan.outputs() if not Path(p).is_file()]
+    if missing:
+        raise InputError(f"{missing[0]}: no such file ({len(missing)} of the study's files missing; run the workflow)")
+    ref = plan.settings[0]
+    ref_files = ref.files()
     ref_fields = ensemble_fields(ref_files, FIELDS)
     ref_means = {k: _mean(v) for k, v in ref_fields.items()}
     ref_traces = _traces(ref_files)
-    ref_ens = ensemble_of(ref_files, study.scene)
+    ref_ens = read_dataset(ref.ensemble.output)
     ref_dip, _ = _nan_stats(_final_metric(ref_ens, "fault_dip"))
     ref_width, _ = _nan_stats(_final_metric(ref_ens, "fault_zone_width"))
 
     rows: list[dict[str, Any]] = []
-    for setting in (Setting("reference", "reference", {}), *study.settings):
-        files, costs = (ref_files, ref_costs) if setting.knob == "reference" else chains(setting.overrides)
+    for setting_plan in plan.settings:
+        files = setting_plan.files()
+        costs = [chain_cost(chain) for chain in setting_plan.chains]
         fields = ensemble_fields(files, FIELDS)
-        ens = ref_ens if setting.knob == "reference" else ensemble_of(files, study.scene)
+        ens = read_dataset(setting_plan.ensemble.output)
         dip, dip_spread = _nan_stats(_final_metric(ens, "fault_dip"))
         width, width_spread = _nan_stats(_final_metric(ens, "fault_zone_width"))
         row: dict[str, Any] = {
-            "knob": setting.knob,
-            "setting": setting.label,
+            "knob": setting_plan.setting.knob,
+            "setting": setting_plan.setting.label,
             "wall_time": float(np.mean([c.wall_time for c in costs])),
             "dem_wall_time": float(np.mean([c.stage_wall.get("fault", 0.0) for c in costs])),
             "seismic_wall_time": float(np.mean([c.stage_wall.get("seismic", 0.0) for c in costs])),
-            "peak_memory": float(max(c.peak_memory for c in costs)),
+            "peak_memory": float(np.nanmax([c.peak_memory for c in costs]))
+            if any(math.isfinite(c.peak_memory) for c in costs)
+            else float("nan"),
             "particle_steps": float(np.mean([c.particle_steps for c in costs])),
             "grid_point_updates": float(np.mean([c.grid_point_updates for c in costs])),
             "dip": dip,
@@ -368,7 +416,7 @@ def run_study(study: Study, workdir: Path, device: str = "cpu") -> xr.Dataset:
         }
         for var, ref_mean in ref_means.items():
             row[f"{var}_misfit"] = relative_misfit(_mean(fields[var]), ref_mean) if var in fields else float("nan")
-            row[f"{var}_noise"] = noise_floor(ref_fields[var], len(seeds))
+            row[f"{var}_noise"] = noise_floor(ref_fields[var], len(study.seeds))
         rows.append(row)
     return _to_dataset(study, rows)
 
@@ -537,8 +585,8 @@ distinguishable from seed-to-seed variation with this many seeds.</p>
 
 def _run(args: argparse.Namespace) -> None:
     study = load_study(args.study)
-    workdir = Path(args.workdir or Path(args.out).with_suffix("").as_posix() + "_work")
-    ds = run_study(study, workdir, device=args.device)
+    plan = plan_study(study, Path(args.runs))
+    ds = evaluate_study(plan)
     write_dataset(ds, args.out, stage="study", scene=study.scene, inputs=[study.source])
     if args.plot:
         written = read_dataset(args.out)
@@ -546,13 +594,12 @@ def _run(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m pipeline.study --study STUDY.yaml --out study.nc``."""
+    """Entry point: ``python -m pipeline.study --study STUDY.yaml --out study.nc`` (after the workflow ran its jobs)."""
     parser = argparse.ArgumentParser(prog="pipeline.study", description=__doc__.splitlines()[0])
     parser.add_argument("--study", required=True, help="study YAML file")
     parser.add_argument("--out", required=True, help="output study.nc")
-    parser.add_argument("--workdir", help="cache of the chain runs (default: beside --out)")
-    parser.add_argument("--device", default="cpu", help="device of the DEM stage")
-    parser.add_argument("--plot", help="folder for the cost-against-error figures")
+    parser.add_argument("--runs", default=str(RUNS_DIR), help=f"folder of the study jobs (default {RUNS_DIR})")
+    parser.add_argument("--plot", help="folder for the cost-against-error figures and the HTML page")
     return stage_entry(_run, parser, argv)
 
 

@@ -1,7 +1,7 @@
 """``python -m pipeline.validate``: check a scene, print its summary, optionally write it resolved.
 
-``--scene S.yaml`` checks a file; ``--scene-text TEXT`` checks YAML given inline (the
-Snakemake `scene` rule passes the workflow's config this way). ``--write OUT`` writes the
+``--scene S.yaml`` checks a file; ``--scene-text TEXT`` checks YAML given inline.
+``--write OUT`` writes the
 resolved scene (defaults filled) atomically, for the stages to read.
 """
 
@@ -18,6 +18,7 @@ import yaml
 from pipeline.cli import stage_entry
 from pipeline.config import ConfigError, SceneLoader, load_scene, scene_from_dict
 from pipeline.io import publish
+from pipeline.stages import resolved_scene_text
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -36,8 +37,7 @@ def _run(args: argparse.Namespace) -> None:
         out.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
         with os.fdopen(fd, "w") as fh:
-            fh.write(f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n")
-            fh.write(scene.to_yaml())
+            fh.write(resolved_scene_text(scene))
         publish(tmp, out)
     print(
         f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "

@@ -1,57 +1,129 @@
-# Shared definitions: the validated scene, result paths and the final targets.
+# Shared definitions: the validated scene, the job table and the helpers every stage rule uses.
+#
+# Every per-stage job is registered in JOBS under the file it writes, with the resolved scene
+# it reads (--scene), the scene slice that triggers it (an input: the values of the key paths
+# the stage and its upstream stages read, the seed, the code versions; pipeline.stages) and its
+# upstream files. Slices are written here, at parse time, and only when their content changes,
+# so that a job re-runs exactly when something its result depends on changed. The scene reaches
+# the rules as files only (never as text Snakemake would expand in a shell command).
 import os
+import re
+import sys
+from dataclasses import dataclass, field
 
-from pipeline.config import scene_from_dict
+from pipeline import stages
+from pipeline.config import ConfigError, scene_from_dict
 
-SCENE = scene_from_dict(config, source="config")
+
+def scene_source():
+    """Name of the scene for messages: the --configfile given, else the default file."""
+    files = [str(f) for f in workflow.overwrite_configfiles] or ["config/config.yaml"]
+    return files[-1]
+
+
+try:
+    SCENE = scene_from_dict(config, source=scene_source())
+except ConfigError as exc:  # one line, exit code 2, before any job (docs/design.md §3)
+    print(f"error: {exc}", file=sys.stderr)
+    sys.exit(2)
+
 RESULTS = f"results/{SCENE.name}"
-LOGS = f"logs/{SCENE.name}"
-REALIZATIONS = list(range(len(SCENE.realizations.seeds)))
-# The DEM stage's device: FAULTDEM_DEVICE if set (cpu, cuda, cuda:N), else `auto`: each
-# DEM job locks a free GPU of its own (pipeline.devices), or runs on the CPU without one.
-# With N GPUs run `snakemake --cores C --resources gpu=N`.
-DEM_DEVICE = os.environ.get("FAULTDEM_DEVICE", "auto")
-# Per-realization products, in chain order, and the file each is written to.
-PER_REALIZATION = {
-    "packing": "packing.nc",
-    "dem": "dem.nc",
-    "strain": "strain.nc",
-    "model": "model.nc",
-    "shots": "shots.nc",
-}
-# Speed-against-accuracy studies shipped with the project (target `study`).
-STUDY_DIR = os.path.join(workflow.basedir, "config", "studies")
-STUDIES = sorted(os.path.splitext(f)[0] for f in os.listdir(STUDY_DIR) if f.endswith(".yaml"))
-# Figures of the HTML report, also registered for `snakemake --report`.
-REPORT_FIGURES = ["strain_panels", "shear_panels", "vp_realizations", "ensemble_maps",
-                  "fault_zone_probability", "metric_histograms", "metrics_vs_throw", "sem_decay"]
-if SCENE.wants("shots"):
-    REPORT_FIGURES += ["shot_gathers", "shot_spread"]
 
 
-wildcard_constraints:
-    k=r"\d+",
+@dataclass
+class Job:
+    """One job of a stage: what it reads and what triggers it."""
+
+    stage: str
+    scene_file: str
+    trigger: str
+    realization: int | None = None
+    inputs: dict = field(default_factory=dict)
+    options: str = ""
 
 
-def realization_files(product):
-    """The file of `product` for every realization."""
-    return expand(f"{RESULTS}/r{{k}}/{PER_REALIZATION[product]}", k=REALIZATIONS)
+#: Output file (under results/) -> its job, for every stage.
+JOBS = {}
+
+
+def register(stage_name, out_dir, scene_file, trigger, realization=None, inputs=None, options=""):
+    """Add the job of `stage_name` writing into `out_dir` (`options`: extra options of the stage);
+    return its output file."""
+    out = f"{out_dir}/{stages.stage(stage_name).filename}"
+    JOBS[out] = Job(stage_name, scene_file, trigger, realization, dict(inputs or {}), options)
+    return out
+
+
+def can_run(scene, stage_name):
+    """Whether the scene has what the stage needs (seismic needs `acquisition`)."""
+    return stage_name != "seismic" or scene.acquisition is not None
+
+
+def register_scene(scene, root):
+    """Register the chain of every realization of `scene` under `root`, writing its slices."""
+    scene_file = f"{root}/scene.yaml"
+    stages.write_if_changed(scene_file, stages.resolved_scene_text(scene))
+    files = {}  # product -> [file per realization]
+    for k in range(len(scene.realizations.seeds)):
+        for st in stages.PER_REALIZATION:
+            if not can_run(scene, st.name):
+                continue
+            trigger = f"{root}/scene/r{k}/{st.name}.yaml"
+            stages.write_if_changed(trigger, stages.slice_text(scene, st.name, k))
+            inputs = {stages.stage(u).product: f"{root}/r{k}/{stages.stage(u).filename}" for u in st.upstream}
+            files.setdefault(st.product, []).append(register(st.name, f"{root}/r{k}", scene_file, trigger, k, inputs))
+    for name in ("ensemble", "report"):
+        st = stages.stage(name)
+        trigger = f"{root}/scene/{name}.yaml"
+        stages.write_if_changed(trigger, stages.slice_text(scene, name))
+        inputs = {stages.stage(u).product: files[stages.stage(u).product] for u in stages.upstream_of(name, scene)
+                  if not stages.stage(u).per_realization or stages.stage(u).product in files}
+        out_dir = root if name == "ensemble" else f"{root}/report"
+        files[st.product] = register(name, out_dir, scene_file, trigger, None, inputs)
+    return files
+
+
+SCENE_FILES = register_scene(SCENE, RESULTS)
+
+
+def job_of(stage_name, wildcards):
+    """The registered job of `stage_name` whose output lies in results/{run}/."""
+    return JOBS[f"results/{wildcards.run}/{stages.stage(stage_name).filename}"]
+
+
+def stage_inputs(stage_name):
+    """Input function: the job's slice (its trigger) and upstream files, by product."""
+    return lambda wildcards: {"slice": job_of(stage_name, wildcards).trigger, **job_of(stage_name, wildcards).inputs}
+
+
+def job_param(stage_name, attribute):
+    """Params function: an attribute of the job (scene_file, realization, options)."""
+    return lambda wildcards: getattr(job_of(stage_name, wildcards), attribute)
+
+
+def upstream_files(stage_name):
+    """Params function: every upstream file of the job, flattened (for stages taking FILE...)."""
+
+    def files(wildcards):
+        out = []
+        for value in job_of(stage_name, wildcards).inputs.values():
+            out += value if isinstance(value, list) else [value]
+        return out
+
+    return files
+
+
+def runs_of(stage_name):
+    """Regex of the {run} folders (relative to results/) where `stage_name` has a job."""
+    suffix = "/" + stages.stage(stage_name).filename
+    runs = [out[len("results/"):-len(suffix)] for out, job in JOBS.items() if job.stage == stage_name]
+    return "|".join(re.escape(r) for r in sorted(runs)) or "(?!)"
 
 
 def final_targets():
     """What the scene's `outputs` ask for, and nothing else."""
     targets = []
-    for product in PER_REALIZATION:
-        if SCENE.wants(product):
-            targets += realization_files(product)
-    if SCENE.wants("ensemble"):
-        targets.append(f"{RESULTS}/ensemble.nc")
-    if SCENE.wants("report"):
-        targets.append(f"{RESULTS}/report/index.html")
+    for product in SCENE.outputs:
+        value = SCENE_FILES[product]
+        targets += value if isinstance(value, list) else [value]
     return targets
-
-
-def ensemble_inputs(wildcards):
-    """Per-realization files the ensemble and report read: dem, strain, model, and shots if asked."""
-    products = ["dem", "strain", "model"] + (["shots"] if SCENE.wants("shots") else [])
-    return {product: realization_files(product) for product in products}

@@ -1,14 +1,16 @@
 rule ensemble:
     input:
-        unpack(ensemble_inputs),
-        scene=rules.scene.output.scene,
+        unpack(stage_inputs("ensemble")),
     output:
-        ensemble=f"{RESULTS}/ensemble.nc",
+        ensemble="results/{run}/ensemble.nc",
     params:
-        files=lambda wildcards, input: [f for product in ensemble_inputs(wildcards) for f in input[product]],
+        scene=job_param("ensemble", "scene_file"),
+        files=upstream_files("ensemble"),
+    wildcard_constraints:
+        run=runs_of("ensemble"),
     log:
-        f"{LOGS}/ensemble.log",
+        "logs/{run}/ensemble.log",
     benchmark:
-        f"{RESULTS}/benchmark/ensemble.tsv"
+        "results/{run}/benchmark/ensemble.tsv"
     shell:
-        "python -m pipeline.ensemble --scene {input.scene} --out {output.ensemble} {params.files} > {log} 2>&1"
+        "python -m pipeline.ensemble --scene {params.scene} --out {output.ensemble} {params.files} > {log} 2>&1"

@@ -1,19 +1,24 @@
+# The DEM stage's device: FAULTDEM_DEVICE if set (cpu, cuda, cuda:N), else `auto`: each
+# DEM job locks a free GPU of its own (pipeline.devices), or runs on the CPU without one.
+# With N GPUs run `snakemake --cores C --resources gpu=N`. Read by the shell, so that a
+# change of device re-runs nothing.
 rule fault:
     input:
-        scene=rules.scene.output.scene,
-        packing=f"{RESULTS}/r{{k}}/packing.nc",
+        unpack(stage_inputs("fault")),
     output:
-        dem=f"{RESULTS}/r{{k}}/dem.nc",
+        dem="results/{run}/dem.nc",
     params:
-        device=DEM_DEVICE,
-        checkpoint=f"{RESULTS}/r{{k}}/dem.checkpoint.npz",
+        scene=job_param("fault", "scene_file"),
+        checkpoint="results/{run}/dem.checkpoint.npz",
+    wildcard_constraints:
+        run=runs_of("fault"),
     log:
-        f"{LOGS}/r{{k}}/fault.log",
+        "logs/{run}/fault.log",
     benchmark:
-        f"{RESULTS}/r{{k}}/benchmark/fault.tsv"
+        "results/{run}/benchmark/fault.tsv"
     resources:
         gpu=1,
     shell:
-        "python -m pipeline.fault --scene {input.scene} --input {input.packing} "
-        "--out {output.dem} --device {params.device} --resume "
+        "python -m pipeline.fault --scene {params.scene} --input {input.packing} "
+        "--out {output.dem} --device ${{FAULTDEM_DEVICE:-auto}} --resume "
         "--checkpoint {params.checkpoint} > {log} 2>&1"

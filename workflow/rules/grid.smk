@@ -1,13 +1,15 @@
 rule grid:
     input:
-        scene=rules.scene.output.scene,
-        dem=f"{RESULTS}/r{{k}}/dem.nc",
+        unpack(stage_inputs("grid")),
     output:
-        strain=f"{RESULTS}/r{{k}}/strain.nc",
+        strain="results/{run}/strain.nc",
+    params:
+        scene=job_param("grid", "scene_file"),
+    wildcard_constraints:
+        run=runs_of("grid"),
     log:
-        f"{LOGS}/r{{k}}/grid.log",
+        "logs/{run}/grid.log",
     benchmark:
-        f"{RESULTS}/r{{k}}/benchmark/grid.tsv"
+        "results/{run}/benchmark/grid.tsv"
     shell:
-        "python -m pipeline.grid --scene {input.scene} --input {input.dem} "
-        "--out {output.strain} > {log} 2>&1"
+        "python -m pipeline.grid --scene {params.scene} --input {input.dem} --out {output.strain} > {log} 2>&1"

@@ -1,12 +1,17 @@
 rule pack:
     input:
-        scene=rules.scene.output.scene,
+        unpack(stage_inputs("pack")),
     output:
-        packing=f"{RESULTS}/r{{k}}/packing.nc",
+        packing="results/{run}/packing.nc",
+    params:
+        scene=job_param("pack", "scene_file"),
+        realization=job_param("pack", "realization"),
+    wildcard_constraints:
+        run=runs_of("pack"),
     log:
-        f"{LOGS}/r{{k}}/pack.log",
+        "logs/{run}/pack.log",
     benchmark:
-        f"{RESULTS}/r{{k}}/benchmark/pack.tsv"
+        "results/{run}/benchmark/pack.tsv"
     shell:
-        "python -m pipeline.pack --scene {input.scene} --realization {wildcards.k} "
+        "python -m pipeline.pack --scene {params.scene} --realization {params.realization} "
         "--out {output.packing} > {log} 2>&1"

@@ -1,13 +1,18 @@
+# Figures of the HTML report, also registered for `snakemake --report`.
+REPORT_FIGURES = ["strain_panels", "shear_panels", "vp_realizations", "ensemble_maps",
+                  "fault_zone_probability", "metric_histograms", "metrics_vs_throw", "sem_decay"]
+if SCENE.wants("shots"):
+    REPORT_FIGURES += ["shot_gathers", "shot_spread"]
+
+
 rule report:
     input:
-        unpack(ensemble_inputs),
-        scene=rules.scene.output.scene,
-        ensemble=rules.ensemble.output.ensemble,
+        unpack(stage_inputs("report")),
     output:
-        index=f"{RESULTS}/report/index.html",
+        index="results/{run}/index.html",
         figures=[
             report(
-                f"{RESULTS}/report/{name}.png",
+                f"results/{{run}}/{name}.png",
                 caption=f"../report/{name}.rst",
                 category=SCENE.name,
                 labels={"figure": name},
@@ -15,10 +20,13 @@ rule report:
             for name in REPORT_FIGURES
         ],
     params:
+        scene=job_param("report", "scene_file"),
         folder=lambda wildcards, output: os.path.dirname(output.index),
-        files=lambda wildcards, input: [f for product in ensemble_inputs(wildcards) for f in input[product]],
+        files=lambda wildcards: [f for f in upstream_files("report")(wildcards) if not f.endswith("ensemble.nc")],
+    wildcard_constraints:
+        run=runs_of("report"),
     log:
-        f"{LOGS}/report.log",
+        "logs/{run}/report.log",
     shell:
-        "python -m pipeline.report --scene {input.scene} --input {input.ensemble} --out {params.folder} "
+        "python -m pipeline.report --scene {params.scene} --input {input.ensemble} --out {params.folder} "
         "{params.files} > {log} 2>&1"

@@ -1,11 +1,15 @@
 rule rockphys:
     input:
-        scene=rules.scene.output.scene,
-        strain=f"{RESULTS}/r{{k}}/strain.nc",
+        unpack(stage_inputs("rockphys")),
     output:
-        model=f"{RESULTS}/r{{k}}/model.nc",
+        model="results/{run}/model.nc",
+    params:
+        scene=job_param("rockphys", "scene_file"),
+    wildcard_constraints:
+        run=runs_of("rockphys"),
     log:
-        f"{LOGS}/r{{k}}/rockphys.log",
+        "logs/{run}/rockphys.log",
+    benchmark:
+        "results/{run}/benchmark/rockphys.tsv"
     shell:
-        "python -m pipeline.rockphys --scene {input.scene} --input {input.strain} "
-        "--out {output.model} > {log} 2>&1"
+        "python -m pipeline.rockphys --scene {params.scene} --input {input.strain} --out {output.model} > {log} 2>&1"

@@ -1,25 +1,78 @@
-# `snakemake --cores 2 study`: the speed-against-accuracy sweeps of config/studies/*.yaml,
-# each against the finest setting of its scene (pipeline.study). Not part of `all`.
+# `snakemake --cores 2 study`: the speed-against-accuracy studies of config/studies/*.yaml (of
+# the workflow and, if present, of the working directory), each setting against the finest one
+# of its scene (pipeline.study). Every setting's stages are jobs of the rules above, in folders
+# results/studies/runs/<stage>-<key> named by what their results depend on, so settings (and
+# studies) that differ only downstream share the upstream runs. Not part of `all`.
+from pathlib import Path
+
+from pipeline.study import RUNS_DIR, load_study, plan_study
+
+
+def study_files():
+    """Study name -> file, from config/studies of the workflow and of the working directory."""
+    found = {}
+    for folder in dict.fromkeys([Path(workflow.basedir) / "config" / "studies", Path("config/studies").resolve()]):
+        for path in sorted(folder.glob("*.yaml")) if folder.is_dir() else []:
+            if path.stem in found and found[path.stem] != path:
+                print(f"error: {path}: a study named '{path.stem}' exists already ({found[path.stem]})", file=sys.stderr)
+                sys.exit(2)
+            found[path.stem] = path
+    return found
+
+
+STUDY_FILES = study_files()
+# Coarse seismic settings are the point of a dx / space-order sweep.
+STUDY_OPTIONS = {"seismic": "--allow-coarse"}
+STUDY_PLANS = {}
+STUDY_JOBS = {}  # output file -> planned job, over all studies
+for _name, _path in STUDY_FILES.items():
+    try:
+        STUDY_PLANS[_name] = plan_study(load_study(_path), RUNS_DIR)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    STUDY_JOBS.update(STUDY_PLANS[_name].jobs)
+    for _job in STUDY_PLANS[_name].jobs.values():
+        if str(_job.output) not in JOBS:
+            register(_job.stage, str(_job.folder), str(_job.scene_file), str(_job.scene_file), _job.realization,
+                     _job.inputs, options=STUDY_OPTIONS.get(_job.stage, ""))
+
+
+def study_job(job_folder):
+    """The study job of folder results/studies/runs/<job_folder>."""
+    stage_name = job_folder.split("-")[0]
+    return STUDY_JOBS[Path(f"{RUNS_DIR}/{job_folder}/{stages.stage(stage_name).filename}")]
+
+
+# The resolved scene of one study job, written in the Snakemake process from the plan (no
+# process per file; the folder name is the digest of its content, so it never needs rewriting).
+rule study_scene:
+    output:
+        scene=f"{RUNS_DIR}/{{job}}/scene.yaml",
+    wildcard_constraints:
+        job=r"[a-z]+-[0-9a-f]{16}",
+    log:
+        f"logs/studies/runs/{{job}}/scene.log",
+    run:
+        stages.write_if_changed(output.scene, stages.resolved_scene_text(study_job(wildcards.job).scene))
+        Path(log[0]).write_text(f"wrote {output.scene}\n")
+
+
 rule study_sweep:
     input:
-        study=os.path.join(STUDY_DIR, "{study}.yaml"),
+        study=lambda wildcards: STUDY_FILES[wildcards.study],
+        files=lambda wildcards: [str(p) for p in STUDY_PLANS[wildcards.study].outputs()],
     output:
         study="results/studies/{study}/study.nc",
     params:
-        workdir=lambda wildcards, output: os.path.join(os.path.dirname(output.study), "work"),
         plots=lambda wildcards, output: os.path.join(os.path.dirname(output.study), "plots"),
-        device=DEM_DEVICE,
     log:
         "logs/studies/{study}.log",
-    benchmark:
-        "results/studies/{study}/benchmark.tsv"
-    resources:
-        gpu=1,
     shell:
-        "python -m pipeline.study --study {input.study} --out {output.study} --workdir {params.workdir} "
-        "--plot {params.plots} --device {params.device} > {log} 2>&1"
+        "python -m pipeline.study --study {input.study} --runs " + str(RUNS_DIR) + " --out {output.study} "
+        "--plot {params.plots} > {log} 2>&1"
 
 
 rule study:
     input:
-        expand("results/studies/{study}/study.nc", study=STUDIES),
+        expand("results/studies/{study}/study.nc", study=STUDY_PLANS),

@@ -204,4 +204,7 @@ properties:
     type: array
     minItems: 1
     uniqueItems: true
-    items: {enum: [packing, dem, strain, model, shots, ensemble, report]}
+    description: >
+      Products to make. The allowed names are the products of the stage registry
+      (pipeline/stages.py), which pipeline.config fills in as this array's enum.
+    items: {type: string}
