@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import re
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import xarray as xr
 import yaml
 
+from pipeline import stages
 from pipeline.config import ConfigError, scene_from_dict
 from pipeline.study import (
-    _stage_key,
     load_study,
     noise_floor,
+    plan_study,
     plot_pareto,
     relative_misfit,
-    run_study,
     trace_misfit,
     write_study_report,
 )
@@ -70,15 +74,35 @@ def test_trace_misfit_resamples_time_axes():
     assert half == pytest.approx(0.5, rel=1e-12)
 
 
-def test_stage_key_depends_only_on_upstream_sections(scene):
-    seed = 1
+def test_slice_key_depends_only_on_upstream_sections(scene):
     grid_change = scene.replace(**{"grid.spacing": 4.0})
-    assert _stage_key(scene, "fault", seed) == _stage_key(grid_change, "fault", seed)
-    assert _stage_key(scene, "grid", seed) != _stage_key(grid_change, "grid", seed)
+    assert stages.slice_key(scene, "fault", 0) == stages.slice_key(grid_change, "fault", 0)
+    assert stages.slice_key(scene, "grid", 0) != stages.slice_key(grid_change, "grid", 0)
     dt_change = scene.replace(**{"numerics.dt_safety": 0.05})
-    assert _stage_key(scene, "pack", seed) == _stage_key(dt_change, "pack", seed)
-    assert _stage_key(scene, "fault", seed) != _stage_key(dt_change, "fault", seed)
-    assert _stage_key(scene, "fault", 1) != _stage_key(scene, "fault", 2)
+    assert stages.slice_key(scene, "pack", 0) == stages.slice_key(dt_change, "pack", 0)
+    assert stages.slice_key(scene, "fault", 0) != stages.slice_key(dt_change, "fault", 0)
+    assert stages.slice_key(scene, "fault", 0) != stages.slice_key(scene, "fault", 1)  # another seed
+    vp_change = scene.replace(**{"materials.rock.vp0": 3300.0})  # rock physics only
+    assert stages.slice_key(scene, "grid", 0) == stages.slice_key(vp_change, "grid", 0)
+    assert stages.slice_key(scene, "rockphys", 0) != stages.slice_key(vp_change, "rockphys", 0)
+
+
+def test_plan_shares_upstream_jobs(tmp_path):
+    """A grid knob reuses the reference's DEM jobs; a DEM knob does not; every setting has its ensemble."""
+    study = load_study(ROOT / "config" / "studies" / "demo_grid_seismic.yaml")
+    plan = plan_study(study, tmp_path)
+    ref, *others = plan.settings
+    n = len(study.seeds)
+    for setting in others:
+        for k in range(n):
+            assert setting.chains[k]["fault"] is ref.chains[k]["fault"]
+        assert setting.ensemble is not ref.ensemble
+    by_stage = {}
+    for job in plan.jobs.values():
+        by_stage[job.stage] = by_stage.get(job.stage, 0) + 1
+    assert by_stage["pack"] == by_stage["fault"] == n  # every knob is downstream of the DEM
+    assert by_stage["ensemble"] == len(plan.settings)
+    assert all(job.folder.parent == tmp_path for job in plan.jobs.values())
 
 
 def test_shipped_studies_validate():
@@ -123,17 +147,53 @@ def tiny_scene(scene_dict: dict) -> dict:
     return d
 
 
+def _snakemake(workdir, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), *args, "--cores", "2"]
+        + ["--directory", str(workdir), "--configfile", str(ROOT / "config" / "config.yaml")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=1800,
+    )
+
+
+def test_acquisition_study_plans_one_dem_run_per_seed(tmp_path):
+    """Settings that differ only in `acquisition` share the pack, DEM, grid and rock-physics jobs."""
+    studies = tmp_path / "config" / "studies"
+    studies.mkdir(parents=True)
+    (studies / "acq.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "name": "acq",
+                "scene": str(ROOT / "config" / "config.yaml"),
+                "seeds": [1, 2, 3],
+                "upto": "shots",
+                "reference": {"acquisition.dx": 0.5},
+                "knobs": {"dx": {"settings": [{"acquisition.dx": 1.0}, {"acquisition.dx": 2.0}]}},
+            }
+        )
+    )
+    proc = _snakemake(tmp_path, "results/studies/acq/study.nc", "-n")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    table = proc.stdout.split("Job stats:")[1].split("\n\n")[0]
+    counts = {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
+    assert counts["pack"] == counts["fault"] == counts["grid"] == counts["rockphys"] == 3
+    assert counts["seismic"] == 3 * 3 and counts["ensemble"] == 3 and counts["study_sweep"] == 1
+
+
 @pytest.mark.slow
 def test_tiny_sweep_end_to_end(tmp_path, scene_dict):
     scene_file = tmp_path / "tiny.yaml"
     scene_file.write_text(yaml.safe_dump(tiny_scene(scene_dict)))
     scene_from_dict(yaml.safe_load(scene_file.read_text()))
-    study_file = tmp_path / "study.yaml"
-    study_file.write_text(
+    studies = tmp_path / "config" / "studies"
+    studies.mkdir(parents=True)
+    (studies / "tiny_dt.yaml").write_text(
         yaml.safe_dump(
             {
                 "name": "tiny_dt",
-                "scene": "tiny.yaml",
+                "scene": str(scene_file),
                 "seeds": [1, 2],
                 "upto": "model",
                 "reference": {"numerics.dt_safety": 0.1},
@@ -144,8 +204,9 @@ def test_tiny_sweep_end_to_end(tmp_path, scene_dict):
             }
         )
     )
-    study = load_study(study_file)
-    ds = run_study(study, tmp_path / "work")
+    proc = _snakemake(tmp_path, "results/studies/tiny_dt/study.nc")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    ds = xr.open_dataset(tmp_path / "results" / "studies" / "tiny_dt" / "study.nc")
     assert list(ds["knob"].values) == ["reference", "dt_safety", "grid_spacing"]
     ref = ds.isel(setting=0)
     assert float(ref["volumetric_strain_misfit"]) == 0.0
@@ -156,8 +217,13 @@ def test_tiny_sweep_end_to_end(tmp_path, scene_dict):
     assert steps[1] < 0.6 * steps[0] and steps[2] == steps[0]
     assert float(ds["dem_wall_time"].values[2]) == pytest.approx(float(ds["dem_wall_time"].values[0]))
     assert (ds["wall_time"].values > 0).all() and (ds["peak_memory"].values > 1e7).all()
-    paths = plot_pareto(ds, tmp_path / "plots")
-    assert [p.name for p in paths] == ["pareto_dt_safety.png", "pareto_grid_spacing.png"]
+    plots = tmp_path / "results" / "studies" / "tiny_dt" / "plots"
+    assert sorted(p.name for p in plots.glob("*.png")) == ["pareto_dt_safety.png", "pareto_grid_spacing.png"]
+    # the study's own page, and the figures again with another prefix
+    paths = plot_pareto(ds, tmp_path / "again")
     assert all(p.stat().st_size > 1000 for p in paths)
-    page = write_study_report(ds, paths, tmp_path / "plots").read_text()
+    page = write_study_report(ds, paths, tmp_path / "again").read_text()
     assert "pareto_dt_safety.png" in page and "dt_safety=0.2" in page and "http" not in page
+    # a rerun with nothing changed plans nothing
+    again = _snakemake(tmp_path, "results/studies/tiny_dt/study.nc", "-n")
+    assert "Nothing to be done" in again.stdout + again.stderr

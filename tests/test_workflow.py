@@ -1,4 +1,4 @@
-"""The Snakemake chain: planned jobs follow the scene's `outputs`, lint is clean."""
+"""The Snakemake chain: planned jobs follow the scene's `outputs` and the stage registry, lint is clean."""
 
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def planned_jobs(tmp_path: Path, scene_dict: dict) -> dict[str, int]:
 def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):
     n = len(scene_dict["realizations"]["seeds"])
     scene_dict["outputs"] = outputs
-    expected = {"all": 1, "scene": 1}
+    expected = {"all": 1}
     for rule in rules:
         expected[rule] = 1 if rule in ("ensemble", "report") else n
     assert planned_jobs(tmp_path, scene_dict) == expected
@@ -67,7 +67,7 @@ def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):
 def test_realizations_each_get_a_chain(tmp_path, scene_dict):
     scene_dict["realizations"]["seeds"] = [5, 6, 7, 8, 9]
     scene_dict["outputs"] = ["dem"]
-    assert planned_jobs(tmp_path, scene_dict) == {"all": 1, "scene": 1, "pack": 5, "fault": 5}
+    assert planned_jobs(tmp_path, scene_dict) == {"all": 1, "pack": 5, "fault": 5}
 
 
 def test_dry_run_default_scene_plans_chain(tmp_path):
@@ -91,7 +91,7 @@ def test_dry_run_default_scene_plans_chain(tmp_path):
         timeout=120,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    for rule in ("scene", "pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
+    for rule in ("pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
         assert re.search(rf"^{rule}\s+\d+$", proc.stdout, re.M), rule
 
 
@@ -115,8 +115,8 @@ def test_bad_scene_refused_with_key(tmp_path, scene_dict):
         cwd=ROOT,
         timeout=120,
     )
-    assert proc.returncode != 0
-    assert "dip" in proc.stdout + proc.stderr
+    assert proc.returncode == 2
+    assert "fault.dip" in proc.stderr
 
 
 @pytest.mark.slow
@@ -129,3 +129,14 @@ def test_lint_only_asks_for_environments():
         if "conda" not in a.lower() and "container" not in a.lower() and "environment" not in a.lower()
     ]
     assert unexpected == [], "\n".join(advice)
+
+
+def test_rules_follow_the_registry():
+    """Every stage of pipeline.stages has its rule file, and the rule's output is the registry's file."""
+    from pipeline import stages
+
+    for st in stages.STAGES:
+        text = (ROOT / "workflow" / "rules" / f"{st.name}.smk").read_text()
+        assert f"rule {st.name}:" in text
+        assert f'"results/{{run}}/{st.filename}"' in text
+        assert f'stage_inputs("{st.name}")' in text
