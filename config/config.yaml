@@ -33,7 +33,7 @@ fault:
   dip: 60.0                      # [degrees], in (0, 90]
   dip_direction: right           # the hanging wall lies on this side of the fault
   direction: normal              # normal | reverse
-  throw: 12.0                    # largest vertical displacement modelled [m]
+  throw: 12.0                    # the DEM run ends at this vertical throw [m] (always saved)
   rate: 2.0                      # loading velocity along the fault [m/s]
 snapshots:
   throws: [3.0, 6.0, 9.0, 12.0]  # vertical throws at which positions are saved [m]

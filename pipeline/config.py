@@ -107,6 +107,8 @@ class Fault:
 
 @dataclass(frozen=True)
 class Snapshots:
+    """Throws [m] at which the DEM state is saved; the last is ``fault.throw``, where the run ends."""
+
     throws: tuple[float, ...]
 
 
@@ -485,7 +487,7 @@ def _build(raw: dict[str, Any]) -> Scene:
         materials=materials,
         layers=tuple(layers),
         fault=Fault(**raw["fault"]),
-        snapshots=Snapshots(tuple(float(t) for t in raw["snapshots"]["throws"])),
+        snapshots=Snapshots(_snapshot_throws(raw)),
         dem=Dem(**raw["dem"]),
         numerics=Numerics(**raw["numerics"]),
         grid=Grid(**{**raw["grid"], "window": Window(**raw["grid"]["window"])}),
@@ -507,6 +509,13 @@ def _build(raw: dict[str, Any]) -> Scene:
         outputs=tuple(p for p in PRODUCTS if p in raw["outputs"]),
         raw=raw,
     )
+
+
+def _snapshot_throws(raw: dict[str, Any]) -> tuple[float, ...]:
+    """The saved throws: ``snapshots.throws``, ending at ``fault.throw`` (the end of the run)."""
+    throws = tuple(float(t) for t in raw["snapshots"]["throws"])
+    end = float(raw["fault"]["throw"])
+    return throws if throws[-1] >= end else (*throws, end)
 
 
 def _linspace(first: float, last: float, count: int) -> list[float]:

@@ -68,7 +68,11 @@ properties:
       dip: {type: number, exclusiveMinimum: 0, maximum: 90}
       dip_direction: {enum: [right, left], default: right}
       direction: {enum: [normal, reverse], default: normal}
-      throw: {$ref: "#/$defs/positive"}
+      throw:
+        $ref: "#/$defs/positive"
+        description: >
+          vertical throw [m] at which the DEM run ends; its state there is always saved (as the
+          last snapshot, added to snapshots.throws when they stop short of it)
       rate: {$ref: "#/$defs/positive", description: "loading velocity along the fault [m/s]"}
   snapshots:
     type: object
@@ -79,6 +83,7 @@ properties:
         type: array
         minItems: 1
         items: {$ref: "#/$defs/positive"}
+        description: vertical throws [m] at which positions are saved, increasing, none above fault.throw
   dem:
     type: object
     additionalProperties: false
