@@ -96,34 +96,18 @@ FIELDS = {
 }
 FIELD_DIMS = ("throw", "z", "x")
 
-STRAIN_SPEC = {
-    "volumetric_strain": VarSpec("1", FIELD_DIMS, allow_nan=True),
-    "max_shear_strain": VarSpec("1", FIELD_DIMS, allow_nan=True),
-    "rock_mask": VarSpec(None, FIELD_DIMS),
-    "marker_layer": VarSpec(None, FIELD_DIMS),
-    "throw": VarSpec("m"),
-    "x": VarSpec("m"),
-    "z": VarSpec("m"),
+#: What the ensemble reads of each kind of file; units and dimensions come from the writer's
+#: specification (:func:`pipeline.stages.file_spec`), not from a copy here.
+READS = {
+    "strain": ("volumetric_strain", "max_shear_strain", "rock_mask", "marker_layer", "throw", "x", "z"),
+    "model": ("vp", "vs", "rho", "rock_mask", "throw", "x", "z"),
+    "shots": ("traces", "receiver_x", "source_x", "time"),
+    "dem": ("broken_bonds_total", "throw"),
 }
-MODEL_SPEC = {
-    "vp": VarSpec("m s-1", FIELD_DIMS, allow_nan=True),
-    "vs": VarSpec("m s-1", FIELD_DIMS, allow_nan=True),
-    "rho": VarSpec("kg m-3", FIELD_DIMS, allow_nan=True),
-    "rock_mask": VarSpec(None, FIELD_DIMS),
-    "throw": VarSpec("m"),
-    "x": VarSpec("m"),
-    "z": VarSpec("m"),
-}
-SHOTS_SPEC = {
-    "traces": VarSpec(None, ("shot", "component", "receiver", "time"), allow_nan=False),
-    "receiver_x": VarSpec("m", ("receiver",)),
-    "source_x": VarSpec("m", ("shot",)),
-    "time": VarSpec("s", ("time",)),
-}
-DEM_SPEC = {
-    "broken_bonds_total": VarSpec(None, ("throw",)),
-    "throw": VarSpec("m"),
-}
+STRAIN_SPEC = stages.file_spec("grid", READS["strain"])
+MODEL_SPEC = stages.file_spec("rockphys", READS["model"])
+SHOTS_SPEC = stages.file_spec("seismic", READS["shots"])
+DEM_SPEC = stages.file_spec("fault", READS["dem"])
 SPECS = {"strain": STRAIN_SPEC, "model": MODEL_SPEC, "shots": SHOTS_SPEC, "dem": DEM_SPEC}
 
 FloatArray = NDArray[np.float64]

@@ -49,13 +49,22 @@ DEFAULT_MARKER_BANDS = 10
 #: corner evaluations per chunk of particles in the overlap kernel (bounds memory)
 _CHUNK_CORNERS = 4_000_000
 
-DEM_REQUIRED = {
+_FIELD = ("throw", "z", "x")
+#: What strain.nc holds (docs/contracts.md): the one specification its readers check against.
+FILE_SPEC = {
     "throw": VarSpec("m", ("throw",)),
-    "x": VarSpec("m", ("throw", "particle")),
-    "z": VarSpec("m", ("throw", "particle")),
-    "radius": VarSpec("m", ("particle",)),
-    "material": VarSpec(None, ("particle",)),
+    "x": VarSpec("m", ("x",)),
+    "z": VarSpec("m", ("z",)),
+    "volumetric_strain": VarSpec("1", _FIELD, allow_nan=True),
+    "max_shear_strain": VarSpec("1", _FIELD, allow_nan=True),
+    "solid_fraction": VarSpec("1", _FIELD, allow_nan=True),
+    "material": VarSpec(None, _FIELD),
+    "marker_layer": VarSpec(None, _FIELD),
+    "rock_mask": VarSpec(None, _FIELD),
+    "free_surface": VarSpec("m", ("throw", "x"), allow_nan=True),
 }
+#: What this stage reads of dem.nc (specified by the fault stage).
+DEM_READ = ("throw", "x", "z", "radius", "material")
 
 
 @dataclass(frozen=True)
@@ -590,7 +599,9 @@ def dem_dataset(
 
 def read_dem(path: str | Path) -> xr.Dataset:
     """Read ``dem.nc`` with the checks the strain stage needs (``z_initial`` optional, in m)."""
-    ds = read_dataset(path, DEM_REQUIRED)
+    from pipeline import stages
+
+    ds = read_dataset(path, stages.file_spec("fault", DEM_READ))
     if "z_initial" in ds:
         units = ds["z_initial"].attrs.get("units")
         if units != "m" or ds["z_initial"].dims != ("particle",):

@@ -36,7 +36,17 @@ import xarray as xr
 
 from pipeline.cli import StageError, stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
-from pipeline.io import write_dataset
+from pipeline.io import VarSpec, write_dataset
+
+#: What packing.nc holds (docs/contracts.md): the one specification its readers check against.
+FILE_SPEC = {
+    "x": VarSpec("m", ("particle",)),
+    "z": VarSpec("m", ("particle",)),
+    "radius": VarSpec("m", ("particle",)),
+    "mass": VarSpec("kg m-1", ("particle",)),
+    "material": VarSpec(None, ("particle",)),
+    "layer": VarSpec(None, ("particle",)),
+}
 from pipeline.packing_kernels import (
     RelaxStats,
     coordination_numbers,

@@ -58,14 +58,20 @@ WATER = (1500.0, 0.0, 1000.0)
 AIR = (0.0, 0.0, 0.0)
 STRAIN_LIMITS = (-1.0, 1.0)
 
-STRAIN_REQUIRED = {
+_FIELD = ("throw", "z", "x")
+#: What model.nc holds (docs/contracts.md): the one specification its readers check against.
+FILE_SPEC = {
     "throw": VarSpec("m", ("throw",)),
     "x": VarSpec("m", ("x",)),
     "z": VarSpec("m", ("z",)),
-    "volumetric_strain": VarSpec("1", ("throw", "z", "x"), allow_nan=True),
-    "material": VarSpec(None, ("throw", "z", "x")),
-    "rock_mask": VarSpec(None, ("throw", "z", "x")),
+    "vp": VarSpec("m s-1", _FIELD, allow_nan=True),
+    "vs": VarSpec("m s-1", _FIELD, allow_nan=True),
+    "rho": VarSpec("kg m-3", _FIELD, allow_nan=True),
+    "rock_mask": VarSpec(None, _FIELD),
+    "material": VarSpec(None, _FIELD),
 }
+#: What this stage reads of strain.nc (specified by the grid stage).
+STRAIN_READ = ("throw", "x", "z", "volumetric_strain", "material", "rock_mask")
 
 
 def vp_paper_quadratic(e: ArrayLike, vp0: ArrayLike) -> NDArray[np.float64]:
@@ -456,7 +462,9 @@ def run(args: argparse.Namespace) -> Path:
         The written ``model.nc``.
     """
     scene = load_scene(args.scene)
-    strain = read_dataset(args.input, STRAIN_REQUIRED)
+    from pipeline import stages
+
+    strain = read_dataset(args.input, stages.file_spec("grid", STRAIN_READ))
     ds = compute_model(strain, scene, source=str(args.input))
     if ds.attrs["clamped_cells"] or ds.attrs["density_capped_cells"]:
         log.warning(

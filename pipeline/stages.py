@@ -19,6 +19,7 @@ Adding a stage: one :class:`Stage` entry in :data:`STAGES` (in chain order) and 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import json
 from collections.abc import Iterable, Mapping
@@ -58,6 +59,9 @@ class Stage:
         Python module of its entry point (``python -m <module>``).
     code : tuple of str
         Modules whose source is the stage's code (a change re-runs the stage).
+    spec : str
+        Module whose ``FILE_SPEC`` (variable name -> :class:`pipeline.io.VarSpec`) specifies
+        the file the stage writes; readers take their expectations from it (:func:`file_spec`).
     per_realization : bool
         One job per realization (``r<k>/<filename>``), else one per scene.
     optional_upstream : tuple of str
@@ -72,6 +76,7 @@ class Stage:
     upstream: tuple[str, ...]
     module: str
     code: tuple[str, ...]
+    spec: str = ""
     per_realization: bool = True
     optional_upstream: tuple[str, ...] = ()
 
@@ -86,6 +91,7 @@ STAGES: tuple[Stage, ...] = (
         upstream=(),
         module="pipeline.pack",
         code=("pipeline.pack", "pipeline.packing_kernels"),
+        spec="pipeline.pack",
     ),
     Stage(
         "fault",
@@ -103,6 +109,7 @@ STAGES: tuple[Stage, ...] = (
         upstream=("pack",),
         module="pipeline.fault",
         code=("pipeline.fault",),
+        spec="pipeline.fault.spec",
     ),
     Stage(
         "grid",
@@ -112,6 +119,7 @@ STAGES: tuple[Stage, ...] = (
         upstream=("fault",),
         module="pipeline.grid",
         code=("pipeline.grid", "pipeline.strain"),
+        spec="pipeline.grid",
     ),
     Stage(
         "rockphys",
@@ -121,6 +129,7 @@ STAGES: tuple[Stage, ...] = (
         upstream=("grid",),
         module="pipeline.rockphys",
         code=("pipeline.rockphys",),
+        spec="pipeline.rockphys",
     ),
     Stage(
         "seismic",
@@ -130,6 +139,7 @@ STAGES: tuple[Stage, ...] = (
         upstream=("rockphys",),
         module="pipeline.seismic",
         code=("pipeline.seismic",),
+        spec="pipeline.seismic.spec",
     ),
     Stage(
         "ensemble",
@@ -235,6 +245,24 @@ def sections_read(name: str, cumulative: bool = True, scene: Scene | None = None
         return (WHOLE_SCENE,)
     # a key path inside another one listed (dem.bond_range_factor inside dem) adds nothing
     return tuple(p for p in paths if not any(p.startswith(f"{q}.") for q in paths))
+
+
+def file_spec(name: str, variables: Iterable[str] | None = None) -> dict[str, Any]:
+    """The writer's specification of stage ``name``'s file, or of some of its ``variables``.
+
+    Returns a mapping of variable name to :class:`pipeline.io.VarSpec` for
+    :func:`pipeline.io.read_dataset`. KeyError names a variable the writer does not specify.
+    """
+    s = stage(name)
+    if not s.spec:
+        raise KeyError(f"stage {name!r} has no file specification")
+    spec = importlib.import_module(s.spec).FILE_SPEC
+    if variables is None:
+        return dict(spec)
+    missing = [v for v in variables if v not in spec]
+    if missing:
+        raise KeyError(f"{s.filename} ({s.spec}.FILE_SPEC) does not specify {', '.join(missing)}")
+    return {v: spec[v] for v in variables}
 
 
 def lookup(raw: Any, path: str) -> Any:

@@ -88,3 +88,21 @@ def test_fault_throw_ends_the_run(scene_dict):
     scene_dict["snapshots"]["throws"] = [3.0, 13.0]
     with pytest.raises(ConfigError, match="snapshots.throws.*exceeds fault.throw"):
         scene_from_dict(scene_dict)
+
+
+def test_file_specs_come_from_the_writers():
+    """Readers check a file against its writer's FILE_SPEC; docs/contracts.md names every variable."""
+    from pathlib import Path
+
+    from pipeline import grid, rockphys
+
+    assert stages.file_spec("grid") == grid.FILE_SPEC and stages.file_spec("rockphys") == rockphys.FILE_SPEC
+    assert ensemble.STRAIN_SPEC["volumetric_strain"] is grid.FILE_SPEC["volumetric_strain"]
+    assert ensemble.MODEL_SPEC["vp"] is rockphys.FILE_SPEC["vp"]
+    with pytest.raises(KeyError, match="does not specify vq"):
+        stages.file_spec("rockphys", ["vp", "vq"])
+    contracts = (Path(__file__).resolve().parent.parent / "docs" / "contracts.md").read_text()
+    for st in stages.STAGES:
+        if st.spec:
+            for name in stages.file_spec(st.name):
+                assert f"`{name}" in contracts, f"{st.filename}: {name} not in docs/contracts.md"

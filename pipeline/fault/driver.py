@@ -43,16 +43,8 @@ log = logging.getLogger("pipeline.fault")
 CHUNK = 500
 CHECKPOINT_VERSION = 1
 
-PACKING_VARS = {
-    "x": VarSpec("m", ("particle",)),
-    "z": VarSpec("m", ("particle",)),
-    "radius": VarSpec("m", ("particle",)),
-    "mass": VarSpec("kg m-1", ("particle",)),
-    "material": VarSpec(None, ("particle",)),
-    "layer": VarSpec(None, ("particle",)),
-}
-
-
+#: What this stage reads of packing.nc (specified by the pack stage).
+PACKING_READ = ("x", "z", "radius", "mass", "material", "layer")
 def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
     """Read and check ``packing.nc`` against the scene.
 
@@ -61,7 +53,9 @@ def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
     InputError
         Missing variables, wrong units, NaN, non-positive radius/mass, unknown material.
     """
-    ds = read_dataset(path, PACKING_VARS)
+    from pipeline import stages
+
+    ds = read_dataset(path, stages.file_spec("pack", PACKING_READ))
     n = ds.sizes.get("particle", 0)
     if n == 0:
         raise InputError(f"{path}: no particles")

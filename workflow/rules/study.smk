@@ -2,7 +2,8 @@
 # the workflow and, if present, of the working directory), each setting against the finest one
 # of its scene (pipeline.study). Every setting's stages are jobs of the rules above, in folders
 # results/studies/runs/<stage>-<key> named by what their results depend on, so settings (and
-# studies) that differ only downstream share the upstream runs. Not part of `all`.
+# studies) that differ only downstream share the upstream runs. Not part of `all`; loading the
+# workflow writes each planned study job's scene.yaml (once) so that a dry run shows the plan.
 from pathlib import Path
 
 from pipeline.study import RUNS_DIR, load_study, plan_study
@@ -24,38 +25,20 @@ STUDY_FILES = study_files()
 # Coarse seismic settings are the point of a dx / space-order sweep.
 STUDY_OPTIONS = {"seismic": "--allow-coarse"}
 STUDY_PLANS = {}
-STUDY_JOBS = {}  # output file -> planned job, over all studies
 for _name, _path in STUDY_FILES.items():
     try:
         STUDY_PLANS[_name] = plan_study(load_study(_path), RUNS_DIR)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
-    STUDY_JOBS.update(STUDY_PLANS[_name].jobs)
     for _job in STUDY_PLANS[_name].jobs.values():
+        # The job's scene, written once: the folder is named by the digest of what the job
+        # depends on, so its content never needs to change (a few KB per job, on every load).
+        if not _job.scene_file.is_file():
+            stages.write_if_changed(_job.scene_file, stages.resolved_scene_text(_job.scene))
         if str(_job.output) not in JOBS:
             register(_job.stage, str(_job.folder), str(_job.scene_file), str(_job.scene_file), _job.realization,
                      _job.inputs, options=STUDY_OPTIONS.get(_job.stage, ""))
-
-
-def study_job(job_folder):
-    """The study job of folder results/studies/runs/<job_folder>."""
-    stage_name = job_folder.split("-")[0]
-    return STUDY_JOBS[Path(f"{RUNS_DIR}/{job_folder}/{stages.stage(stage_name).filename}")]
-
-
-# The resolved scene of one study job, written in the Snakemake process from the plan (no
-# process per file; the folder name is the digest of its content, so it never needs rewriting).
-rule study_scene:
-    output:
-        scene=f"{RUNS_DIR}/{{job}}/scene.yaml",
-    wildcard_constraints:
-        job=r"[a-z]+-[0-9a-f]{16}",
-    log:
-        f"logs/studies/runs/{{job}}/scene.log",
-    run:
-        stages.write_if_changed(output.scene, stages.resolved_scene_text(study_job(wildcards.job).scene))
-        Path(log[0]).write_text(f"wrote {output.scene}\n")
 
 
 rule study_sweep:
