@@ -78,7 +78,7 @@ from numpy.typing import NDArray
 from pipeline import metrics, stages
 from pipeline.cli import stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
-from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+from pipeline.io import InputError, read_dataset, write_dataset
 
 LOG = logging.getLogger("pipeline.ensemble")
 

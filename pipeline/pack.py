@@ -37,16 +37,6 @@ import xarray as xr
 from pipeline.cli import StageError, stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
 from pipeline.io import VarSpec, write_dataset
-
-#: What packing.nc holds (docs/contracts.md): the one specification its readers check against.
-FILE_SPEC = {
-    "x": VarSpec("m", ("particle",)),
-    "z": VarSpec("m", ("particle",)),
-    "radius": VarSpec("m", ("particle",)),
-    "mass": VarSpec("kg m-1", ("particle",)),
-    "material": VarSpec(None, ("particle",)),
-    "layer": VarSpec(None, ("particle",)),
-}
 from pipeline.packing_kernels import (
     RelaxStats,
     coordination_numbers,
@@ -59,6 +49,16 @@ from pipeline.packing_kernels import (
 )
 
 log = logging.getLogger(__name__)
+
+#: What packing.nc holds (docs/contracts.md): the one specification its readers check against.
+FILE_SPEC = {
+    "x": VarSpec("m", ("particle",)),
+    "z": VarSpec("m", ("particle",)),
+    "radius": VarSpec("m", ("particle",)),
+    "mass": VarSpec("kg m-1", ("particle",)),
+    "material": VarSpec(None, ("particle",)),
+    "layer": VarSpec(None, ("particle",)),
+}
 
 #: Solid fraction of the box the drawn discs cover, at most.  Well below the jamming fraction
 #: of the size ratio 2 polydisperse mixture in 2D (~0.84), so the overlap relaxation converges

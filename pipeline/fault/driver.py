@@ -34,7 +34,7 @@ from pipeline.cli import StageError, stage_entry, stage_parser
 from pipeline.config import ConfigError, Scene, load_scene
 from pipeline.fault.boundaries import fault_boundaries
 from pipeline.fault.engine import ContactMaterial, DEMEngine, DEMError
-from pipeline.io import InputError, VarSpec, read_dataset, sha256_of, write_dataset
+from pipeline.io import InputError, read_dataset, sha256_of, write_dataset
 
 log = logging.getLogger("pipeline.fault")
 
@@ -45,6 +45,8 @@ CHECKPOINT_VERSION = 1
 
 #: What this stage reads of packing.nc (specified by the pack stage).
 PACKING_READ = ("x", "z", "radius", "mass", "material", "layer")
+
+
 def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
     """Read and check ``packing.nc`` against the scene.
 
