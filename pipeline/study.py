@@ -560,26 +560,27 @@ def study_table_html(ds: xr.Dataset) -> str:
 
 
 def write_study_report(ds: xr.Dataset, figures: Sequence[Path], out_dir: Path) -> Path:
-    """A self-contained ``index.html`` beside the figures: the table of cost and error."""
+    """A self-contained ``index.html`` beside the figures: the table of cost and error.
+
+    Built with the scene report's page code (:mod:`pipeline.report.page`).
+    """
     import html
 
-    figs = "".join(f'<figure><img src="{Path(f).name}" alt="{Path(f).stem}"></figure>' for f in figures)
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>study {html.escape(ds.attrs.get("study_name", ""))}</title>
-<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse;font-size:0.85em}}
-td,th{{border:1px solid #999;padding:2px 6px;text-align:right}} figure{{display:inline-block;margin:0.5em}}</style>
-</head><body>
-<h1>Speed against accuracy: {html.escape(ds.attrs.get("study_name", ""))}</h1>
-<p>{html.escape(ds.attrs.get("study_description", ""))} Seeds: {html.escape(ds.attrs.get("study_seeds", ""))}.
-Each setting against the reference (finest) setting; a misfit below its <em>noise</em> column is not
-distinguishable from seed-to-seed variation with this many seeds.</p>
-<pre>reference: {html.escape(ds.attrs.get("study_reference", ""))}</pre>
-{study_table_html(ds)}
-{figs}
-</body></html>
-"""
+    from pipeline.report.page import figure_html, page
+
+    name = html.escape(ds.attrs.get("study_name", ""))
+    parts = [
+        f"<h1>Speed against accuracy: {name}</h1>",
+        f"<p>{html.escape(ds.attrs.get('study_description', ''))} Seeds: "
+        f"{html.escape(ds.attrs.get('study_seeds', ''))}. Each setting against the reference (finest) "
+        "setting; a misfit below its <em>noise</em> column is not distinguishable from seed-to-seed "
+        "variation with this many seeds.</p>",
+        f"<pre>reference: {html.escape(ds.attrs.get('study_reference', ''))}</pre>",
+        study_table_html(ds),
+        "".join(figure_html(f, Path(f).stem) for f in figures),
+    ]
     out = Path(out_dir) / "index.html"
-    out.write_text(page)
+    out.write_text(page(f"study {ds.attrs.get('study_name', '')}", parts), encoding="utf-8")
     return out
 
 

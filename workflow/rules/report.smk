@@ -1,8 +1,7 @@
-# Figures of the HTML report, also registered for `snakemake --report`.
-REPORT_FIGURES = ["strain_panels", "shear_panels", "vp_realizations", "ensemble_maps",
-                  "fault_zone_probability", "metric_histograms", "metrics_vs_throw", "sem_decay"]
-if SCENE.wants("shots"):
-    REPORT_FIGURES += ["shot_gathers", "shot_spread"]
+# Figures of the HTML report (its figure registry), also registered for `snakemake --report`.
+from pipeline.report.figures import workflow_figures
+
+REPORT_FIGURES = workflow_figures(SCENE)
 
 
 rule report:

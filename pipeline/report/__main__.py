@@ -1,0 +1,3 @@
+from pipeline.report.build import main
+
+raise SystemExit(main())
