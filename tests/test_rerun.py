@@ -141,6 +141,7 @@ def test_unchanged_scene_plans_nothing(rundir):
     assert planned(rundir, read_yaml(DEFAULT_SCENE)) == set()
 
 
+@pytest.mark.slow  # one dry run per section (~5-10 s each on 2 cores); the key cases below run by default
 @pytest.mark.parametrize("label", list(EDITS))
 def test_edit_reruns_exactly_the_stages_that_read_it(rundir, label):
     change, expected = EDITS[label]
@@ -165,7 +166,8 @@ def test_removed_seed_reruns_ensemble_and_report(rundir):
     assert planned(rundir, scene) == ONLY_ENSEMBLE
 
 
-def test_stage_code_change_reruns_from_that_stage(rundir, monkeypatch):
+@pytest.mark.slow
+def test_stage_code_change_reruns_from_that_stage(rundir):
     """The slice records each stage's code version: a new grid version re-runs grid onwards."""
     scene = read_yaml(DEFAULT_SCENE)
     for k in range(N):
@@ -196,6 +198,7 @@ def test_large_scene_with_braces_reaches_the_rules(tmp_path):
     assert resolved["description"] == scene["description"]
 
 
+@pytest.mark.slow
 def test_slices_hold_exactly_what_the_registry_says(tmp_path, scene):
     snakemake(tmp_path, read_yaml(DEFAULT_SCENE), "-n")
     for st in stages.PER_REALIZATION:
