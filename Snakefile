@@ -34,6 +34,7 @@ include: "workflow/rules/fault.smk"
 include: "workflow/rules/grid.smk"
 include: "workflow/rules/rockphys.smk"
 include: "workflow/rules/seismic.smk"
+include: "workflow/rules/image.smk"
 include: "workflow/rules/ensemble.smk"
 include: "workflow/rules/report.smk"
 

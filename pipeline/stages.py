@@ -142,6 +142,15 @@ STAGES: tuple[Stage, ...] = (
         spec="pipeline.seismic.spec",
     ),
     Stage(
+        "image",
+        "image",
+        "image.nc",
+        reads=("image",),
+        upstream=("seismic", "rockphys"),
+        module="pipeline.image",
+        code=("pipeline.image",),
+    ),
+    Stage(
         "ensemble",
         "ensemble",
         "ensemble.nc",

@@ -11,8 +11,10 @@ from pipeline.config import ConfigError, scene_from_dict
 
 
 def test_chain_order_and_products():
-    assert [s.name for s in stages.STAGES] == ["pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"]
-    assert stages.PRODUCTS == config.PRODUCTS == ("packing", "dem", "strain", "model", "shots", "ensemble", "report")
+    names = ["pack", "fault", "grid", "rockphys", "seismic", "image", "ensemble", "report"]
+    assert [s.name for s in stages.STAGES] == names
+    assert stages.PRODUCTS == config.PRODUCTS
+    assert stages.PRODUCTS == ("packing", "dem", "strain", "model", "shots", "image", "ensemble", "report")
     assert stages.of_product("dem").name == "fault" and stages.stage("grid").filename == "strain.nc"
     for st in stages.STAGES:  # upstream stages come earlier in the chain
         assert all(stages.STAGES.index(stages.stage(u)) < stages.STAGES.index(st) for u in st.upstream)
@@ -21,7 +23,7 @@ def test_chain_order_and_products():
 
 
 def test_outputs_validated_against_the_registry(scene_dict):
-    scene_dict["outputs"] = ["dem", "vtk"]
+    scene_dict["outputs"] = ["dem", "migration"]
     with pytest.raises(ConfigError, match="outputs.1"):
         scene_from_dict(scene_dict)
 

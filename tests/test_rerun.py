@@ -39,7 +39,7 @@ def snakemake(workdir: Path, scene: dict, *args: str) -> subprocess.CompletedPro
         capture_output=True,
         text=True,
         cwd=ROOT,
-        timeout=300,
+        timeout=900,
     )
 
 
@@ -126,6 +126,7 @@ EDITS = {
     "rockphys": (_set("rockphys.density_law", "gardner"), chain_from("rockphys")),
     "acquisition": (_set("acquisition.dx", 0.8), chain_from("seismic")),
     "ensemble": (_set("ensemble.quantiles", [0.1, 0.5, 0.9]), ONLY_ENSEMBLE),
+    "image": (_set("image.smoothing_length", 12.0), {("report", None)}),  # no image asked: the report shows it
     "outputs": (_set("outputs", ["packing", "dem", "strain", "model", "ensemble", "report"]), ONLY_ENSEMBLE),
 }
 

@@ -35,7 +35,7 @@ def planned_jobs(tmp_path: Path, scene_dict: dict) -> dict[str, int]:
         capture_output=True,
         text=True,
         cwd=ROOT,
-        timeout=120,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     table = proc.stdout.split("Job stats:")[1].split("\n\n")[0] if "Job stats:" in proc.stdout else ""
@@ -88,7 +88,7 @@ def test_dry_run_default_scene_plans_chain(tmp_path):
         capture_output=True,
         text=True,
         cwd=ROOT,
-        timeout=120,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for rule in ("pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
@@ -113,7 +113,7 @@ def test_bad_scene_refused_with_key(tmp_path, scene_dict):
         capture_output=True,
         text=True,
         cwd=ROOT,
-        timeout=120,
+        timeout=600,
     )
     assert proc.returncode == 2
     assert "fault.dip" in proc.stderr

@@ -55,8 +55,8 @@ def register(stage_name, out_dir, scene_file, trigger, realization=None, inputs=
 
 
 def can_run(scene, stage_name):
-    """Whether the scene has what the stage needs (seismic needs `acquisition`)."""
-    return stage_name != "seismic" or scene.acquisition is not None
+    """Whether the scene has what the stage needs (seismic and image need `acquisition`)."""
+    return scene.acquisition is not None or "seismic" not in stages.chain_to(stage_name)
 
 
 def register_scene(scene, root):
