@@ -67,6 +67,8 @@ class Stage:
     optional_upstream : tuple of str
         Upstream stages read only when the scene asks for their product (the ensemble reads
         shots.nc only if ``outputs`` include ``shots``).
+    folder : str
+        Sub-folder of the scene's results for a per-scene stage's file (``report``).
     """
 
     name: str
@@ -79,6 +81,7 @@ class Stage:
     spec: str = ""
     per_realization: bool = True
     optional_upstream: tuple[str, ...] = ()
+    folder: str = ""
 
 
 #: The chain, in order. The one place that lists it.
@@ -171,6 +174,7 @@ STAGES: tuple[Stage, ...] = (
         code=("pipeline.report", "pipeline.plotting"),
         per_realization=False,
         optional_upstream=("seismic",),
+        folder="report",
     ),
 )
 
@@ -196,6 +200,15 @@ def of_product(product: str) -> Stage:
         return BY_PRODUCT[product]
     except KeyError:
         raise KeyError(f"unknown product {product!r} (known: {', '.join(BY_PRODUCT)})") from None
+
+
+def inputs_of(name: str, scene: Scene | None = None) -> tuple[str, ...]:
+    """The stages whose files stage ``name`` reads (its direct upstream), less optional ones
+    the scene does not ask for."""
+    s = stage(name)
+    return tuple(
+        u for u in s.upstream if scene is None or u not in s.optional_upstream or scene.wants(stage(u).product)
+    )
 
 
 def upstream_of(name: str, scene: Scene | None = None) -> tuple[str, ...]:

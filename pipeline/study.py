@@ -200,7 +200,7 @@ def plan_study(study: Study, runs: Path = RUNS_DIR) -> StudyPlan:
                 by_stage[name] = job(scene, name, k, inputs)
             chains.append(by_stage)
         ens_inputs = {
-            stages.stage(u).product: [str(c[u].output) for c in chains] for u in stages.upstream_of("ensemble", scene)
+            stages.stage(u).product: [str(c[u].output) for c in chains] for u in stages.inputs_of("ensemble", scene)
         }
         plans.append(SettingPlan(setting, scene, tuple(chains), job(scene, "ensemble", None, ens_inputs)))
     return StudyPlan(study, tuple(plans), jobs)

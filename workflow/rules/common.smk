@@ -72,14 +72,15 @@ def register_scene(scene, root):
             stages.write_if_changed(trigger, stages.slice_text(scene, st.name, k))
             inputs = {stages.stage(u).product: f"{root}/r{k}/{stages.stage(u).filename}" for u in st.upstream}
             files.setdefault(st.product, []).append(register(st.name, f"{root}/r{k}", scene_file, trigger, k, inputs))
-    for name in ("ensemble", "report"):
-        st = stages.stage(name)
-        trigger = f"{root}/scene/{name}.yaml"
-        stages.write_if_changed(trigger, stages.slice_text(scene, name))
-        inputs = {stages.stage(u).product: files[stages.stage(u).product] for u in stages.upstream_of(name, scene)
-                  if not stages.stage(u).per_realization or stages.stage(u).product in files}
-        out_dir = root if name == "ensemble" else f"{root}/report"
-        files[st.product] = register(name, out_dir, scene_file, trigger, None, inputs)
+    for st in stages.STAGES:  # per-scene stages (ensemble, report): one job each
+        if st.per_realization:
+            continue
+        trigger = f"{root}/scene/{st.name}.yaml"
+        stages.write_if_changed(trigger, stages.slice_text(scene, st.name))
+        ups = [stages.stage(u) for u in stages.inputs_of(st.name, scene)]
+        inputs = {u.product: files[u.product] for u in ups if u.product in files}
+        out_dir = f"{root}/{st.folder}" if st.folder else root
+        files[st.product] = register(st.name, out_dir, scene_file, trigger, None, inputs)
     return files
 
 
