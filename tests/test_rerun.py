@@ -101,7 +101,7 @@ def _set(path: str, value):
         node = scene
         *parents, leaf = path.split(".")
         for key in parents:
-            node = node[int(key)] if isinstance(node, list) else node[key]
+            node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
         node[leaf] = value
 
     return change
