@@ -25,10 +25,12 @@ from typing import Any
 import jsonschema
 import yaml
 
+from pipeline import stages
+
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflow" / "schemas" / "config.schema.yaml"
 
-#: Products a scene may request, in chain order.
-PRODUCTS = ("packing", "dem", "strain", "model", "shots", "image", "ensemble", "report", "vtk")
+#: Products a scene may request, in chain order (owned by the stage registry).
+PRODUCTS = stages.PRODUCTS
 
 
 class ConfigError(ValueError):
@@ -112,6 +114,8 @@ class Fault:
 
 @dataclass(frozen=True)
 class Snapshots:
+    """Throws [m] at which the DEM state is saved; the last is ``fault.throw``, where the run ends."""
+
     throws: tuple[float, ...]
 
 
@@ -356,7 +360,10 @@ def read_yaml(path: str | Path) -> Any:
 
 @functools.lru_cache(maxsize=1)
 def _load_schema() -> dict[str, Any]:
-    return read_yaml(SCHEMA_PATH)
+    """The scene schema, read once per process (parsing it dominates a scene's validation)."""
+    schema = read_yaml(SCHEMA_PATH)
+    schema["properties"]["outputs"]["items"] = {"enum": list(PRODUCTS)}  # the registry owns the names
+    return schema
 
 
 def _fill_defaults(validator_class: type) -> type:
@@ -848,7 +855,7 @@ def _build(raw: dict[str, Any]) -> Scene:
         materials=materials,
         layers=tuple(layers),
         fault=Fault(**raw["fault"]),
-        snapshots=Snapshots(tuple(float(t) for t in raw["snapshots"]["throws"])),
+        snapshots=Snapshots(_snapshot_throws(raw)),
         dem=Dem(**raw["dem"]),
         numerics=Numerics(**raw["numerics"]),
         grid=Grid(**{**raw["grid"], "window": Window(**raw["grid"]["window"])}),
@@ -871,6 +878,13 @@ def _build(raw: dict[str, Any]) -> Scene:
         image=Image(**raw["image"]),
         raw=raw,
     )
+
+
+def _snapshot_throws(raw: dict[str, Any]) -> tuple[float, ...]:
+    """The saved throws: ``snapshots.throws``, ending at ``fault.throw`` (the end of the run)."""
+    throws = tuple(float(t) for t in raw["snapshots"]["throws"])
+    end = float(raw["fault"]["throw"])
+    return throws if throws[-1] >= end else (*throws, end)
 
 
 def _linspace(first: float, last: float, count: int) -> list[float]:

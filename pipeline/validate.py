@@ -1,7 +1,7 @@
 """``python -m pipeline.validate``: check a scene, print its summary, optionally write it resolved.
 
-``--scene S.yaml`` checks a file; ``--scene-text TEXT`` checks YAML given inline (the
-Snakemake `scene` rule passes the workflow's config this way). ``--write OUT`` writes the
+``--scene S.yaml`` checks a file; ``--scene-text TEXT`` checks YAML given inline.
+``--write OUT`` writes the
 resolved scene (defaults filled) atomically, for the stages to read.
 """
 
@@ -16,6 +16,7 @@ import yaml
 from pipeline.cli import OUTPUT_FILE_ARGUMENTS, stage_entry
 from pipeline.config import ConfigError, load_scene, parse_yaml_text, scene_from_dict, yaml_error_line
 from pipeline.io import atomic_write_text
+from pipeline.stages import resolved_scene_text
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -34,7 +35,7 @@ def _run(args: argparse.Namespace) -> None:
             from pipeline.calibrate.inversion import resolve_scene
 
             scene = resolve_scene(scene, cache_dir=Path(args.write).parent / "calibration")
-        atomic_write_text(args.write, f"# resolved scene '{scene.name}' sha256 {scene.sha256}\n" + scene.to_yaml())
+        atomic_write_text(args.write, resolved_scene_text(scene))
     print(
         f"{source}: scene '{scene.name}' is valid; {len(scene.realizations.seeds)} realization(s); "
         f"outputs: {', '.join(scene.outputs)}"

@@ -47,7 +47,7 @@ from pipeline.cli import StageError, stage_entry, stage_parser
 from pipeline.config import ConfigError, Scene, load_scene
 from pipeline.fault.boundaries import fault_boundaries
 from pipeline.fault.engine import ContactMaterial, DEMEngine, DEMError
-from pipeline.io import InputError, VarSpec, check_discs, output_errors, read_dataset, sha256_of, write_dataset
+from pipeline.io import InputError, check_discs, output_errors, read_dataset, sha256_of, write_dataset
 
 log = logging.getLogger("pipeline.fault")
 
@@ -59,14 +59,8 @@ CHECKPOINT_FORMAT = "faultdem-dem-checkpoint"
 CHECKPOINT_VERSION = 2
 CHECKPOINT_META = ("key", "phase", "settle_steps", "settle_ke", "n_bonds", "wall_settle", "wall_fault", "n_snapshots")
 
-PACKING_VARS = {
-    "x": VarSpec("m", ("particle",)),
-    "z": VarSpec("m", ("particle",)),
-    "radius": VarSpec("m", ("particle",)),
-    "mass": VarSpec("kg m-1", ("particle",)),
-    "material": VarSpec(None, ("particle",)),
-    "layer": VarSpec(None, ("particle",)),
-}
+#: What this stage reads of packing.nc (specified by the pack stage).
+PACKING_READ = ("x", "z", "radius", "mass", "material", "layer")
 
 
 def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
@@ -79,7 +73,9 @@ def read_packing(path: str | Path, scene: Scene) -> xr.Dataset:
         radii or centres outside the scene's particle range and domain, unknown material,
         a packing of other scene sections.
     """
-    ds = read_dataset(path, PACKING_VARS, scene=scene)
+    from pipeline import stages
+
+    ds = read_dataset(path, stages.file_spec("pack", PACKING_READ), scene=scene)
     n = ds.sizes.get("particle", 0)
     if n == 0:
         raise InputError(f"{path}: no particles")

@@ -1,13 +1,13 @@
-# The rock laboratory: macro-properties of the scene's materials (target `calibrate`).
-# Self-contained: reads the resolved scene, writes results/<scene>/calibration.nc and a
-# figure per material beside it.
+# The rock laboratory: macro-properties of the scene's materials (target `calibrate`; not part
+# of `all`). Reads the resolved scene, writes results/<scene>/calibration.nc and a figure per
+# material beside it.
 rule calibrate:
     input:
-        scene=rules.scene.output.scene,
+        scene=f"{RESULTS}/scene.yaml",
     output:
         calibration=f"{RESULTS}/calibration.nc",
     log:
-        f"{LOGS}/calibrate.log",
+        f"logs/{SCENE.name}/calibrate.log",
     benchmark:
         f"{RESULTS}/benchmark/calibrate.tsv"
     shell:

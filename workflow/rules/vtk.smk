@@ -1,16 +1,20 @@
 # Optional output `vtk`: each realization's DEM snapshots as a VTK time series (.vtu per
 # snapshot, particles.pvd index) for ParaView; per-particle strain with strain.nc's options.
+# The stage writes the folder whole (a temporary folder renamed when complete).
 rule vtk:
     input:
-        scene=rules.scene.output.scene,
-        dem=f"{RESULTS}/r{{k}}/dem.nc",
-        strain=f"{RESULTS}/r{{k}}/strain.nc",
+        unpack(stage_inputs("vtk")),
     output:
-        series=directory(f"{RESULTS}/r{{k}}/vtk"),
+        series="results/{run}/vtk/particles.pvd",
+    params:
+        scene=job_param("vtk", "scene_file"),
+        folder=lambda wildcards, output: os.path.dirname(output.series),
+    wildcard_constraints:
+        run=runs_of("vtk"),
     log:
-        f"{LOGS}/r{{k}}/vtk.log",
+        "logs/{run}/vtk.log",
     benchmark:
-        f"{RESULTS}/r{{k}}/benchmark/vtk.tsv"
+        "results/{run}/benchmark/vtk.tsv"
     shell:
-        "python -m pipeline.vtk --scene {input.scene} --input {input.dem} --strain {input.strain} "
-        "--out {output.series} > {log} 2>&1"
+        "python -m pipeline.vtk --scene {params.scene} --input {input.dem} --strain {input.strain} "
+        "--out {params.folder} > {log} 2>&1"

@@ -90,7 +90,11 @@ properties:
       dip: {type: number, exclusiveMinimum: 0, maximum: 90}
       dip_direction: {enum: [right, left], default: right}
       direction: {enum: [normal, reverse], default: normal}
-      throw: {$ref: "#/$defs/length"}
+      throw:
+        $ref: "#/$defs/length"
+        description: >
+          vertical throw [m] at which the DEM run ends; its state there is always saved (as the
+          last snapshot, added to snapshots.throws when they stop short of it)
       rate:
         $ref: "#/$defs/positive"
         maximum: 1000.0
@@ -104,6 +108,7 @@ properties:
         type: array
         minItems: 1
         items: {$ref: "#/$defs/length"}
+        description: vertical throws [m] at which positions are saved, increasing, none above fault.throw
   dem:
     type: object
     additionalProperties: false
@@ -259,4 +264,7 @@ properties:
     type: array
     minItems: 1
     uniqueItems: true
-    items: {enum: [packing, dem, strain, model, shots, image, ensemble, report, vtk]}
+    description: >
+      Products to make. The allowed names are the products of the stage registry
+      (pipeline/stages.py), which pipeline.config fills in as this array's enum.
+    items: {type: string}
