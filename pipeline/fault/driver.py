@@ -652,13 +652,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m pipeline.fault --scene S --input packing.nc --out dem.nc``."""
+    """Entry point: ``python -m pipeline.fault --scene S --input packing.nc --out dem.nc``.
+
+    With ``--batch`` (first or anywhere), several ``--input`` and ``--out`` files are run
+    as one batch (:mod:`pipeline.fault.batch_run`).
+    """
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if "--batch" in args_list:
+        from pipeline.fault.batch_run import main as batch_main
+
+        return batch_main([a for a in args_list if a != "--batch"])
     parser = build_parser()
 
     def run(args: argparse.Namespace) -> None:
         run_fault(args.scene, args.input, args.out, device=args.device, resume=args.resume, checkpoint=args.checkpoint)
 
-    return stage_entry(run, parser, argv)
+    return stage_entry(run, parser, args_list)
 
 
 if __name__ == "__main__":

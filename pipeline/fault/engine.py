@@ -260,6 +260,8 @@ class DEMEngine:
             self.slot_major,
             len(materials) == 1,
         )
+        #: realizations held (a :class:`pipeline.fault.batch.BatchEngine` holds several)
+        self.n_real = 1
         self.np_real = np.float64 if precision == "float64" else np.float32
         self.r0 = float(bond_range)
         self.skin = float(skin)
@@ -348,7 +350,12 @@ class DEMEngine:
         arr("wall_mask", np.zeros(n, np.int32), wp.int32)
         arr("wall_hist", np.zeros(nw * n, np.float32), wp.float32)
         arr("clock", np.zeros(1, np.int64), wp.int64)
-        arr("slip", np.zeros(2, self.np_real), real)
+        arr("slip", np.zeros(2, self.np_real), real)  # per realization: [slip now, slip at the last rebuild]
+        # per-realization data of the kernels (one realization here: rid is never read)
+        arr("rid", np.zeros(n, np.int32), wp.int32)
+        arr("active", np.ones(1, np.int32), wp.int32)
+        arr("tau_r", np.array([self.tau], self.np_real), real)
+        arr("ds_r", np.array([self.boundaries.rate * self.tau], self.np_real), real)
         arr("flags", np.zeros(K.N_FLAGS, np.int32), wp.int32)
         arr("energy", np.zeros(n, self.np_real), real)
 
@@ -421,13 +428,17 @@ class DEMEngine:
         self.cell_size = cell
         self.origin = lo
         self.ncx, self.ncz = ncx, ncz
-        self._a["cell_count"] = wp.zeros(ncx * ncz, dtype=wp.int32, device=self.device)
-        self._a["cell_items"] = wp.zeros(ncx * ncz * self.cell_cap, dtype=wp.int32, device=self.device)
+        self._alloc_cells()
+
+    def _alloc_cells(self) -> None:
+        cells = self.ncx * self.ncz * self.n_real  # cells keyed by (realization, cell)
+        self._a["cell_count"] = wp.zeros(cells, dtype=wp.int32, device=self.device)
+        self._a["cell_items"] = wp.zeros(cells * self.cell_cap, dtype=wp.int32, device=self.device)
 
     # ---------------------------------------------------------------- launches
     def _make_launches(self, moving: bool) -> list[tuple[str, wp.Kernel, int, list]]:
         a, k, real = self._a, self.kern, self.kern.real
-        n, tau = self.n, real(self.tau)
+        n = self.n
         bnd = self.boundaries
         step_limit = real(0.1 * float(self.radius_np.min()))
         integrate = [
@@ -436,11 +447,13 @@ class DEMEngine:
             a["f"],
             a["inv_mass"],
             a["x_ref"],
-            tau,
+            a["rid"],
+            a["active"],
+            a["tau_r"],
             real(0.5 * self.skin),
             step_limit,
             int(moving),
-            real(bnd.rate * self.tau),
+            a["ds_r"],
             real(bnd.rate),
             a["wall_a0"],
             a["wall_b0"],
@@ -457,7 +470,7 @@ class DEMEngine:
             a["flags"],
             n,
         ]
-        return [("integrate", k.integrate, n + 1, integrate)] + self._rebuild_force_launches()
+        return [("integrate", k.integrate, n + self.n_real, integrate)] + self._rebuild_force_launches()
 
     def _rebuild_force_launches(self) -> list[tuple[str, wp.Kernel, int, list]]:
         a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
@@ -471,6 +484,7 @@ class DEMEngine:
             a["radius"],
             real(self.reach),
             *cells,
+            a["rid"],
             a["nbr"],
             a["nbr_count"],
             a["hist"],
@@ -511,14 +525,18 @@ class DEMEngine:
             a["wall_flag"],
             a["wall_hist"],
             a["flags"],
+            a["rid"],
+            self.n_wall,
+            a["active"],
+            a["tau_r"],
             a["f"],
             self.cap,
             n,
         ]
         return [
-            ("clear", k.clear_cells, self.ncx * self.ncz, [a["flags"], a["cell_count"]]),
-            ("bin", k.bin_particles, n, [a["flags"], a["x"], *cells[:5], a["cell_count"], a["cell_items"]]),
-            ("build", k.build_lists, n, build),
+            ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], a["cell_count"]]),
+            ("bin", k.bin_particles, n, [a["flags"], a["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]),
+            ("build", k.build_lists, n + self.n_real, build),
             ("forces", k.forces, n, forces),
         ]
 
@@ -595,12 +613,13 @@ class DEMEngine:
         n = self.n
         pos = a["x"].numpy().astype(np.float64)
         ij = np.clip(np.floor((pos - self.origin) / self.cell_size).astype(np.int64), 0, None)
-        new = np.argsort(_morton(ij[:, 0], ij[:, 1]), kind="stable")  # new internal -> old internal
+        # new internal -> old internal (realizations of a batch stay in blocks)
+        new = np.lexsort((_morton(ij[:, 0], ij[:, 1]), a["rid"].numpy()))
         if np.array_equal(new, np.arange(n)):
             return
         inv = np.empty(n, np.int64)
         inv[new] = np.arange(n)
-        for key in ("x", "v", "f", "x_ref", "radius", "inv_mass", "weight", "material", "broken", "wall_mask"):
+        for key in ("x", "v", "f", "x_ref", "radius", "inv_mass", "weight", "material", "broken", "wall_mask", "rid"):
             a[key].assign(a[key].numpy()[new])
         cnt = a["nbr_count"].numpy()
         nbr = self._slots("nbr")[:, new]
@@ -863,6 +882,8 @@ class DEMEngine:
                 a["wall_p1"],
                 a["wall_flag"],
                 a["wall_hist"],
+                a["rid"],
+                self.n_wall,
                 a["energy"],
                 self.cap,
                 self.n,
@@ -899,6 +920,8 @@ class DEMEngine:
                 a["wall_p1"],
                 a["wall_flag"],
                 a["wall_hist"],
+                a["rid"],
+                self.n_wall,
                 a["unbalanced"],
                 a["contact_sum"],
                 a["contact_count"],
@@ -949,7 +972,7 @@ class DEMEngine:
         inv = np.empty(self.n, np.int64)
         inv[self.perm] = np.arange(self.n)
         new = inv[perm]  # new internal -> current internal
-        for key in ("radius", "inv_mass", "weight", "material"):
+        for key in ("radius", "inv_mass", "weight", "material", "rid"):
             self._a[key].assign(self._a[key].numpy()[new])
         self.perm = perm.astype(self.perm.dtype)
         self._a["order"].assign(self.perm.astype(np.int32))

@@ -183,8 +183,12 @@ def wall_interior_min(
     wall_p0: wp.array(dtype=Any),
     wall_p1: wp.array(dtype=Any),
     wall_flag: wp.array(dtype=wp.int32),
+    base: int,
 ):
     """Smallest squared distance to a segment interior in contact (r^2 if none).
+
+    Segment ``k`` of the mask is entry ``base + k`` of the segment arrays (a batch of
+    realizations keeps one set of segments per realization).
 
     A vertex contact of one segment is kept only if it is closer than every interior
     contact: where two segments meet in a line (or a concave corner) the disc then
@@ -195,9 +199,9 @@ def wall_interior_min(
         if (mask >> k) == 0:
             break
         if ((mask >> k) & 1) == 1:
-            a = wall_p0[k]
-            b = wall_p1[k]
-            s = seg_param(p, a, b, wall_flag[k])
+            a = wall_p0[base + k]
+            b = wall_p1[base + k]
+            s = seg_param(p, a, b, wall_flag[base + k])
             if s > type(r)(0.0) and s < type(r)(1.0):
                 d = p - (a + (b - a) * s)
                 best = wp.min(best, wp.dot(d, d))
@@ -323,6 +327,7 @@ def make_kernels(
     damping: bool = True,
     slot_major: bool = True,
     single_material: bool = False,
+    batched: bool = False,
 ) -> KernelSet:
     """Generate the DEM kernels for one precision and set of switched-on physics.
 
@@ -337,6 +342,12 @@ def make_kernels(
         (one cache line per particle on a CPU).
     single_material : bool
         All particles of one material: the pair table is not indexed per contact.
+    batched : bool
+        Several independent realizations in one assembly (:mod:`pipeline.fault.batch`):
+        each particle's realization ``rid[i]`` selects its cells (cells are keyed by
+        realization and cell, so realizations never meet), its own boundary segments
+        (``rid * n_wall + k``), time step, clock and slip, and whether it is still being
+        advanced (``active``). Off: the realization is 0 and ``rid`` is never read.
 
     Returns
     -------
@@ -356,6 +367,7 @@ def make_kernels(
     DAMPING = bool(damping)
     SLOT_MAJOR = bool(slot_major)
     SINGLE_MATERIAL = bool(single_material)
+    BATCHED = bool(batched)
 
     @wp.func
     def slot(i: int, k: int, n: int, cap: int) -> int:
@@ -363,6 +375,20 @@ def make_kernels(
         if SLOT_MAJOR:
             return k * n + i
         return i * cap + k
+
+    @wp.func
+    def realization(rid: wp.array(dtype=wp.int32), i: int) -> int:
+        """The realization of particle i (0 unless batched)."""
+        if BATCHED:
+            return rid[i]
+        return 0
+
+    @wp.func
+    def is_active(live: wp.array(dtype=wp.int32), r: int) -> bool:
+        """Whether realization r is being advanced (always, unless batched)."""
+        if BATCHED:
+            return live[r] != 0
+        return True
 
     @wp.func
     def pair_index(mi: int, mj: int, n_mat: int) -> int:
@@ -385,11 +411,13 @@ def make_kernels(
         f: wp.array(dtype=vec),
         inv_mass: wp.array(dtype=real),
         x_ref: wp.array(dtype=vec),
-        tau: real,
+        rid: wp.array(dtype=wp.int32),
+        live: wp.array(dtype=wp.int32),
+        tau_r: wp.array(dtype=real),
         half_skin: real,
         step_limit: real,
         moving: int,
-        ds: real,
+        ds_r: wp.array(dtype=real),
         rate: real,
         wall_a0: wp.array(dtype=vec),
         wall_b0: wp.array(dtype=vec),
@@ -406,8 +434,14 @@ def make_kernels(
         flags: wp.array(dtype=wp.int32),
         n: int,
     ):
+        # threads 0..n-1: particles; threads n..n+R-1: the clock and segments of realization
+        # i - n. A realization that is not active is left exactly as it is.
         i = wp.tid()
         if i < n:
+            r = realization(rid, i)
+            if not is_active(live, r):
+                return
+            tau = tau_r[r]
             vi = v[i] + f[i] * (tau * inv_mass[i])
             xi = x[i] + vi * tau
             v[i] = vi
@@ -423,21 +457,25 @@ def make_kernels(
             if not (step2 <= step_limit * step_limit):  # also catches NaN
                 wp.atomic_max(flags, FLAG_BAD, i + 1)
         else:
-            # one extra thread advances the clock and moves the boundary segments
-            s = slip[0]
+            # one extra thread per realization advances its clock and moves its segments
+            r = i - n
+            if not is_active(live, r):
+                return
+            s = slip[2 * r]
             u = rate
             if moving != 0:
-                c = clock[0] + wp.int64(1)
-                clock[0] = c
-                s = real(c) * ds
-                slip[0] = s
+                c = clock[r] + wp.int64(1)
+                clock[r] = c
+                s = real(c) * ds_r[r]
+                slip[2 * r] = s
             else:
                 u = real(0.0)
-            for k in range(n_wall):
+            for k0 in range(n_wall):
+                k = r * n_wall + k0
                 wall_p0[k] = wall_a0[k] + wall_b0[k] * s
                 wall_p1[k] = wall_a1[k] + wall_b1[k] * s
                 wall_u[k] = wall_w[k] * u
-            wall_move = wp.abs(s - slip[1]) * wall_bmax
+            wall_move = wp.abs(s - slip[2 * r + 1]) * wall_bmax
             if wall_move > real(0.5) * half_skin:
                 wp.atomic_max(flags, FLAG_SOFT, 1)
                 if wall_move > half_skin:
@@ -460,6 +498,7 @@ def make_kernels(
     def bin_particles(
         flags: wp.array(dtype=wp.int32),
         x: wp.array(dtype=vec),
+        rid: wp.array(dtype=wp.int32),
         origin: vec,
         inv_cell: real,
         ncx: int,
@@ -471,7 +510,7 @@ def make_kernels(
         i = wp.tid()
         if flags[FLAG_REBUILD] != 0:  # no early return: safe in grid-stride launches
             c = cell_of(x[i], origin, inv_cell, ncx, ncz)
-            cell = c[1] * ncx + c[0]
+            cell = (realization(rid, i) * ncz + c[1]) * ncx + c[0]
             slot = wp.atomic_add(cell_count, cell, 1)
             if slot < cell_cap:
                 cell_items[cell * cell_cap + slot] = i
@@ -491,6 +530,7 @@ def make_kernels(
         cell_cap: int,
         cell_count: wp.array(dtype=wp.int32),
         cell_items: wp.array(dtype=wp.int32),
+        rid: wp.array(dtype=wp.int32),
         nbr: wp.array(dtype=wp.int32),
         nbr_count: wp.array(dtype=wp.int32),
         hist: wp.array(dtype=wp.float32),
@@ -510,8 +550,13 @@ def make_kernels(
         cap: int,
         n: int,
     ):
+        # threads 0..n-1: particles; n..n+R-1: realization i - n records its slip
         i = wp.tid()
-        if flags[FLAG_REBUILD] != 0:  # no early return: safe in grid-stride launches
+        rebuild = flags[FLAG_REBUILD] != 0
+        if rebuild and i >= n:
+            r = i - n
+            slip[2 * r + 1] = slip[2 * r]
+        if rebuild and i < n:  # no early return: safe in grid-stride launches
             # keep the old row (contact history and bond states travel with the pair)
             old = nbr_count[i]
             for k in range(old):
@@ -524,10 +569,11 @@ def make_kernels(
             xi = x[i]
             ri = radius[i]
             c = cell_of(xi, origin, inv_cell, ncx, ncz)
+            ri_id = realization(rid, i)  # cells of other realizations are never visited
             m = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
             for cz in range(wp.max(c[1] - 1, 0), wp.min(c[1] + 2, ncz)):
                 for cx in range(wp.max(c[0] - 1, 0), wp.min(c[0] + 2, ncx)):
-                    cell = cz * ncx + cx
+                    cell = (ri_id * ncz + cz) * ncx + cx
                     cnt = wp.min(cell_count[cell], cell_cap)
                     for q in range(cnt):
                         j = cell_items[cell * cell_cap + q]
@@ -577,11 +623,12 @@ def make_kernels(
             x_ref[i] = xi
             # boundary segments within reach
             mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+            wb = ri_id * n_wall
             for k in range(n_wall):
-                s = closest_on_segment(xi, wall_p0[k], wall_p1[k])
+                s = closest_on_segment(xi, wall_p0[wb + k], wall_p1[wb + k])
                 near = False
                 if s >= real(0.0):
-                    qp = wall_p0[k] + (wall_p1[k] - wall_p0[k]) * s
+                    qp = wall_p0[wb + k] + (wall_p1[wb + k] - wall_p0[wb + k]) * s
                     dd = xi - qp
                     lim = ri + wall_reach
                     near = wp.dot(dd, dd) < lim * lim
@@ -590,8 +637,6 @@ def make_kernels(
                 elif FRICTION:
                     wall_hist[k * n + i] = wp.float32(0.0)
             wall_mask[i] = mask
-            if i == 0:
-                slip[1] = slip[0]
 
     @wp.kernel
     def forces(
@@ -615,11 +660,24 @@ def make_kernels(
         wall_flag: wp.array(dtype=wp.int32),
         wall_hist: wp.array(dtype=wp.float32),
         flags: wp.array(dtype=wp.int32),
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
+        live: wp.array(dtype=wp.int32),
+        tau_r: wp.array(dtype=real),
         f: wp.array(dtype=vec),
         cap: int,
         n: int,
     ):
         i = wp.tid()
+        if i == 0:  # nothing in this kernel reads the flag
+            flags[FLAG_REBUILD] = 0
+        r = realization(rid, i)
+        if not is_active(live, r):
+            return  # a realization at rest in a batch: its state stays exactly as it is
+        tau = params.tau
+        if BATCHED:
+            tau = tau_r[r]
+        wb = r * n_wall
         xi = x[i]
         vi = v[i]
         ri = radius[i]
@@ -649,7 +707,7 @@ def make_kernels(
                 fi = fi + h * fn
                 if FRICTION:
                     t = perp(h)
-                    inc = wp.dot(vi - v[j], t) * params.tau
+                    inc = wp.dot(vi - v[j], t) * tau
                     dt = tangential_spring(real(hist[idx]), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
                     stored = wp.float32(dt)
                     hist[idx] = stored
@@ -663,12 +721,12 @@ def make_kernels(
         mask = wall_mask[i]
         if mask != 0:
             pl = own
-            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag)
+            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag, wb)
             for k in range(32):
                 if (mask >> k) == 0:
                     break
                 if ((mask >> k) & 1) == 1:
-                    active, d, dist2 = wall_contact(xi, ri, wall_p0[k], wall_p1[k], wall_flag[k], best)
+                    active, d, dist2 = wall_contact(xi, ri, wall_p0[wb + k], wall_p1[wb + k], wall_flag[wb + k], best)
                     if active:
                         dist = wp.sqrt(dist2)
                         h = d * (real(1.0) / dist)
@@ -677,7 +735,7 @@ def make_kernels(
                         if FRICTION:
                             t = perp(h)
                             widx = k * n + i
-                            inc = wp.dot(vi - wall_u[k], t) * params.tau
+                            inc = wp.dot(vi - wall_u[wb + k], t) * tau
                             dt = tangential_spring(
                                 real(wall_hist[widx]), inc, wp.abs(fn), pl.k_tan, params.wall_mu_s, params.wall_mu_d
                             )
@@ -692,8 +750,6 @@ def make_kernels(
         if GRAVITY:
             fi = fi - vec(real(0.0), weight[i])
         f[i] = fi
-        if i == 0:
-            flags[FLAG_REBUILD] = 0
 
     @wp.kernel
     def form_bonds(
@@ -733,12 +789,15 @@ def make_kernels(
         wall_p1: wp.array(dtype=vec),
         wall_flag: wp.array(dtype=wp.int32),
         wall_hist: wp.array(dtype=wp.float32),
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
         out: wp.array(dtype=real),
         cap: int,
         n: int,
     ):
         # elastic energy of each particle's contacts (pairs halved, walls whole)
         i = wp.tid()
+        wb = realization(rid, i) * n_wall
         xi = x[i]
         ri = radius[i]
         mi = material[i]
@@ -757,12 +816,12 @@ def make_kernels(
         mask = wall_mask[i]
         if mask != 0:
             pl = law[pair_index(mi, mi, n_mat)]
-            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag)
+            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag, wb)
             for k in range(32):
                 if (mask >> k) == 0:
                     break
                 if ((mask >> k) & 1) == 1:
-                    active, d, dist2 = wall_contact(xi, ri, wall_p0[k], wall_p1[k], wall_flag[k], best)
+                    active, d, dist2 = wall_contact(xi, ri, wall_p0[wb + k], wall_p1[wb + k], wall_flag[wb + k], best)
                     if active:
                         e = e + normal_energy(pl, ri - wp.sqrt(dist2))
                         if FRICTION:
@@ -787,6 +846,8 @@ def make_kernels(
         wall_p1: wp.array(dtype=vec),
         wall_flag: wp.array(dtype=wp.int32),
         wall_hist: wp.array(dtype=wp.float32),
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
         unbalanced: wp.array(dtype=real),
         contact_sum: wp.array(dtype=real),
         contact_count: wp.array(dtype=wp.int32),
@@ -797,6 +858,7 @@ def make_kernels(
         # the sum of its contact force magnitudes and their number, from the state alone
         # (the history holds the spring of the last force evaluation)
         i = wp.tid()
+        wb = realization(rid, i) * n_wall
         xi = x[i]
         ri = radius[i]
         mi = material[i]
@@ -822,12 +884,12 @@ def make_kernels(
         mask = wall_mask[i]
         if mask != 0:
             pl = law[pair_index(mi, mi, n_mat)]
-            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag)
+            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag, wb)
             for k in range(32):
                 if (mask >> k) == 0:
                     break
                 if ((mask >> k) & 1) == 1:
-                    active, d, dist2 = wall_contact(xi, ri, wall_p0[k], wall_p1[k], wall_flag[k], best)
+                    active, d, dist2 = wall_contact(xi, ri, wall_p0[wb + k], wall_p1[wb + k], wall_flag[wb + k], best)
                     if active:
                         dist = wp.sqrt(dist2)
                         h = d * (real(1.0) / dist)

@@ -119,6 +119,15 @@ properties:
           2 sqrt(K M) of a mean disc on one contact (faulting uses dem.damping); 0 uses dem.damping
       settle_max_time: {$ref: "#/$defs/positive", default: 20.0}
       checkpoint_every: {type: integer, minimum: 1, default: 20000}
+      realizations_per_gpu:
+        type: integer
+        minimum: 1
+        default: 1
+        description: >-
+          on a GPU, fault this many realizations of the scene in one batched DEM job
+          (python -m pipeline.fault --batch): each launch advances all of them, which fills
+          a GPU that one small scene leaves idle; every dem.nc holds the same data, bit for
+          bit, as the realization's run alone. 1 runs each realization on its own
   grid:
     type: object
     additionalProperties: false

@@ -1,0 +1,95 @@
+"""Many realizations per device: a batch gives each realization the bits of its run alone.
+
+Three packings of the reduced scene of tests/test_fault_run.py (a hexagonal lattice whose
+radii are shrunk by a random 0-3 %, 0-6 % and 0-9 %, so the masses, the time steps
+and hence the fault step counts differ and a realization that reaches its last throw first
+is frozen while the others go on) are faulted once each alone (``run_fault``) and once in
+one batch (``run_fault_batch``); every data variable of every dem.nc must be bitwise equal.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from pipeline.config import scene_from_dict
+from pipeline.fault import driver
+from pipeline.fault.batch import BatchEngine
+from pipeline.fault.batch_run import run_fault_batch
+from pipeline.fault.engine import DEMError
+from pipeline.fault.lattice import lattice_packing
+from pipeline.io import write_dataset
+from tests.test_fault_run import DATA_VARS, H, W, small_scene
+
+N_REAL = 3
+
+
+def shrunk_packing(r: int):
+    """The lattice with each radius shrunk by a random 0 to 3 (r + 1) % (masses follow)."""
+    pk = lattice_packing(W, H, 1.0)
+    rng = np.random.default_rng(100 + r)
+    radius = pk["radius"].values * (1.0 - 0.03 * (r + 1) * rng.random(pk.sizes["particle"]))
+    pk["radius"].values[:] = radius
+    pk["mass"].values[:] = 2500.0 * math.pi * radius**2
+    return pk
+
+
+@pytest.fixture()
+def batch_case(tmp_path, scene_dict):
+    scene = scene_from_dict(small_scene(scene_dict, checkpoint_every=700))
+    scene_path = tmp_path / "scene.yaml"
+    scene_path.write_text(scene.to_yaml())
+    packings = []
+    for r in range(N_REAL):
+        path = tmp_path / f"packing{r}.nc"
+        write_dataset(shrunk_packing(r), path, stage="pack", scene=scene, realization=r, seed=100 + r)
+        packings.append(path)
+    return scene, scene_path, packings
+
+
+def test_batched_faulting_is_bitwise_identical_to_each_run_alone(batch_case, tmp_path):
+    scene, scene_path, packings = batch_case
+    alone = []
+    for r, pk in enumerate(packings):
+        out = tmp_path / f"alone{r}.nc"
+        driver.run_fault(scene_path, pk, out)
+        alone.append(out)
+    batched = [tmp_path / f"batch{r}.nc" for r in range(N_REAL)]
+    run_fault_batch(scene_path, packings, batched)
+    steps = set()
+    for a, b in zip(alone, batched, strict=True):
+        with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
+            for var in DATA_VARS:
+                assert np.array_equal(da[var].values, db[var].values), var
+            assert np.array_equal(da["throw"].values, db["throw"].values)
+            for key in ("timestep", "steps_total", "settle_steps", "fault_steps", "relax_steps", "n_bonds_initial"):
+                assert da.attrs[key] == db.attrs[key], key
+            assert db.attrs["fault_batch_size"] == N_REAL
+            assert int(da["broken_bonds_total"].values[-1]) > 0  # the cover did break
+            steps.add(int(da.attrs["fault_steps"]))
+        assert not b.with_name(b.name + ".checkpoint.npz").exists()
+    # the realizations took different numbers of fault steps: some were frozen while others ran
+    assert len(steps) > 1
+
+
+def test_cli_batch_refuses_mismatched_inputs_and_outputs(batch_case, tmp_path):
+    _, scene_path, packings = batch_case
+    code = driver.main(["--batch", "--scene", str(scene_path), "--input", *map(str, packings), "--out", "a.nc"])
+    assert code == 2
+    assert not (tmp_path / "a.nc").exists()
+
+
+def test_batch_refuses_engines_of_different_scenes(batch_case, scene_dict):
+    scene, _, packings = batch_case
+    pk = driver.read_packing(packings[0], scene)
+    e0 = driver.build_engine(scene, pk)
+    other_dict = copy.deepcopy(scene_dict)  # the reduced scene (the fixture built it in place)
+    other_dict["numerics"]["skin"] = 0.3
+    other = scene_from_dict(other_dict)
+    e1 = driver.build_engine(other, pk)
+    with pytest.raises(DEMError, match="skin"):
+        BatchEngine([e0, e1])
