@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from pipeline.cli import StageError
 from pipeline.config import scene_from_dict
 from pipeline.fault import driver
 from pipeline.fault.batch import BatchEngine
@@ -93,3 +94,75 @@ def test_batch_refuses_engines_of_different_scenes(batch_case, scene_dict):
     e1 = driver.build_engine(other, pk)
     with pytest.raises(DEMError, match="skin"):
         BatchEngine([e0, e1])
+
+
+def check_batch_engine_matches_alone(
+    scene, packings, device: str, fast_graphs: bool = False, steps: int = 3000
+) -> None:
+    """A batch with realization 1 frozen and reordering on, against each engine alone."""
+    engines = []
+
+    def fresh(pk):
+        eng = driver.build_engine(scene, driver.read_packing(pk, scene), device)
+        eng.form_bonds()
+        eng.evaluate()
+        eng.set_damping(scene.dem.damping)
+        return eng
+
+    engines = [fresh(pk) for pk in packings]
+    batch = BatchEngine(engines, fast_graphs=fast_graphs, reorder_every=1000)
+    active = [r != 1 for r in range(len(engines))]
+    batch.set_active(active)
+    batch.run(steps, moving=True)
+    assert batch.reorders > 0
+    for r, eng in enumerate(engines):
+        start = eng.positions()
+        if active[r]:
+            eng.run(steps, moving=True)
+        probe = fresh(packings[r])
+        batch.unstack(r, probe)
+        assert probe.steps_done == eng.steps_done
+        assert np.array_equal(probe.positions(), eng.positions())
+        assert np.array_equal(probe.velocities(), eng.velocities())
+        assert np.array_equal(probe.broken_bonds(), eng.broken_bonds())
+        assert probe.elastic_energy() == eng.elastic_energy()
+        if not active[r]:
+            assert np.array_equal(probe.positions(), start)  # frozen: not a bit changed
+        else:
+            assert not np.array_equal(probe.positions(), start)
+
+
+def test_batch_engine_with_a_frozen_realization_and_reordering_matches_alone(batch_case):
+    scene, _, packings = batch_case
+    check_batch_engine_matches_alone(scene, packings, "cpu")
+
+
+@pytest.mark.slow
+def test_interrupted_batch_resumes_in_a_batch_or_alone_to_the_same_bits(batch_case, tmp_path, monkeypatch):
+    scene, scene_path, packings = batch_case
+    alone = [driver.run_fault(scene_path, pk, tmp_path / f"alone{r}.nc") for r, pk in enumerate(packings)]
+    outs = [tmp_path / f"batch{r}.nc" for r in range(N_REAL)]
+    calls = {"n": 0}
+    real_run = BatchEngine.run
+
+    def dying_run(self, steps, moving=True):
+        calls["n"] += 1
+        if calls["n"] > 3:  # killed in the middle of the faulting phase
+            raise DEMError("interrupted")
+        real_run(self, steps, moving)
+
+    monkeypatch.setattr(BatchEngine, "run", dying_run)
+    with pytest.raises(StageError, match="interrupted"):
+        run_fault_batch(scene_path, packings, outs)
+    monkeypatch.setattr(BatchEngine, "run", real_run)
+    ckpts = [out.with_name(out.name + ".checkpoint.npz") for out in outs]
+    assert all(c.is_file() for c in ckpts) and not any(out.exists() for out in outs)
+    with np.load(ckpts[0]) as data:
+        assert str(data["meta/phase"]) == "fault" and int(data["engine/clock"][0]) > 0
+    # realization 0 resumes alone from the batch's checkpoint, the others in a batch
+    driver.run_fault(scene_path, packings[0], outs[0], resume=True, checkpoint=ckpts[0])
+    run_fault_batch(scene_path, packings[1:], outs[1:], resume=True)
+    for a, b in zip(alone, outs, strict=True):
+        with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
+            for var in DATA_VARS:
+                assert np.array_equal(da[var].values, db[var].values), var

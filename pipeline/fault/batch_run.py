@@ -12,11 +12,13 @@ the realization's run alone (tests/test_fault_batch.py). Only the timing attribu
 Usage::
 
     python -m pipeline.fault --batch --scene scene.yaml \\
-        --input r0/packing.nc r1/packing.nc --out r0/dem.nc r1/dem.nc [--device cuda] [--resume]
+        --input r0/packing.nc r1/packing.nc --out r0/dem.nc r1/dem.nc [--device cuda] [--resume] \\
+        [--checkpoint r0/dem.checkpoint.npz r1/dem.checkpoint.npz]
 
 A failure of any realization (a settling that does not converge, a blow-up) fails the
 whole batch and writes no file; ``--resume`` continues every realization from its own
-checkpoint (``<out>.checkpoint.npz``), which is the same file a single run writes.
+checkpoint (``--checkpoint``, default ``<out>.checkpoint.npz``), the same file a single run
+writes: a realization may be resumed alone from a batch's checkpoint and vice versa.
 """
 
 from __future__ import annotations
@@ -109,6 +111,7 @@ def run_fault_batch(
     out_paths: Sequence[str | Path],
     device: str = "cpu",
     resume: bool = False,
+    checkpoints: Sequence[str | Path] | None = None,
 ) -> list[Path]:
     """Run the faulting stage for several packings of one scene, faulting them in one batch.
 
@@ -121,7 +124,10 @@ def run_fault_batch(
     device : str
         As :func:`pipeline.fault.driver.run_fault`.
     resume : bool
-        Continue each realization from its checkpoint (``<out>.checkpoint.npz``).
+        Continue each realization from its checkpoint.
+    checkpoints : sequence of path, optional
+        Each realization's checkpoint file (default ``<out>.checkpoint.npz``), the same
+        file its single run would use, so a batch resumes single runs and vice versa.
 
     Returns
     -------
@@ -133,14 +139,19 @@ def run_fault_batch(
     if len(input_paths) < 1:
         raise ConfigError("--input: no packing given")
     outs = [Path(p) for p in out_paths]
+    if checkpoints is None:
+        ckpts = [out.with_name(out.name + ".checkpoint.npz") for out in outs]
+    elif len(checkpoints) != len(outs):
+        raise ConfigError(f"--checkpoint names {len(checkpoints)} files but --out {len(outs)} outputs")
+    else:
+        ckpts = [Path(c) for c in checkpoints]
     if len({p.resolve() for p in outs}) != len(outs):
         raise ConfigError("--out: the same output file is named twice")
     scene = load_scene(scene_path)
     packings = [read_packing(p, scene) for p in input_paths]
     device = _check_device(device)
     runs = []
-    for packing, inp, out in zip(packings, input_paths, outs, strict=True):
-        ckpt = out.with_name(out.name + ".checkpoint.npz")
+    for packing, inp, ckpt in zip(packings, input_paths, ckpts, strict=True):
         runs.append(FaultRun(scene, packing, device, ckpt, f"{scene.sha256}:{sha256_of(inp)}"))
     for r, run in enumerate(runs):
         if resume:
@@ -195,6 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", required=True, nargs="+", help="dem.nc files, in the order of --input")
     parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N | auto | cuda:auto")
     parser.add_argument("--resume", action="store_true", help="continue each realization from its checkpoint")
+    parser.add_argument("--checkpoint", nargs="+", default=None, help="checkpoint files (default <out>.checkpoint.npz)")
     return parser
 
 
@@ -203,7 +215,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
 
     def run(args: argparse.Namespace) -> None:
-        run_fault_batch(args.scene, args.input, args.out, device=args.device, resume=args.resume)
+        run_fault_batch(
+            args.scene, args.input, args.out, device=args.device, resume=args.resume, checkpoints=args.checkpoint
+        )
 
     return stage_entry(run, parser, argv)
 
