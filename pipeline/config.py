@@ -129,7 +129,7 @@ class Numerics:
     checkpoint_every: int
     settle_force_ratio: float
     settle_damping_ratio: float
-    realizations_per_gpu: int = 1
+    realizations_per_gpu: int | str = 1  # or 'auto'
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ import pytest
 import xarray as xr
 
 from pipeline.cli import StageError
-from pipeline.config import scene_from_dict
+from pipeline.config import ConfigError, scene_from_dict
 from pipeline.fault import driver
 from pipeline.fault.batch import BatchEngine
-from pipeline.fault.batch_run import run_fault_batch
+from pipeline.fault.batch_run import estimated_discs, realization_batches, realizations_per_job, run_fault_batch
 from pipeline.fault.engine import DEMError
 from pipeline.fault.lattice import lattice_packing
 from pipeline.io import write_dataset
@@ -166,3 +166,17 @@ def test_interrupted_batch_resumes_in_a_batch_or_alone_to_the_same_bits(batch_ca
         with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
             for var in DATA_VARS:
                 assert np.array_equal(da[var].values, db[var].values), var
+
+
+def test_realizations_per_job_and_batches(scene):
+    seeds = len(scene.realizations.seeds)
+    assert realization_batches(scene.replace(**{"numerics.realizations_per_gpu": 1})) == [[k] for k in range(seeds)]
+    groups = realization_batches(scene.replace(**{"numerics.realizations_per_gpu": 2}))
+    assert [k for g in groups for k in g] == list(range(seeds)) and all(1 <= len(g) <= 2 for g in groups)
+    # auto: the default scene has about 1.6k discs (measured: 1606 for seed 1), so a job
+    # holds every realization up to 1e5 discs
+    assert 1400 < estimated_discs(scene) < 1800
+    auto = scene.replace(**{"numerics.realizations_per_gpu": "auto"})
+    assert realizations_per_job(auto) == min(seeds, math.ceil(1e5 / estimated_discs(scene)))
+    with pytest.raises(ConfigError, match="realizations_per_gpu"):
+        scene.replace(**{"numerics.realizations_per_gpu": 0})

@@ -120,14 +120,17 @@ properties:
       settle_max_time: {$ref: "#/$defs/positive", default: 20.0}
       checkpoint_every: {type: integer, minimum: 1, default: 20000}
       realizations_per_gpu:
-        type: integer
-        minimum: 1
+        oneOf:
+          - {type: integer, minimum: 1}
+          - {const: auto}
         default: 1
         description: >-
           on a GPU, fault this many realizations of the scene in one batched DEM job
           (python -m pipeline.fault --batch): each launch advances all of them, which fills
           a GPU that one small scene leaves idle; every dem.nc holds the same data, bit for
-          bit, as the realization's run alone. 1 runs each realization on its own
+          bit, as the realization's run alone. 1 runs each realization on its own; auto
+          batches enough realizations for about 1e5 discs per job
+          (pipeline.fault.batch_run.realizations_per_job)
   grid:
     type: object
     additionalProperties: false
