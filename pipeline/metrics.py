@@ -17,12 +17,21 @@ Main fault band and its dip (:func:`fit_fault_band`)
    width ``strip`` (default three cells) perpendicular to the line; the strip with the most
    cells is the main fault. Antithetic bands (dipping the other way) are never candidates,
    shorter synthetic splays and diffuse near-surface damage collect fewer cells.
-3. Line fit: in every grid row the band's centre is the shear-weighted mean ``x`` of the
-   candidate cells within ``D`` (perpendicular) of the current line; the centres are fitted
-   by weighted least squares ``x_c(z) = a + b z`` (weights: the row's total shear), then
-   ``D = max(3 rms, 2 h)`` from the perpendicular rms distance of the selected cells, and
+3. Line fit: in every grid row the band's core is the run of contiguous cells around the
+   highest-shear candidate within ``D`` (perpendicular) of the current line whose shear is
+   at least :data:`CORE_FRACTION` (half) of that peak and above the threshold (its full
+   width at half maximum; gaps of up to :data:`MAX_GAP` cells without rock, an open crack
+   inside the band, are bridged); the row's centre is the shear-weighted mean ``x`` of the
+   core. The centres are fitted by weighted least squares ``x_c(z) = a + b z`` (weights:
+   the core's total shear), then ``D = max(3 rms, 2 h)`` from the perpendicular rms
+   distance of the core cells, and
    the selection and fit are repeated (five passes; the first with ``D`` a tenth of the
-   window height). Fitting row centres rather than a 2D principal axis keeps the estimate
+   window height). Taking the whole core, not only its cells near the line, makes a row's
+   centre independent of where the trial line crosses the band: a line the detection laid
+   diagonally across a wide band is turned onto the band's axis in the first pass instead
+   of being confirmed by the cells it already passes through; the half-maximum cut keeps
+   a weaker splay or antithetic band that touches the main one out of its centre. Fitting
+   row centres rather than a 2D principal axis keeps the estimate
    free of the bias the horizontal base and free surface would give a principal-axis fit
    of a truncated band. Quality gates: the fitted rows must span at least ``MIN_EXTENT``
    (0.3) of the rock's height and at least ``MIN_COVERAGE`` (0.6) of the ``2 h`` long bins
@@ -70,6 +79,10 @@ DIP_MAX = 95.0
 DIP_STEP = 0.5
 #: Passes of the row-centre line fit.
 FIT_PASSES = 5
+#: Widest gap without rock (cells) bridged inside a row's band core.
+MAX_GAP = 2
+#: A row's band core: contiguous cells with shear at least this fraction of its peak.
+CORE_FRACTION = 0.5
 #: Fewest candidate cells (and fitted rows) for a fit.
 MIN_CELLS = 10
 MIN_ROWS = 3
@@ -78,10 +91,14 @@ MIN_ROWS = 3
 MIN_EXTENT = 0.3
 MIN_COVERAGE = 0.6
 #: A band is at least this many times longer than its rms width sqrt(12) rms.
-MIN_SLENDERNESS = 4.0
-#: Fit flags (``BandFit.flag``) and their meanings (CF flag_meanings).
-FLAG_OK, FLAG_TOO_FEW, FLAG_SHORT, FLAG_GAPPY = 0, 1, 2, 3
-FLAG_MEANINGS = "ok too_few_band_cells band_too_short band_discontinuous"
+MIN_SLENDERNESS = 3.0
+#: Fit flags (``BandFit.flag``) and their meanings (CF flag_meanings). ``FLAG_HANGING`` is set
+#: by :func:`no_fault_where_hanging` from the particle motion, not by the strain fit.
+FLAG_OK, FLAG_TOO_FEW, FLAG_SHORT, FLAG_GAPPY, FLAG_HANGING = 0, 1, 2, 3, 4
+FLAG_MEANINGS = "ok too_few_band_cells band_too_short band_discontinuous hanging_wall_does_not_follow"
+#: A hanging wall that subsides less than this fraction of the throw hangs on the footwall:
+#: no fault formed (a cantilever), whatever the strain map shows.
+MIN_SUBSIDENCE = 0.8
 
 
 @dataclass(frozen=True)
@@ -174,6 +191,41 @@ def _hough(px: FloatArray, pz: FloatArray, rise: float, strip: float, angles: Fl
     return float(angles[a]), float(offset)
 
 
+def _row_cores(
+    g: FloatArray,
+    cand: NDArray[np.bool_],
+    cell_of: NDArray[np.int64],
+    iz: NDArray[np.int64],
+    ix: NDArray[np.int64],
+    near: NDArray[np.bool_],
+    threshold: float,
+) -> NDArray[np.bool_]:
+    """Candidates in each row's band core (see the module docstring), as a mask over candidates."""
+    nx = g.shape[1]
+    out = np.zeros(iz.size, bool)
+    void = ~np.isfinite(g)
+    for row in np.unique(iz[near]):
+        in_row = np.flatnonzero(near & (iz == row))
+        peak_col = int(ix[in_row[np.argmax(g[row, ix[in_row]])]])
+        cut = max(threshold, CORE_FRACTION * float(g[row, peak_col]))
+        line = g[row]
+        member = cand[row] & (np.nan_to_num(line, nan=-np.inf) >= cut)
+        for step in (-1, 1):
+            j, gap = peak_col, 0
+            while 0 <= j + step < nx:
+                k = j + step
+                if member[k]:
+                    out[cell_of[row, k]] = True
+                    gap = 0
+                elif void[row, k] and gap < MAX_GAP:
+                    gap += 1
+                else:
+                    break
+                j = k
+        out[cell_of[row, peak_col]] = True
+    return out
+
+
 def _row_fit(zr: FloatArray, xr_: FloatArray, wr: FloatArray) -> tuple[float, float]:
     """Weighted least squares ``x = a + b z``; returns (a, b)."""
     w = wr / wr.sum()
@@ -238,6 +290,8 @@ def fit_fault_band(
     iz, ix = np.nonzero(cand)
     px, pz, pw = x[ix], z[iz], g[iz, ix]
     pw = np.minimum(pw, np.quantile(pw, 0.99))  # a few extreme cells must not steer the fit
+    cell_of = np.full(g.shape, -1, np.int64)
+    cell_of[iz, ix] = np.arange(iz.size)
     angles = np.arange(dip_min, dip_max + 1e-9, DIP_STEP)
     dip0, offset = _hough(px, pz, rise, strip, angles)
     t = math.radians(dip0)
@@ -251,9 +305,10 @@ def fit_fault_band(
     for _ in range(FIT_PASSES):
         norm = math.hypot(1.0, slope)
         dist = ((px - x_c) - slope * (pz - z_c)) / norm  # perpendicular distance
-        sel = np.abs(dist) <= half
-        if sel.sum() < MIN_CELLS:
+        near = np.abs(dist) <= half
+        if near.sum() < MIN_CELLS:
             return NO_FIT
+        sel = _row_cores(g, cand, cell_of, iz, ix, near, threshold)
         zs, xs, ws = pz[sel], px[sel], pw[sel]
         rows, inv = np.unique(zs, return_inverse=True)
         wts = np.bincount(inv, weights=ws)
@@ -301,6 +356,43 @@ def fit_fault_band(
         z_bottom=float(rows.min()),
         z_top=float(rows.max()),
     )
+
+
+def no_fault_where_hanging(fit: BandFit, subsidence: float) -> BandFit:
+    """No fault (dip NaN, ``FLAG_HANGING``) where the hanging wall did not follow the throw.
+
+    Parameters
+    ----------
+    fit : BandFit
+        From :func:`fit_fault_band`.
+    subsidence : float
+        Median downward displacement of the hanging wall over the throw (NaN: unknown, the
+        fit is returned unchanged).
+
+    Returns
+    -------
+    BandFit
+        ``fit``, or a no-fit with ``FLAG_HANGING`` when ``subsidence < MIN_SUBSIDENCE``: a
+        cantilever bends, and its bending strain can look like an inclined band.
+    """
+    if np.isfinite(subsidence) and subsidence < MIN_SUBSIDENCE:
+        return _no_fit(FLAG_HANGING)
+    return fit
+
+
+def hanging_wall_subsidence(
+    x0: FloatArray, z0: FloatArray, z: FloatArray, throw: float, x_tip: float, height: float, side: float
+) -> float:
+    """Median downward displacement over ``throw`` of the discs deep in the hanging wall.
+
+    The discs are those that start more than ``height`` from the basement fault tip ``x_tip``
+    on the hanging-wall side (``side`` +1 right, -1 left): off the fault whatever way it
+    propagates. ``z0``, ``z``: initial and current heights [m]. NaN for a zero throw.
+    """
+    hanging = side * (np.asarray(x0) - x_tip) > height
+    if throw == 0 or not hanging.any():
+        return math.nan
+    return float(-np.median(np.asarray(z)[hanging] - np.asarray(z0)[hanging]) / throw)
 
 
 def _crossing(xa: float, ga: float, xb: float, gb: float, thr: float) -> float:

@@ -47,7 +47,7 @@ import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
 from pipeline.config import ConfigError, Scene, load_scene
-from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+from pipeline.io import InputError, VarSpec, material_flags, read_dataset, write_dataset
 
 log = logging.getLogger("pipeline.rockphys")
 
@@ -326,6 +326,9 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
         "below": f.extended_below.sum(axis=(1, 2)).astype(np.int64),
     }
     clamped = count["low"] + count["high"]
+    rock_cells = (np.asarray(strain["rock_mask"].values) == 1).sum(axis=(1, 2)).astype(np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        clamped_fraction = np.where(rock_cells > 0, clamped / np.maximum(rock_cells, 1), np.nan)
     dims = ("throw", "z", "x")
     rp = scene.rockphys
     fill = rp.fill_above_surface
@@ -379,7 +382,7 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
                 {
                     "units": "1",
                     "long_name": "dominant material index (-1 outside rock)",
-                    "flag_meanings": names,
+                    **material_flags(scene.material_names, outside_rock=True),
                 },
             ),
             "volumetric_strain_clamped_count": (
@@ -388,6 +391,14 @@ def compute_model(strain: xr.Dataset, scene: Scene, source: str = "strain.nc") -
                 {
                     "units": "count",
                     "long_name": "rock cells with volumetric strain outside [-1, 1], clamped",
+                },
+            ),
+            "volumetric_strain_clamped_fraction": (
+                ("throw",),
+                clamped_fraction,
+                {
+                    "units": "1",
+                    "long_name": "fraction of the rock cells whose volumetric strain is outside [-1, 1], clamped",
                 },
             ),
             "clamped_low_count": (
@@ -456,7 +467,7 @@ def run(args: argparse.Namespace) -> Path:
         The written ``model.nc``.
     """
     scene = load_scene(args.scene)
-    strain = read_dataset(args.input, STRAIN_REQUIRED)
+    strain = read_dataset(args.input, STRAIN_REQUIRED, scene=scene)
     ds = compute_model(strain, scene, source=str(args.input))
     if ds.attrs["clamped_cells"] or ds.attrs["density_capped_cells"]:
         log.warning(
