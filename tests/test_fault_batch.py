@@ -41,7 +41,9 @@ def shrunk_packing(r: int):
 
 @pytest.fixture()
 def batch_case(tmp_path, scene_dict):
-    scene = scene_from_dict(small_scene(scene_dict, checkpoint_every=700))
+    small = small_scene(scene_dict, checkpoint_every=700)
+    small["particles"]["diameter_min"] = 1.8  # the shrunk radii lie in the scene's range
+    scene = scene_from_dict(small)
     scene_path = tmp_path / "scene.yaml"
     scene_path.write_text(scene.to_yaml())
     packings = []

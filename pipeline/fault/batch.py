@@ -259,6 +259,10 @@ class BatchEngine(DEMEngine):
         """Not supported: checkpoints are per realization (:meth:`unstack`, then the engine's own)."""
         raise DEMError("a batch is not restored from a state; rebuild it from the realizations' engines")
 
+    def set_wall_motion(self, a0: np.ndarray, b0: np.ndarray, a1: np.ndarray, b1: np.ndarray) -> None:
+        """Not supported: each realization keeps the segments its engine had when it joined."""
+        raise DEMError("a batch keeps each realization's boundary segments; set them on its engine before batching")
+
     def realization_state(self, r: int) -> dict[str, np.ndarray]:
         """Realization r's state in the layout of its own engine's :meth:`DEMEngine.get_state`."""
         if not 0 <= r < self.n_real:
