@@ -35,6 +35,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pipeline.config import load_scene  # noqa: E402
+from pipeline.devices import init_warp_quietly  # noqa: E402
 from pipeline.fault.batch import BatchEngine  # noqa: E402
 from pipeline.fault.driver import build_engine  # noqa: E402
 from pipeline.pack import pack_discs, packing_dataset  # noqa: E402
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fast-graphs", type=int, choices=(0, 1), default=0)
     args = parser.parse_args(argv)
 
-    wp.init()
+    init_warp_quietly()  # stdout carries only the JSON lines
     scene = load_scene(args.scene)
     is_cuda = wp.get_device(args.device).is_cuda
     steps = args.steps if args.steps is not None else (5000 if is_cuda else 500)
