@@ -529,20 +529,26 @@ def section_sha256(scene: Scene, section: str) -> str:
 
     A section the scene lacks hashes as JSON ``null``.
     """
-    node: object = scene.raw
-    for key in section.split("."):
-        node = node.get(key) if isinstance(node, dict) else None
+    from pipeline.stages import lookup
+
+    node = lookup(scene.raw, section)  # dotted path; "*" components and "*" (the whole scene) allowed
     text = json.dumps(_canonical(node), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def sections_for_stage(stage: str, scene: Scene) -> tuple[str, ...]:
-    """The scene sections a file written by ``stage`` depends on (its own reads).
+    """The scene key paths a file written by ``stage`` depends on itself.
 
-    The per-stage lists belong to the stage registry; until it is wired here this returns
-    every top-level section but :data:`SECTIONS_NOT_DEPENDED_ON`, which is safe: a file
-    is then refused after any change of the scene that could matter.
+    The stage registry (:func:`pipeline.stages.sections_read`) owns the lists; the sections
+    of the upstream stages come from the input files (:func:`record_scene_sections`). A
+    writer outside the registry gets every top-level section but
+    :data:`SECTIONS_NOT_DEPENDED_ON`, which is safe: its file is refused after any change of
+    the scene that could matter.
     """
+    from pipeline import stages
+
+    if stage in stages.BY_NAME:
+        return stages.sections_read(stage, cumulative=False, scene=scene)
     return tuple(k for k in scene.raw if k not in SECTIONS_NOT_DEPENDED_ON)
 
 

@@ -141,7 +141,7 @@ SCENE_CASES = [
     ("throw 1e300", _set(("fault.throw", 1e300)), {}, 2, "fault.throw: 1e+300 is greater than the maximum"),
     (
         "throw needing 2e9 DEM steps",
-        _set(("fault.throw", 9e5), ("snapshots.throws", [9e5]), ("outputs", NO_SHOTS)),
+        _set(("fault.throw", 9e5), ("fault.rate", 2.0), ("snapshots.throws", [9e5]), ("outputs", NO_SHOTS)),
         {},
         2,
         "fault.throw: the DEM needs about 1.85e+09 time steps",
