@@ -30,6 +30,7 @@ report: "workflow/report/workflow.rst"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/study.smk"  # registers its jobs before the stage rules read JOBS
 include: "workflow/rules/pack.smk"
+include: "workflow/rules/fault_batch.smk"  # before fault.smk: it names the files it writes
 include: "workflow/rules/fault.smk"
 include: "workflow/rules/grid.smk"
 include: "workflow/rules/rockphys.smk"

@@ -29,7 +29,7 @@ Classification (:func:`classify`), from measurements at the largest throw:
 
 Commands::
 
-    python -m pipeline.regime map --study config/studies/regime_map.yaml --out docs/regime_map.csv
+    python -m pipeline.regime map --study config/regime/regime_map.yaml --out docs/regime_map.csv
     python -m pipeline.regime figure --table docs/regime_map.csv --out docs/figures/regime_map.png
     python -m pipeline.regime friction --scene A.yaml --scene B.yaml --seeds 8 --out summary.json
 
@@ -319,7 +319,7 @@ def run_and_measure(
 
 @dataclass(frozen=True)
 class RegimeMap:
-    """A validated regime-map study (``config/studies/regime_map.yaml``)."""
+    """A validated regime-map study (``config/regime/regime_map.yaml``)."""
 
     name: str
     description: str

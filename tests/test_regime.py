@@ -160,7 +160,7 @@ def test_map_table_summary_and_figure(tmp_path):
 
 
 def test_regime_map_study_file_loads():
-    study = regime.load_map(ROOT / "config" / "studies" / "regime_map.yaml")
+    study = regime.load_map(ROOT / "config" / "regime" / "regime_map.yaml")
     assert study.pi and study.friction_dynamic and len(study.seeds) >= 3
 
 

@@ -126,10 +126,15 @@ def upstream_files(stage_name):
     return files
 
 
-def runs_of(stage_name):
-    """Regex of the {run} folders (relative to results/) where `stage_name` has a job."""
+def runs_of(stage_name, exclude=()):
+    """Regex of the {run} folders (relative to results/) where `stage_name` has a job (but for
+    the output files in `exclude`, written by another rule)."""
     suffix = "/" + stages.stage(stage_name).filename
-    runs = [out[len("results/"):-len(suffix)] for out, job in JOBS.items() if job.stage == stage_name]
+    runs = [
+        out[len("results/") : -len(suffix)]
+        for out, job in JOBS.items()
+        if job.stage == stage_name and out not in exclude
+    ]
     return "|".join(re.escape(r) for r in sorted(runs)) or "(?!)"
 
 

@@ -11,7 +11,7 @@ rule fault:
         scene=job_param("fault", "scene_file"),
         checkpoint="results/{run}/dem.checkpoint.npz",
     wildcard_constraints:
-        run=runs_of("fault"),
+        run=runs_of("fault", exclude=BATCHED_DEM),
     log:
         "logs/{run}/fault.log",
     benchmark:

@@ -1,32 +1,35 @@
-# Batched faulting (docs/contracts.md, dem.nc; README "On a GPU"): one DEM job per group of
-# realizations, groups of `numerics.realizations_per_gpu` (an integer, or `auto`: about 1e5
-# discs per job) from pipeline.fault.batch_run.realization_batches. Each dem.nc holds the
-# same data as the single-realization rule `fault` writes; include this file instead of
-# fault.smk when the scene asks for more than one realization per GPU.
-from pipeline.fault.batch_run import realization_batches
+# Batched faulting (README "On a GPU"): with `numerics.realizations_per_gpu` above 1 (or
+# `auto`: about 1e5 discs per job), one DEM job per group of the scene's realizations
+# (pipeline.fault.batch_run.realization_batches) faults them in shared launches. Each dem.nc
+# holds the same data as the per-realization rule `fault` writes, which keeps the scene's
+# other runs (study variants). Each job depends on the slices of its realizations.
+from pipeline.fault.batch_run import realization_batches, realizations_per_job
 
-FAULT_BATCHES = realization_batches(SCENE)
+FAULT_BATCHES = realization_batches(SCENE) if realizations_per_job(SCENE) > 1 else []
+#: dem.nc files written by a batched job (the rule `fault` leaves them alone).
+BATCHED_DEM = {f"{RESULTS}/r{k}/dem.nc" for ks in FAULT_BATCHES if len(ks) > 1 for k in ks}
 
-for _b, _ks in enumerate(FAULT_BATCHES):
+for _b, _ks in enumerate(ks for ks in FAULT_BATCHES if len(ks) > 1):
+    _outs = [f"{RESULTS}/r{k}/dem.nc" for k in _ks]
 
     rule:
         name:
             f"fault_batch_{_b}"
         input:
-            scene=rules.scene.output.scene,
-            packings=[f"{RESULTS}/r{k}/packing.nc" for k in _ks],
+            slices=[JOBS[o].trigger for o in _outs],
+            packings=[JOBS[o].inputs["packing"] for o in _outs],
         output:
-            dems=[f"{RESULTS}/r{k}/dem.nc" for k in _ks],
+            dems=_outs,
         params:
-            device=DEM_DEVICE,
-            checkpoints=[f"{RESULTS}/r{k}/dem.checkpoint.npz" for k in _ks],
+            scene=JOBS[_outs[0]].scene_file,
+            checkpoints=[o[: -len("dem.nc")] + "dem.checkpoint.npz" for o in _outs],
         log:
-            f"{LOGS}/fault_batch_{_b}.log",
+            f"logs/{SCENE.name}/fault_batch_{_b}.log",
         benchmark:
             f"{RESULTS}/benchmark/fault_batch_{_b}.tsv"
         resources:
             gpu=1,
         shell:
-            "python -m pipeline.fault --batch --scene {input.scene} --input {input.packings} "
-            "--out {output.dems} --device {params.device} --resume "
+            "python -m pipeline.fault --batch --scene {params.scene} --input {input.packings} "
+            "--out {output.dems} --device ${{FAULTDEM_DEVICE:-auto}} --resume "
             "--checkpoint {params.checkpoints} > {log} 2>&1"

@@ -1,4 +1,4 @@
-# Schema of a regime-map study (config/studies/regime_map.yaml), read by pipeline.regime.
+# Schema of a regime-map study (config/regime/regime_map.yaml), read by pipeline.regime.
 $schema: "https://json-schema.org/draft/2020-12/schema"
 type: object
 additionalProperties: false

@@ -1,7 +1,7 @@
 # The failure-regime map on the default geometry (240 m x 60 m cover, 12 m throw): the bond
 # strength over the lithostatic stress, Pi = (K r0 / 2 R_mean) / (rho_p g H), swept through
 # the bond range r0 (K, and so K / rho g H and the time step, unchanged), against the
-# dynamic friction. Run: python -m pipeline.regime map --study config/studies/regime_map.yaml
+# dynamic friction. Run: python -m pipeline.regime map --study config/regime/regime_map.yaml
 #   --out docs/regime_map.csv --figure docs/figures/regime_map.png
 # Loading at 2 m/s (the rate these numbers were measured at; the default scene now loads at
 # 0.5 m/s): below Pi ~0.5 that rate breaks bonds through the whole hanging wall, so the
