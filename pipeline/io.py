@@ -602,6 +602,16 @@ def check_scene_sections(path: str | Path, ds: xr.Dataset, scene: Scene) -> None
     InputError
         Naming the file and the first section that differs.
     """
+    realization, seed = ds.attrs.get("realization"), ds.attrs.get("seed")
+    if realization is not None and seed is not None:  # a per-realization file: its seed is part of the scene
+        seeds = scene.realizations.seeds
+        expected = int(seeds[int(realization)]) if 0 <= int(realization) < len(seeds) else None
+        if expected != int(seed):
+            raise InputError(
+                f"{path}: made for realization {int(realization)} with seed {int(seed)}; the 'realizations' "
+                f"section of --scene gives {'no such realization' if expected is None else f'seed {expected}'}; "
+                "rerun the stage that wrote it"
+            )
     for section, digest in sorted(recorded_sections(ds, path).items()):
         if section_sha256(scene, section) != digest:
             made = ds.attrs.get("scene_name", "?")

@@ -557,11 +557,19 @@ INPUT_CASES = [
         "another scene's materials",
         (),
         {},
-        (("materials.rock.friction_dynamic", 0.2),),
-        "made with another 'materials' section",
+        (("materials.rock.particle_density", 2600.0),),
+        "made with another 'materials.*.particle_density' section",
     ),
     ("another scene's domain", (), {}, (("domain.width", 250.0),), "made with another 'domain' section"),
-    ("another scene's seeds", (), {}, (("realizations.seeds", [5, 6]),), "made with another 'realizations' section"),
+    (
+        "another scene's seeds",
+        (),
+        {},
+        (("realizations.seeds", [5, 6]),),
+        "the 'realizations' section of --scene gives seed 5",
+    ),
+    # a section the packing does not depend on (the pack stage reads no friction): still valid
+    ("another scene's friction", (), {}, (("materials.rock.friction_dynamic", 0.2),), None),
     ("only the description differs", (), {}, (("description", "new words"),), None),
     ("240 and 240.0 are one width", (("domain.width", 240),), {}, (("domain.width", 240.0),), None),
 ]

@@ -11,10 +11,10 @@ from pipeline.config import ConfigError, scene_from_dict
 
 
 def test_chain_order_and_products():
-    names = ["pack", "fault", "grid", "rockphys", "seismic", "image", "ensemble", "report"]
+    names = ["pack", "fault", "grid", "rockphys", "seismic", "image", "vtk", "ensemble", "report"]
     assert [s.name for s in stages.STAGES] == names
     assert stages.PRODUCTS == config.PRODUCTS
-    assert stages.PRODUCTS == ("packing", "dem", "strain", "model", "shots", "image", "ensemble", "report")
+    assert stages.PRODUCTS == ("packing", "dem", "strain", "model", "shots", "image", "vtk", "ensemble", "report")
     assert stages.of_product("dem").name == "fault" and stages.stage("grid").filename == "strain.nc"
     for st in stages.STAGES:  # upstream stages come earlier in the chain
         assert all(stages.STAGES.index(stages.stage(u)) < stages.STAGES.index(st) for u in st.upstream)

@@ -134,7 +134,8 @@ EDITS = {
 def test_every_section_has_an_edit():
     """The table above covers every top-level key of the scene schema."""
     schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
-    covered = {label.split()[0] for label in EDITS} | {"realizations"}  # seeds: tests below
+    # seeds: tests below; `calibration` is written by the rock laboratory, not edited by users
+    covered = {label.split()[0] for label in EDITS} | {"realizations", "calibration"}
     assert set(schema["properties"]) == covered
 
 

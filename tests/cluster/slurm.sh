@@ -83,9 +83,12 @@ start() {
   need_root
   install_packages
   write_config
+  # a fresh cluster every time: no daemons, jobs or completion records of an earlier start
+  stop_slurm
+  : >"$SLURM_STATE/jobcomp.log"
   pgrep -x munged >/dev/null || runuser -u munge -- munged --force 2>/dev/null || munged --force
-  pgrep -x slurmctld >/dev/null || slurmctld
-  pgrep -x slurmd >/dev/null || slurmd
+  slurmctld -c
+  slurmd -c
   for _ in $(seq 1 60); do
     state=$(sinfo -h -N -n "$HOST" -o %T 2>/dev/null || true)
     if [ "$state" = idle ]; then
@@ -101,14 +104,19 @@ start() {
   exit 1
 }
 
-stop() {
-  for daemon in slurmd slurmctld munged; do
+stop_slurm() {
+  for daemon in slurmd slurmctld; do
     pkill -x "$daemon" 2>/dev/null || true
   done
   for _ in $(seq 1 20); do
     pgrep -x slurmd >/dev/null || pgrep -x slurmctld >/dev/null || return 0
     sleep 0.5
   done
+}
+
+stop() {
+  stop_slurm
+  pkill -x munged 2>/dev/null || true
 }
 
 case "${1:-}" in
