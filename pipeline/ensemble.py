@@ -62,6 +62,7 @@ of whole gathers between two realizations).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import re
@@ -78,6 +79,14 @@ from pipeline import metrics
 from pipeline.cli import stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
 from pipeline.io import InputError, VarSpec, read_dataset, write_dataset
+from pipeline.streaming import (
+    DEFAULT_BUDGET_BYTES,
+    Moments,
+    RowSpill,
+    chunked_gram,
+    chunked_nan_quantile,
+    nan_quantile,
+)
 
 LOG = logging.getLogger("pipeline.ensemble")
 
@@ -94,6 +103,8 @@ FIELDS = {
     "rho": ("model", "kg m-3", "density"),
 }
 FIELD_DIMS = ("throw", "z", "x")
+STRAIN_FIELDS = tuple(f for f, (kind, *_) in FIELDS.items() if kind == "strain")
+MODEL_FIELDS = tuple(f for f, (kind, *_) in FIELDS.items() if kind == "model")
 
 STRAIN_SPEC = {
     "volumetric_strain": VarSpec("1", FIELD_DIMS, allow_nan=True),
@@ -242,39 +253,6 @@ def _check_same(path: Path, name: str, ref: FloatArray, got: FloatArray) -> None
 # ---------------------------------------------------------------------------------------------
 
 
-def nan_quantile(a: FloatArray, q: Sequence[float]) -> FloatArray:
-    """Quantiles over axis 0 ignoring NaN, vectorised (``numpy.nanquantile``, linear method).
-
-    Parameters
-    ----------
-    a : ndarray, shape (n, ...)
-        Values, NaN where missing.
-    q : sequence of float
-        Quantile levels in [0, 1].
-
-    Returns
-    -------
-    ndarray, shape (len(q), ...)
-        NaN where a column has no finite value.
-    """
-    a = np.asarray(a, float)
-    s = np.sort(a, axis=0)  # NaN sort to the end
-    n = np.isfinite(a).sum(axis=0)
-    out = np.full((len(q), *a.shape[1:]), np.nan)
-    for i, level in enumerate(q):
-        pos = level * np.maximum(n - 1, 0)
-        lo = np.floor(pos).astype(np.int64)
-        hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
-        frac = pos - lo
-        v_lo = np.take_along_axis(s, lo[None], axis=0)[0]
-        v_hi = np.take_along_axis(s, hi[None], axis=0)[0]
-        # numpy's _lerp form, so that results match numpy.nanquantile to the last bit
-        val = v_lo + (v_hi - v_lo) * frac
-        val = np.where(frac >= 0.5, v_hi - (v_hi - v_lo) * (1 - frac), val)
-        out[i] = np.where(n > 0, val, np.nan)
-    return out
-
-
 def nan_stats(a: FloatArray, q: Sequence[float]) -> dict[str, FloatArray]:
     """Count, mean, sample std (ddof 1), SEM and quantiles over axis 0, ignoring NaN.
 
@@ -355,12 +333,87 @@ def _cell_mean(a: FloatArray, mask: NDArray[np.bool_] | None = None) -> FloatArr
 # ---------------------------------------------------------------------------------------------
 
 
-def trace_statistics(traces: FloatArray) -> dict[str, FloatArray]:
-    """Statistics of shot gathers over realizations.
+class TraceStatistics:
+    """Statistics of shot gathers over realizations, added one realization at a time.
+
+    Memory is independent of the number of realizations ``N`` but for the ``N`` RMS arrays
+    (shot, component, receiver) and the ``N x N`` gather correlations: the trace-wise mean and
+    M2 (:class:`pipeline.streaming.Moments`), the sum of the unit traces and of their squares
+    (the pair-averaged correlation without the pairs), and the unit gathers spilled to a
+    temporary file (:class:`pipeline.streaming.RowSpill`), whose Gram matrix is the gather
+    correlation, accumulated over chunks of ``budget_bytes``.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        (shot, component, receiver, time) of every gather.
+    scratch : str or Path, optional
+        Folder of the temporary spill (default: the system's temporary folder).
+    budget_bytes : int
+        Bytes for one chunk of the Gram matrix accumulation.
+    """
+
+    def __init__(
+        self, shape: tuple[int, ...], scratch: str | Path | None = None, budget_bytes: int = DEFAULT_BUDGET_BYTES
+    ) -> None:
+        self.shape = tuple(shape)
+        self.budget_bytes = budget_bytes
+        self.moments = Moments(self.shape)
+        self.rms: list[FloatArray] = []
+        self.unit_sum = np.zeros(self.shape)
+        self.unit_sq = np.zeros(self.shape[:-1])
+        self.spill = RowSpill(int(np.prod(self.shape)), scratch)
+
+    def add(self, traces: FloatArray) -> None:
+        """Add the gather of one realization, shape (shot, component, receiver, time)."""
+        t = np.asarray(traces, float)
+        self.moments.add(t)
+        self.rms.append(np.sqrt(np.mean(t**2, axis=-1)))
+        centred = t - t.mean(axis=-1, keepdims=True)
+        norm = np.sqrt(np.sum(centred**2, axis=-1, keepdims=True))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = centred / norm  # unit traces (NaN for a constant trace)
+        self.unit_sum += u
+        self.unit_sq += np.sum(u**2, axis=-1)
+        g = t - t.mean(axis=(-2, -1), keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.spill.append(g / np.sqrt(np.sum(g**2, axis=(-2, -1), keepdims=True)))
+
+    def result(self) -> dict[str, FloatArray]:
+        """The statistics (see :func:`trace_statistics`); closes the spill."""
+        n = len(self.rms)
+        mean = self.moments.mean_or_nan()
+        std = self.moments.std(1)
+        if n >= 2:
+            pair_sum = 0.5 * (np.sum(self.unit_sum**2, axis=-1) - self.unit_sq)
+            corr_mean = pair_sum / (n * (n - 1) / 2)
+        else:
+            corr_mean = np.full(self.shape[:-1], np.nan)
+        n_shot, n_comp = self.shape[:2]
+        length = self.shape[2] * self.shape[3]
+        gather_corr = np.empty((n, n, n_shot, n_comp))
+        for s in range(n_shot):
+            for c in range(n_comp):
+                start = (s * n_comp + c) * length
+                gather_corr[:, :, s, c] = chunked_gram(self.spill, start, start + length, self.budget_bytes)
+        self.spill.close()
+        return {
+            "mean": mean,
+            "std": std,
+            "rms": np.array(self.rms).reshape(n, *self.shape[:-1]),
+            "correlation_mean": corr_mean,
+            "gather_correlation": gather_corr,
+        }
+
+
+def trace_statistics(traces: FloatArray, budget_bytes: int = DEFAULT_BUDGET_BYTES) -> dict[str, FloatArray]:
+    """Statistics of shot gathers over realizations (through :class:`TraceStatistics`).
 
     Parameters
     ----------
     traces : ndarray, shape (N, shot, component, receiver, time)
+    budget_bytes : int
+        Chunk size of the gather-correlation accumulation.
 
     Returns
     -------
@@ -372,26 +425,10 @@ def trace_statistics(traces: FloatArray) -> dict[str, FloatArray]:
         shot, component): Pearson correlation of whole gathers.
     """
     t = np.asarray(traces, float)
-    n = t.shape[0]
-    mean = t.mean(axis=0)
-    std = t.std(axis=0, ddof=1) if n >= 2 else np.full(mean.shape, np.nan)
-    rms = np.sqrt(np.mean(t**2, axis=-1))
-    centred = t - t.mean(axis=-1, keepdims=True)
-    norm = np.sqrt(np.sum(centred**2, axis=-1, keepdims=True))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = centred / norm  # unit traces (NaN for a constant trace)
-    if n >= 2:
-        total = np.sum(u, axis=0)
-        pair_sum = 0.5 * (np.sum(total**2, axis=-1) - np.sum(u**2, axis=(0, -1)))
-        corr_mean = pair_sum / (n * (n - 1) / 2)
-    else:
-        corr_mean = np.full(t.shape[1:-1], np.nan)
-    g = t - t.mean(axis=(-2, -1), keepdims=True)
-    g = g.reshape(*t.shape[:3], -1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gn = g / np.sqrt(np.sum(g**2, axis=-1, keepdims=True))
-    gather_corr = np.einsum("ascl,bscl->absc", gn, gn)
-    return {"mean": mean, "std": std, "rms": rms, "correlation_mean": corr_mean, "gather_correlation": gather_corr}
+    acc = TraceStatistics(t.shape[1:], budget_bytes=budget_bytes)
+    for gather in t:
+        acc.add(gather)
+    return acc.result()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -427,8 +464,19 @@ METRICS = {
 }
 
 
-def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Dataset:
-    """Read the realizations' files and compute the ensemble dataset.
+def build_ensemble(
+    scene: Scene,
+    realizations: Sequence[Realization],
+    budget_bytes: int = DEFAULT_BUDGET_BYTES,
+    scratch: str | Path | None = None,
+) -> xr.Dataset:
+    """Read the realizations' files one at a time and compute the ensemble dataset.
+
+    Memory does not grow with the number of realizations ``N`` except for the per-realization
+    metrics (``N`` x throws scalars, the width profiles, RMS amplitudes) and the ``N x N``
+    gather correlations: per-cell fields are streamed into Welford accumulators and a
+    temporary spill (``N`` x fields x cells float64 on disk, in ``scratch``), from which the
+    SEM decay is replayed and the exact quantiles are computed in chunks of ``budget_bytes``.
 
     Parameters
     ----------
@@ -436,6 +484,10 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         Gives the quantiles, the fault-zone thresholds and the fault's dip direction.
     realizations : sequence of Realization
         From :func:`collect_inputs`.
+    budget_bytes : int
+        Bytes for one chunk of the exact quantile and gather-correlation passes.
+    scratch : str or Path, optional
+        Folder of the temporary spill files (default: the system's temporary folder).
 
     Returns
     -------
@@ -461,9 +513,11 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     ref = read_dataset(realizations[0].files["strain"], STRAIN_SPEC)
     x, z, throws = (ref[c].values.astype(float) for c in ("x", "z", "throw"))
     coord_attrs = {c: dict(ref[c].attrs) for c in ("x", "z", "throw")}
-    shape = (n_real, throws.size, z.size, x.size)
-    stacks = {f: np.full(shape, np.nan) for f, (k, *_) in FIELDS.items() if k in kinds}
-    rock = np.zeros(shape, bool)
+    shape = (throws.size, z.size, x.size)
+    field_names = [f for f, (k, *_) in FIELDS.items() if k in kinds]
+    spills: dict[str, RowSpill] = {}
+    rock_count = np.zeros(shape, np.int64)
+    zone_count = np.zeros(shape, np.int64)
     near, far = _metric_scales(scene, x, z)
     metric = {m: np.full((n_real, throws.size), np.nan) for m in METRICS}
     width_profile = np.full((n_real, throws.size, z.size), np.nan)
@@ -471,71 +525,115 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     fit_flag = np.zeros((n_real, throws.size), np.int8)
     have_surface = True  # every strain.nc has free_surface (else surface_throw is left out)
     shots_ref: xr.Dataset | None = None
-    gathers: list[tuple[Path, FloatArray, FloatArray]] = []
+    traces_acc: TraceStatistics | None = None
+    if "shots" in kinds:
+        time, resampled = common_time([_shots_header(r.files["shots"]) for r in realizations])
 
-    for r_i, real in enumerate(realizations):
-        s_path = real.files["strain"]
-        s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC)
-        for c, arr in (("x", x), ("z", z), ("throw", throws)):
-            _check_same(s_path, c, arr, s[c].values.astype(float))
-        mask = s["rock_mask"].values == 1
-        rock[r_i] = mask
-        for f in ("volumetric_strain", "max_shear_strain"):
-            stacks[f][r_i] = np.where(mask, s[f].values, np.nan)
-        if "model" in real.files:
-            m_path = real.files["model"]
-            m = read_dataset(m_path, MODEL_SPEC)
+    with contextlib.ExitStack() as cleanup:
+        for f in field_names:
+            spills[f] = cleanup.enter_context(RowSpill(int(np.prod(shape)), scratch))
+        for r_i, real in enumerate(realizations):
+            s_path = real.files["strain"]
+            s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC)
             for c, arr in (("x", x), ("z", z), ("throw", throws)):
-                _check_same(m_path, c, arr, m[c].values.astype(float))
-            m_rock = m["rock_mask"].values == 1
-            for f in ("vp", "vs", "rho"):
-                stacks[f][r_i] = np.where(m_rock, m[f].values, np.nan)
-        # Fault metrics, per throw
-        shear = stacks["max_shear_strain"][r_i]
-        marker = np.where(mask, s["marker_layer"].values, -1)
-        surface = s["free_surface"].values if "free_surface" in s else None
-        have_surface = have_surface and surface is not None
-        for t_i in range(throws.size):
-            fit = metrics.fit_fault_band(x, z, shear[t_i], thr_s, dip_dir)
-            width, profile = metrics.band_width(x, z, shear[t_i], thr_s, fit)
-            throw_m, _ = metrics.marker_throw(x, z, marker[t_i], fit, dip_dir, near=near, far=far)
-            metric["fault_dip"][r_i, t_i] = fit.dip
-            metric["fault_dip_lower"][r_i, t_i] = fit.dip_lower
-            metric["fault_dip_upper"][r_i, t_i] = fit.dip_upper
-            metric["fault_zone_width"][r_i, t_i] = width
-            metric["fault_throw"][r_i, t_i] = throw_m
-            width_profile[r_i, t_i] = profile
-            fit_flag[r_i, t_i] = fit.flag
-            centre["fault_centre_x"][r_i, t_i] = fit.x_c
-            centre["fault_centre_z"][r_i, t_i] = fit.z_c
-            if surface is not None:
-                metric["surface_throw"][r_i, t_i] = metrics.surface_throw(
-                    x, surface[t_i], fit, dip_dir, near=near, far=far
+                _check_same(s_path, c, arr, s[c].values.astype(float))
+            mask = s["rock_mask"].values == 1
+            rock_count += mask
+            values = {f: np.where(mask, s[f].values.astype(float), np.nan) for f in STRAIN_FIELDS}
+            with np.errstate(invalid="ignore"):
+                zone_count += mask & (
+                    (np.nan_to_num(values["max_shear_strain"], nan=-np.inf) > thr_s)
+                    | (np.abs(np.nan_to_num(values["volumetric_strain"], nan=0.0)) > thr_v)
                 )
-        if "dem" in real.files:
-            d_path = real.files["dem"]
-            d = read_dataset(d_path, DEM_SPEC)
-            d_throw = d["throw"].values.astype(float)
-            total = d["broken_bonds_total"].values.astype(float)
-            n_bonds = _initial_bonds(d)
-            for t_i, t in enumerate(throws):
-                hit = np.nonzero(np.isclose(d_throw, t, rtol=0, atol=1e-6 * max(1.0, abs(t))))[0]
-                if hit.size:
-                    metric["broken_bonds"][r_i, t_i] = total[hit[0]]
-                    if n_bonds:
-                        metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
-        if "shots" in real.files:
-            p_path = real.files["shots"]
-            p = read_dataset(p_path, SHOTS_SPEC)
-            if shots_ref is None:
-                shots_ref = p
-            else:
-                for c in ("receiver_x", "source_x"):
-                    _check_same(p_path, c, shots_ref[c].values.astype(float), p[c].values.astype(float))
-                if list(p["component"].values) != list(shots_ref["component"].values):
-                    raise InputError(f"{p_path}: components differ from the first realization's")
-            gathers.append((p_path, p["time"].values.astype(float), p["traces"].values.astype(float)))
-        LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
+            if "model" in real.files:
+                m_path = real.files["model"]
+                m = read_dataset(m_path, MODEL_SPEC)
+                for c, arr in (("x", x), ("z", z), ("throw", throws)):
+                    _check_same(m_path, c, arr, m[c].values.astype(float))
+                m_rock = m["rock_mask"].values == 1
+                for f in MODEL_FIELDS:
+                    values[f] = np.where(m_rock, m[f].values.astype(float), np.nan)
+                del m
+            for f in field_names:
+                spills[f].append(values[f])
+            # Fault metrics, per throw
+            shear = values["max_shear_strain"]
+            marker = np.where(mask, s["marker_layer"].values, -1)
+            surface = s["free_surface"].values if "free_surface" in s else None
+            have_surface = have_surface and surface is not None
+            for t_i in range(throws.size):
+                fit = metrics.fit_fault_band(x, z, shear[t_i], thr_s, dip_dir)
+                width, profile = metrics.band_width(x, z, shear[t_i], thr_s, fit)
+                throw_m, _ = metrics.marker_throw(x, z, marker[t_i], fit, dip_dir, near=near, far=far)
+                metric["fault_dip"][r_i, t_i] = fit.dip
+                metric["fault_dip_lower"][r_i, t_i] = fit.dip_lower
+                metric["fault_dip_upper"][r_i, t_i] = fit.dip_upper
+                metric["fault_zone_width"][r_i, t_i] = width
+                metric["fault_throw"][r_i, t_i] = throw_m
+                width_profile[r_i, t_i] = profile
+                fit_flag[r_i, t_i] = fit.flag
+                centre["fault_centre_x"][r_i, t_i] = fit.x_c
+                centre["fault_centre_z"][r_i, t_i] = fit.z_c
+                if surface is not None:
+                    metric["surface_throw"][r_i, t_i] = metrics.surface_throw(
+                        x, surface[t_i], fit, dip_dir, near=near, far=far
+                    )
+            del s, values, shear, marker
+            if "dem" in real.files:
+                d_path = real.files["dem"]
+                d = read_dataset(d_path, DEM_SPEC)
+                d_throw = d["throw"].values.astype(float)
+                total = d["broken_bonds_total"].values.astype(float)
+                n_bonds = _initial_bonds(d)
+                for t_i, t in enumerate(throws):
+                    hit = np.nonzero(np.isclose(d_throw, t, rtol=0, atol=1e-6 * max(1.0, abs(t))))[0]
+                    if hit.size:
+                        metric["broken_bonds"][r_i, t_i] = total[hit[0]]
+                        if n_bonds:
+                            metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
+            if "shots" in real.files:
+                p_path = real.files["shots"]
+                p = read_dataset(p_path, SHOTS_SPEC)
+                if shots_ref is None:
+                    shots_ref = p  # the first realization's acquisition (one file: bounded)
+                    traces_acc = TraceStatistics((*p["traces"].shape[:-1], time.size), scratch, budget_bytes)
+                    cleanup.callback(traces_acc.spill.close)
+                else:
+                    for c in ("receiver_x", "source_x"):
+                        _check_same(p_path, c, shots_ref[c].values.astype(float), p[c].values.astype(float))
+                    if list(p["component"].values) != list(shots_ref["component"].values):
+                        raise InputError(f"{p_path}: components differ from the first realization's")
+                traces_acc.add(on_time_axis(p["time"].values.astype(float), p["traces"].values.astype(float), time))
+                del p
+            if r_i == 0:
+                ref = None  # the first strain.nc is not kept
+            LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
+
+        # Per-cell statistics: replay the spill for the SEM decay, then exact chunked quantiles
+        ever_zone = zone_count > 0
+        cell_stats: dict[str, dict[str, FloatArray]] = {}
+        sem_curves: dict[str, tuple[FloatArray, FloatArray]] = {}
+        for f in field_names:
+            moments = Moments(shape)
+            domain = np.full((n_real, throws.size), np.nan)
+            zone = np.full((n_real, throws.size), np.nan)
+            for i, row in enumerate(spills[f].iter_rows()):
+                moments.add(row.reshape(shape))
+                sem_n = moments.sem()
+                domain[i] = _cell_mean(sem_n)
+                zone[i] = _cell_mean(sem_n, ever_zone)
+            sem_curves[f] = (domain, zone)
+            quantile = chunked_nan_quantile(spills[f], q, budget_bytes).reshape(len(q), *shape)
+            spills[f].close()
+            cell_stats[f] = {
+                "count": moments.count,
+                "mean": moments.mean_or_nan(),
+                "std": moments.std(1),
+                "sem": moments.sem(),
+                "quantile": quantile,
+            }
+        trace_stats = traces_acc.result() if traces_acc is not None else None
+    LOG.info("ensemble statistics of %d realizations (chunk budget %.0f MiB)", n_real, budget_bytes / 2**20)
 
     coords = {
         "realization": (
@@ -572,9 +670,8 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
     }
     data: dict[str, tuple] = {}
     over = "realization"
-    for f, stack in stacks.items():
+    for f, st in cell_stats.items():
         _, units, name = FIELDS[f]
-        st = nan_stats(stack, q)
         valid = f"(over the realizations where the cell is rock with a finite value, {f}_count)"
         data[f"{f}_mean"] = (FIELD_DIMS, st["mean"], _attrs(units, f"ensemble mean of {name}", f"{over}: mean {valid}"))
         data[f"{f}_std"] = (
@@ -615,18 +712,13 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             st["count"].astype(np.int32),
             _attrs("1", f"number of realizations in which the cell is rock with a finite {name}", f"{over}: sum"),
         )
-    rock_p = rock.mean(axis=0)
+    rock_p = rock_count / n_real
     data["rock_probability"] = (
         FIELD_DIMS,
         rock_p,
         _attrs("1", "fraction of realizations in which the cell is rock", f"{over}: mean"),
     )
-    with np.errstate(invalid="ignore"):
-        in_zone = rock & (
-            (np.nan_to_num(stacks["max_shear_strain"], nan=-np.inf) > thr_s)
-            | (np.abs(np.nan_to_num(stacks["volumetric_strain"], nan=0.0)) > thr_v)
-        )
-    zone_p = in_zone.mean(axis=0)
+    zone_p = zone_count / n_real
     data["fault_zone_probability"] = (
         FIELD_DIMS,
         zone_p,
@@ -640,13 +732,11 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
             ),
         ),
     )
-    ever_zone = zone_p > 0
-    for f, stack in stacks.items():
+    for f, (sem_domain, sem_zone) in sem_curves.items():
         _, units, name = FIELDS[f]
-        sem_n = running_sem(stack)
         data[f"{f}_sem_domain_mean"] = (
             ("n_realizations", "throw"),
-            _cell_mean(sem_n),
+            sem_domain,
             _attrs(
                 units,
                 f"mean over cells of the SEM of {name} from the first n realizations",
@@ -654,7 +744,7 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         )
         data[f"{f}_sem_fault_zone_mean"] = (
             ("n_realizations", "throw"),
-            _cell_mean(sem_n, ever_zone[None]),
+            sem_zone,
             _attrs(
                 units,
                 f"mean over fault-zone cells of the SEM of {name} from the first n realizations",
@@ -711,9 +801,8 @@ def build_ensemble(scene: Scene, realizations: Sequence[Realization]) -> xr.Data
         centre["fault_centre_z"],
         _attrs("m", "height of the weighted centre of the fitted fault line"),
     )
-    if gathers and shots_ref is not None:
-        time, traces, resampled = common_time_axis(gathers)
-        _add_seismic(data, coords, traces, shots_ref, time, resampled)
+    if trace_stats is not None and shots_ref is not None:
+        _add_seismic(data, coords, trace_stats, shots_ref, time, resampled)
     ds = xr.Dataset(data, coords=coords)
     ds.attrs.update(_global_attrs(scene, realizations, thr_s, thr_v, near, far))
     return ds
@@ -728,8 +817,79 @@ def _initial_bonds(d: xr.Dataset) -> float:
     return 0.0
 
 
+def _shots_header(path: Path) -> tuple[Path, FloatArray, tuple[int, ...]]:
+    """Time axis [s] and traces shape of a shots.nc, without reading the traces."""
+    try:
+        with xr.open_dataset(path, engine="netcdf4", decode_times=False) as handle:
+            missing = [v for v in ("traces", "time") if v not in handle.variables]
+            header = (path, handle["time"].values.astype(float), tuple(handle["traces"].shape)) if not missing else None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
+    if header is None:
+        raise InputError(f"{path}: required variable '{missing[0]}' is missing")
+    return header
+
+
+def common_time(headers: Sequence[tuple[Path, FloatArray, tuple[int, ...]]]) -> tuple[FloatArray, bool]:
+    """The time axis all realizations' gathers are put on.
+
+    Parameters
+    ----------
+    headers : sequence of (path, time, traces shape)
+        ``time`` (nt,) [s] and the (shot, component, receiver, nt) shape of each realization's traces.
+
+    Returns
+    -------
+    time : ndarray
+        The realizations' own axis when they all agree; otherwise the axis of the coarsest
+        sampling interval, cut to the shortest record.
+    resampled : bool
+        Whether any realization must be resampled (:func:`on_time_axis`).
+
+    Raises
+    ------
+    InputError
+        Gathers of different shapes (other than their length in time) or records that
+        do not start at the same time.
+    """
+    first_path, t_ref, shape_ref = headers[0]
+    for path, t, shape in headers[1:]:
+        if shape[:-1] != shape_ref[:-1]:
+            raise InputError(f"{path}: traces of shape {shape} do not match {shape_ref} of {first_path}")
+        if not math.isclose(t[0], t_ref[0], rel_tol=0, abs_tol=1e-9 + 1e-6 * abs(t_ref[0])):
+            raise InputError(f"{path}: record starts at {t[0]} s, {first_path} at {t_ref[0]} s")
+    if all(t.shape == t_ref.shape and np.allclose(t, t_ref, rtol=1e-9, atol=1e-12) for _, t, _ in headers):
+        return t_ref, False
+    dts = [float(np.median(np.diff(t))) for _, t, _ in headers]
+    coarse = int(np.argmax(dts))
+    end = min(float(t[-1]) for _, t, _ in headers)
+    t_common = headers[coarse][1]
+    t_common = t_common[t_common <= end + 1e-12]
+    LOG.warning(
+        "shot gathers sampled differently (dt %s s): resampled onto dt = %.4g s, %d samples",
+        ", ".join(f"{d:.4g}" for d in sorted(set(dts))),
+        dts[coarse],
+        t_common.size,
+    )
+    return t_common, True
+
+
+def on_time_axis(t: FloatArray, traces: FloatArray, t_common: FloatArray) -> FloatArray:
+    """Traces (..., nt) sampled at ``t`` on the axis ``t_common``.
+
+    The traces themselves where the axes agree; otherwise by cubic-spline interpolation (a
+    band-limited trace sampled far above its Nyquist rate, as the FD time steps are, is
+    interpolated to well below 1e-3 of its amplitude).
+    """
+    if t.shape == t_common.shape and np.allclose(t, t_common, rtol=1e-9, atol=1e-12):
+        return traces
+    from scipy.interpolate import make_interp_spline
+
+    return make_interp_spline(t, traces, k=3, axis=-1)(t_common)
+
+
 def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]) -> tuple[FloatArray, FloatArray, bool]:
-    """Stack gathers of all realizations on one time axis.
+    """Stack gathers of all realizations on one time axis (:func:`common_time`, :func:`on_time_axis`).
 
     Parameters
     ----------
@@ -739,12 +899,9 @@ def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]) -> 
     Returns
     -------
     time : ndarray
-        The common axis: the realizations' own when they all agree; otherwise the axis of
-        the coarsest sampling interval, cut to the shortest record.
+        The common axis.
     traces : ndarray, shape (N, shot, component, receiver, nt)
-        Traces on ``time``; resampled by cubic-spline interpolation where their axis differs
-        (a band-limited trace sampled far above its Nyquist rate, as the FD time steps are,
-        is interpolated to well below 1e-3 of its amplitude).
+        Traces on ``time``.
     resampled : bool
         Whether any realization was resampled.
 
@@ -754,43 +911,18 @@ def common_time_axis(gathers: Sequence[tuple[Path, FloatArray, FloatArray]]) -> 
         Gathers of different shapes (other than their length in time) or records that
         do not start at the same time.
     """
-    from scipy.interpolate import make_interp_spline
-
-    first_path, t_ref, tr_ref = gathers[0]
-    for path, t, tr in gathers[1:]:
-        if tr.shape[:-1] != tr_ref.shape[:-1]:
-            raise InputError(f"{path}: traces of shape {tr.shape} do not match {tr_ref.shape} of {first_path}")
-        if not math.isclose(t[0], t_ref[0], rel_tol=0, abs_tol=1e-9 + 1e-6 * abs(t_ref[0])):
-            raise InputError(f"{path}: record starts at {t[0]} s, {first_path} at {t_ref[0]} s")
-    same = all(t.shape == t_ref.shape and np.allclose(t, t_ref, rtol=1e-9, atol=1e-12) for _, t, _ in gathers)
-    if same:
-        return t_ref, np.stack([tr for _, _, tr in gathers]), False
-    dts = [float(np.median(np.diff(t))) for _, t, _ in gathers]
-    coarse = int(np.argmax(dts))
-    end = min(float(t[-1]) for _, t, _ in gathers)
-    t_common = gathers[coarse][1]
-    t_common = t_common[t_common <= end + 1e-12]
-    out = np.empty((len(gathers), *tr_ref.shape[:-1], t_common.size))
-    for i, (_, t, tr) in enumerate(gathers):
-        out[i] = make_interp_spline(t, tr, k=3, axis=-1)(t_common)
-    LOG.warning(
-        "shot gathers sampled differently (dt %s s): resampled onto dt = %.4g s, %d samples",
-        ", ".join(f"{d:.4g}" for d in dts),
-        dts[coarse],
-        t_common.size,
-    )
-    return t_common, out, True
+    time, resampled = common_time([(p, t, tr.shape) for p, t, tr in gathers])
+    return time, np.stack([on_time_axis(t, tr, time) for _, t, tr in gathers]), resampled
 
 
 def _add_seismic(
-    data: dict, coords: dict, traces: FloatArray, ref: xr.Dataset, time: FloatArray, resampled: bool
+    data: dict, coords: dict, st: dict[str, FloatArray], ref: xr.Dataset, time: FloatArray, resampled: bool
 ) -> None:
-    st = trace_statistics(traces)
     units = str(ref["traces"].attrs.get("units", "1"))
     comp = (
         [str(c) for c in ref["component"].values]
         if "component" in ref.coords
-        else [str(i) for i in range(traces.shape[2])]
+        else [str(i) for i in range(st["mean"].shape[1])]
     )
     coords["component"] = ("component", np.array(comp, dtype=object), _attrs("1", "receiver component"))
     for c in ("shot", "receiver"):
