@@ -1032,7 +1032,9 @@ def _run(args: argparse.Namespace) -> None:
         name, sha = handle.attrs.get("scene_name"), handle.attrs.get("scene_sha256")
     if name is not None and name != scene.name:
         raise InputError(f"{realizations[0].files['strain']}: from scene '{name}', not '{scene.name}'")
-    ds = build_ensemble(scene, realizations)
+    if args.memory_budget <= 0:
+        raise InputError(f"--memory-budget must be positive, got {args.memory_budget} MiB")
+    ds = build_ensemble(scene, realizations, budget_bytes=int(args.memory_budget * 2**20), scratch=args.scratch)
     if sha is not None and sha != scene.sha256:
         LOG.warning(
             "the inputs were made with a different resolution of scene '%s' (sha256 %s, --scene has %s)",
@@ -1057,6 +1059,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m pipeline.ensemble``; returns the exit code."""
     parser = stage_parser(
         "ensemble", "Ensemble statistics, fault metrics and trace statistics over the realizations of a scene."
+    )
+    parser.add_argument(
+        "--memory-budget",
+        type=float,
+        default=DEFAULT_BUDGET_BYTES / 2**20,
+        metavar="MIB",
+        help="MiB for one chunk of the exact quantile and gather-correlation passes (default %(default)g)",
+    )
+    parser.add_argument(
+        "--scratch",
+        type=Path,
+        default=None,
+        help="folder of the temporary spill files (N x one realization's fields and gathers; default: TMPDIR)",
     )
     parser.add_argument(
         "files", nargs="+", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc and dem.nc files"

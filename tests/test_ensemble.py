@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import ensemble, metrics
+from pipeline import ensemble, metrics, streaming
 from pipeline.io import write_dataset
 
 MARKER_THICKNESS = 10.0  # [m] initial thickness of the synthetic marker bands
@@ -80,9 +81,20 @@ def grid_coords(f: dict) -> dict:
 
 
 def write_realization(
-    folder: Path, scene, k: int, dip: float, *, shots: bool = True, dem: bool = True, holes: float = 0.02
+    folder: Path,
+    scene,
+    k: int,
+    dip: float,
+    *,
+    shots: bool = True,
+    dem: bool = True,
+    holes: float = 0.02,
+    shot_size: tuple[int, int] = (12, 120),
 ) -> list[Path]:
-    """Write strain.nc, model.nc (and shots.nc, dem.nc) of realization ``k``; return the paths."""
+    """Write strain.nc, model.nc (and shots.nc, dem.nc) of realization ``k``; return the paths.
+
+    ``shot_size`` is (receivers, time samples) of each of the two shots.
+    """
     rng = np.random.default_rng(100 + k)
     f = synthetic_fields(scene, dip, rng, holes)
     dims = ("throw", "z", "x")
@@ -122,7 +134,13 @@ def write_realization(
     )
     if shots:
         paths.append(
-            write_dataset(synthetic_shots(rng, k), folder / "shots.nc", stage="seismic", scene=scene, realization=k)
+            write_dataset(
+                synthetic_shots(rng, k, n_rec=shot_size[0], nt=shot_size[1]),
+                folder / "shots.nc",
+                stage="seismic",
+                scene=scene,
+                realization=k,
+            )
         )
     if dem:
         throws = np.concatenate([[0.0], f["throws"]])
@@ -240,6 +258,151 @@ def test_running_sem_matches_brute_force():
             ref = np.nanstd(sub, axis=0, ddof=1) / np.sqrt(cnt)
         ref[cnt < 2] = np.nan
         np.testing.assert_allclose(out[n - 1], ref, rtol=1e-9, equal_nan=True)
+
+
+# ------------------------------------------------------------------------------------------
+# Streaming statistics (bounded memory) against numpy on the stacked arrays
+# ------------------------------------------------------------------------------------------
+
+#: Mean and std of the streamed Welford moments against numpy's two-pass nanmean / nanstd:
+#: relative 1e-12, absolute 1e-12 of the largest magnitude (a mean near zero).
+STREAM_RTOL = 1e-12
+
+
+def _reference_moments(a):
+    count = np.isfinite(a).sum(0)
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(a, axis=0)
+        std = np.nanstd(a, axis=0, ddof=1)
+    std[count < 2] = np.nan
+    return count, mean, std
+
+
+@pytest.mark.parametrize("n", [1, 2, 9])
+def test_moments_match_numpy(n):
+    rng = np.random.default_rng(10 + n)
+    a = _masked_sample(rng, n=n) * 1e3 + 5e6  # large offset: Welford stays accurate
+    moments = streaming.Moments(a.shape[1:])
+    for row in a:
+        moments.add(row)
+    count, mean, std = _reference_moments(a)
+    atol = STREAM_RTOL * np.nanmax(np.abs(a))
+    np.testing.assert_array_equal(moments.count, count)
+    np.testing.assert_allclose(moments.mean_or_nan(), mean, rtol=STREAM_RTOL, atol=atol, equal_nan=True)
+    # std of values of size 1e3 on an offset of 5e6: cancellation bounds it at ~1e-16 * 5e6
+    np.testing.assert_allclose(moments.std(1), std, rtol=1e-9, equal_nan=True)
+    np.testing.assert_allclose(moments.sem(), std / np.sqrt(count), rtol=1e-9, equal_nan=True)
+    if n >= 2:  # Chan's combination of two disjoint parts equals the whole
+        half = n // 2
+        left, right = streaming.Moments(a.shape[1:]), streaming.Moments(a.shape[1:])
+        for row in a[:half]:
+            left.add(row)
+        for row in a[half:]:
+            right.add(row)
+        left.merge(right)
+        np.testing.assert_array_equal(left.count, count)
+        np.testing.assert_allclose(left.mean_or_nan(), mean, rtol=STREAM_RTOL, atol=atol, equal_nan=True)
+        np.testing.assert_allclose(left.std(1), std, rtol=1e-9, equal_nan=True)
+
+
+def test_moments_unit_scale_to_1e12():
+    rng = np.random.default_rng(5)
+    a = _masked_sample(rng, n=40)
+    moments = streaming.Moments(a.shape[1:])
+    for row in a:
+        moments.add(row)
+    _, mean, std = _reference_moments(a)
+    np.testing.assert_allclose(moments.mean_or_nan(), mean, rtol=STREAM_RTOL, atol=STREAM_RTOL * 5, equal_nan=True)
+    np.testing.assert_allclose(moments.std(1), std, rtol=STREAM_RTOL, equal_nan=True)
+
+
+@pytest.mark.parametrize("n", [1, 2, 9])
+def test_chunked_quantiles_are_exact_for_any_budget(n, tmp_path):
+    rng = np.random.default_rng(20 + n)
+    a = _masked_sample(rng, n=n)
+    q = (0.0, 0.05, 0.5, 0.95, 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ref = np.nanquantile(a, q, axis=0).reshape(len(q), -1)
+    with streaming.RowSpill(a[0].size, tmp_path) as spill:
+        for row in a:
+            spill.append(row)
+        assert spill.nbytes == a.nbytes
+        np.testing.assert_array_equal(np.array(list(spill.iter_rows())), a.reshape(n, -1))
+        for budget in (1, 8 * n * 2 * 7, 10**9):  # one column per chunk, 7 columns, everything
+            np.testing.assert_array_equal(streaming.chunked_nan_quantile(spill, q, budget), ref)
+
+
+def test_chunked_gram_matches_product(tmp_path):
+    rng = np.random.default_rng(6)
+    a = rng.normal(size=(6, 50))
+    with streaming.RowSpill(50, tmp_path) as spill:
+        for row in a:
+            spill.append(row)
+        for budget in (1, 8 * 6 * 13, 10**9):
+            g = streaming.chunked_gram(spill, 10, 40, budget)
+            np.testing.assert_allclose(g, a[:, 10:40] @ a[:, 10:40].T, rtol=1e-13, atol=1e-13)
+
+
+def _build(files, scene, n, **kw):
+    chosen = [p for p in files if int(p.parent.name[1:]) < n]
+    return ensemble.build_ensemble(
+        scene.replace(**{"realizations.seeds": list(range(1, n + 1))}), ensemble.collect_inputs(chosen), **kw
+    )
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_few_realizations_match_numpy(ensemble_files, scene4, n):
+    """One and two realizations: statistics from the stacked files with numpy."""
+    ds = _build(ensemble_files, scene4, n)
+    chosen = [p for p in ensemble_files if int(p.parent.name[1:]) < n]
+    eps = np.stack([xr.open_dataset(p)["volumetric_strain"].values for p in chosen if p.name == "strain.nc"])
+    count, mean, std = _reference_moments(eps)
+    np.testing.assert_array_equal(ds["volumetric_strain_count"].values, count)
+    np.testing.assert_allclose(ds["volumetric_strain_mean"].values, mean, rtol=STREAM_RTOL, atol=1e-14, equal_nan=True)
+    np.testing.assert_allclose(ds["volumetric_strain_std"].values, std, rtol=STREAM_RTOL, atol=1e-15, equal_nan=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ref_q = np.nanquantile(eps, scene4.ensemble.quantiles, axis=0)
+    np.testing.assert_array_equal(ds["volumetric_strain_quantile"].values, ref_q)
+    traces = np.stack([xr.open_dataset(p)["traces"].values for p in chosen if p.name == "shots.nc"])
+    np.testing.assert_allclose(ds["traces_mean"].values, traces.mean(0), rtol=STREAM_RTOL, atol=1e-14)
+    if n == 1:
+        assert np.isnan(ds["traces_std"].values).all() and np.isnan(ds["volumetric_strain_std"].values).all()
+        np.testing.assert_allclose(ds["gather_correlation"].values, 1.0, rtol=1e-13)
+    else:
+        np.testing.assert_allclose(ds["traces_std"].values, traces.std(0, ddof=1), rtol=1e-10, atol=1e-14)
+        g = traces - traces.mean(axis=(-2, -1), keepdims=True)
+        for s in range(traces.shape[1]):
+            ref = np.corrcoef(g[:, s, 0].reshape(n, -1))
+            np.testing.assert_allclose(ds["gather_correlation"].values[:, :, s, 0], ref, rtol=1e-12)
+
+
+def test_chunk_budget_does_not_change_results(ensemble_ds, ensemble_files, scene4, tmp_path):
+    """A budget of one column per chunk gives the default budget's dataset (quantiles bit for bit)."""
+    small = ensemble.build_ensemble(scene4, ensemble.collect_inputs(ensemble_files), budget_bytes=1, scratch=tmp_path)
+    assert set(small.data_vars) == set(ensemble_ds.data_vars)
+    for name, var in ensemble_ds.data_vars.items():
+        if name == "gather_correlation":  # sums over chunks in another order
+            np.testing.assert_allclose(small[name].values, var.values, rtol=1e-13, atol=1e-14)
+        else:
+            np.testing.assert_array_equal(small[name].values, var.values, err_msg=name)
+    assert not list(tmp_path.iterdir())  # the spill files are gone
+
+
+def test_sem_decay_matches_in_memory_reference(ensemble_ds, ensemble_files):
+    """The replayed SEM decay equals the cell mean of running_sem on the stacked fields."""
+    models = [xr.open_dataset(p).load() for p in sorted(ensemble_files) if p.name == "model.nc"]
+    vp = np.stack([np.where(m["rock_mask"].values == 1, m["vp"].values, np.nan) for m in models])
+    sem_n = ensemble.running_sem(vp)
+    np.testing.assert_allclose(
+        ensemble_ds["vp_sem_domain_mean"].values, ensemble._cell_mean(sem_n), rtol=1e-9, equal_nan=True
+    )
+    zone = ensemble_ds["fault_zone_probability"].values > 0
+    np.testing.assert_allclose(
+        ensemble_ds["vp_sem_fault_zone_mean"].values, ensemble._cell_mean(sem_n, zone[None]), rtol=1e-9, equal_nan=True
+    )
 
 
 def test_trace_statistics_match_numpy():
