@@ -36,7 +36,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 KINDS = ("strain", "model", "shots", "dem")
-SHOT_SIZE = (56, 2233)  # receivers, samples of the default acquisition's shots.nc
+SHOT_SIZE = (56, 2233)
+SCENE_REALIZATIONS = 1000  # seeds listed in the benchmark's scene  # receivers, samples of the default acquisition's shots.nc
 
 
 def make_files(folder: Path, n: int, distinct: int) -> tuple[Path, list[Path]]:
@@ -47,7 +48,8 @@ def make_files(folder: Path, n: int, distinct: int) -> tuple[Path, list[Path]]:
     from tests.test_ensemble import DIPS, write_realization
 
     scene = load_scene(ROOT / "config" / "config.yaml")
-    scene = scene.replace(**{"realizations.seeds": list(range(1, n + 1))})
+    # one scene whatever n, so that files written for a larger n are reused for a smaller one
+    scene = scene.replace(**{"realizations.seeds": list(range(1, max(n, SCENE_REALIZATIONS) + 1))})
     scene_path = folder / "scene.yaml"
     scene_path.write_text(scene.to_yaml())
     for k in range(n):

@@ -10,6 +10,16 @@ realization must be given for all, at most once each; all files must come from t
 scene (same ``scene_sha256``) and share the grid, throws and acquisition. packing.nc files
 (stage ``pack``) are skipped, so that ``r*/*.nc`` can be passed as it is.
 
+The realizations are read one at a time (``--memory-budget MIB``, ``--scratch DIR``), so that
+memory does not grow with their number ``N`` except for the per-realization metrics below
+(``O(N)`` scalars) and the ``N x N`` gather correlations: per-cell means and variances are
+Welford moments (:mod:`pipeline.streaming`; equal to numpy's two-pass ``nanmean`` /
+``nanstd`` to 1e-12 relative), the fields and unit gathers of every realization are spilled
+to an unnamed temporary file in ``DIR`` (``N`` x 8 bytes x (5 x cells + traces samples)),
+replayed in realization order for the SEM decay, and read back a chunk of columns of at most
+``MIB`` at a time for the exact quantiles (``numpy.nanquantile``, bit for bit) and the gather
+correlations.
+
 Per-cell statistics (dims ``throw, z, x``)
 ------------------------------------------
 For each field ``f`` of ``volumetric_strain``, ``max_shear_strain`` (strain.nc) and ``vp``,
