@@ -36,8 +36,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 KINDS = ("strain", "model", "shots", "dem")
-SHOT_SIZE = (56, 2233)
-SCENE_REALIZATIONS = 1000  # seeds listed in the benchmark's scene  # receivers, samples of the default acquisition's shots.nc
+SHOT_SIZE = (56, 2233)  # receivers, samples of the default acquisition's shots.nc
+SCENE_REALIZATIONS = 1000  # seeds listed in the benchmark's scene
 
 
 def make_files(folder: Path, n: int, distinct: int) -> tuple[Path, list[Path]]:
