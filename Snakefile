@@ -39,6 +39,7 @@ include: "workflow/rules/ensemble.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/study.smk"
 include: "workflow/rules/vtk.smk"
+include: "workflow/rules/calibrate.smk"
 
 
 rule all:

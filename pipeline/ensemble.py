@@ -54,7 +54,14 @@ the horizontal towards the hanging wall; ``fault_dip_lower`` / ``fault_dip_upper
 lower and upper halves), ``fault_zone_width`` (perpendicular to the band, median along dip;
 the profile along dip in ``fault_zone_width_profile(realization, throw, z)``), ``fault_throw``
 (offset of marker-band boundaries), ``surface_throw`` (offset of the free surface),
-``broken_bonds`` and ``broken_bond_fraction`` (from dem.nc). For each metric ``m``:
+``broken_bonds`` and ``broken_bond_fraction`` (from dem.nc), ``clamped_fraction`` (from
+model.nc: the fraction of rock cells whose volumetric strain the rock-physics law clamped to
+[-1, 1]), ``hanging_wall_subsidence`` (from dem.nc: median downward displacement over the
+throw of the discs starting more than the domain height into the hanging wall; below
+``metrics.MIN_SUBSIDENCE`` = 0.8 no fault formed, the hanging wall hangs: dip, width and
+throw are NaN and ``fault_fit_flag`` is 4). Where no band is found the dip and width are
+NaN, ``fault_fit_flag`` says why and ``fault_not_found_count(throw)`` counts those
+realizations. For each metric ``m``:
 ``m_mean(throw)``, ``m_std(throw)`` over realizations (NaN-aware, ``ddof = 1``) and
 ``m_sem_decay(n_realizations, throw)``. A smaller dynamic friction gives a flatter fault
 (the paper): compare ``fault_dip_mean`` between scenes (``friction_dynamic`` attribute).
@@ -471,6 +478,8 @@ METRICS = {
     "surface_throw": ("m", "offset of the free surface across the fault"),
     "broken_bonds": ("1", "number of broken bonds"),
     "broken_bond_fraction": ("1", "fraction of the initial bonds broken"),
+    "clamped_fraction": ("1", "fraction of the rock cells whose volumetric strain the rock-physics law clamped"),
+    "hanging_wall_subsidence": ("1", "median downward displacement of the hanging wall over the throw"),
 }
 
 
@@ -520,7 +529,7 @@ def build_ensemble(
     dip_dir = scene.fault.dip_direction
     kinds = set(realizations[0].files)
 
-    ref = read_dataset(realizations[0].files["strain"], STRAIN_SPEC)
+    ref = read_dataset(realizations[0].files["strain"], STRAIN_SPEC, scene=scene)
     x, z, throws = (ref[c].values.astype(float) for c in ("x", "z", "throw"))
     coord_attrs = {c: dict(ref[c].attrs) for c in ("x", "z", "throw")}
     shape = (throws.size, z.size, x.size)
@@ -544,7 +553,7 @@ def build_ensemble(
             spills[f] = cleanup.enter_context(RowSpill(int(np.prod(shape)), scratch))
         for r_i, real in enumerate(realizations):
             s_path = real.files["strain"]
-            s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC)
+            s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC, scene=scene)
             for c, arr in (("x", x), ("z", z), ("throw", throws)):
                 _check_same(s_path, c, arr, s[c].values.astype(float))
             mask = s["rock_mask"].values == 1
@@ -557,12 +566,14 @@ def build_ensemble(
                 )
             if "model" in real.files:
                 m_path = real.files["model"]
-                m = read_dataset(m_path, MODEL_SPEC)
+                m = read_dataset(m_path, MODEL_SPEC, scene=scene)
                 for c, arr in (("x", x), ("z", z), ("throw", throws)):
                     _check_same(m_path, c, arr, m[c].values.astype(float))
                 m_rock = m["rock_mask"].values == 1
                 for f in MODEL_FIELDS:
                     values[f] = np.where(m_rock, m[f].values.astype(float), np.nan)
+                if "volumetric_strain_clamped_fraction" in m:
+                    metric["clamped_fraction"][r_i] = m["volumetric_strain_clamped_fraction"].values.astype(float)
                 del m
             for f in field_names:
                 spills[f].append(values[f])
@@ -591,19 +602,44 @@ def build_ensemble(
             del s, values, shear, marker
             if "dem" in real.files:
                 d_path = real.files["dem"]
-                d = read_dataset(d_path, DEM_SPEC)
+                d = read_dataset(d_path, DEM_SPEC, scene=scene)
                 d_throw = d["throw"].values.astype(float)
                 total = d["broken_bonds_total"].values.astype(float)
                 n_bonds = _initial_bonds(d)
+                f = scene.fault
+                positions = "x" in d and "z" in d  # particle positions: the hanging wall's motion
+                d_x0, d_z0 = (d["x"].values[0], d["z"].values[0]) if positions else (None, None)
                 for t_i, t in enumerate(throws):
                     hit = np.nonzero(np.isclose(d_throw, t, rtol=0, atol=1e-6 * max(1.0, abs(t))))[0]
                     if hit.size:
                         metric["broken_bonds"][r_i, t_i] = total[hit[0]]
                         if n_bonds:
                             metric["broken_bond_fraction"][r_i, t_i] = total[hit[0]] / n_bonds
+                        if not positions:
+                            continue
+                        sub = metrics.hanging_wall_subsidence(
+                            d_x0,
+                            d_z0,
+                            d["z"].values[hit[0]],
+                            float(t),
+                            f.x0,
+                            scene.domain.height,
+                            1.0 if dip_dir == "right" else -1.0,
+                        )
+                        sub = sub if f.direction == "normal" else -sub
+                        metric["hanging_wall_subsidence"][r_i, t_i] = sub
+                        if metrics.no_fault_where_hanging(metrics.NO_FIT, sub).flag == metrics.FLAG_HANGING:
+                            for m in ("fault_dip", "fault_dip_lower", "fault_dip_upper", "fault_zone_width"):
+                                metric[m][r_i, t_i] = math.nan
+                            for m in ("fault_throw", "surface_throw"):
+                                metric[m][r_i, t_i] = math.nan
+                            for c in centre.values():
+                                c[r_i, t_i] = math.nan
+                            width_profile[r_i, t_i] = math.nan
+                            fit_flag[r_i, t_i] = metrics.FLAG_HANGING
             if "shots" in real.files:
                 p_path = real.files["shots"]
-                p = read_dataset(p_path, SHOTS_SPEC)
+                p = read_dataset(p_path, SHOTS_SPEC, scene=scene)
                 if shots_ref is None:
                     shots_ref = p  # the first realization's acquisition (one file: bounded)
                     traces_acc = TraceStatistics((*p["traces"].shape[:-1], time.size), scratch, budget_bytes)
@@ -617,7 +653,7 @@ def build_ensemble(
                 del p
             if r_i == 0:
                 ref = None  # the first strain.nc is not kept
-            LOG.info("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
+            LOG.debug("realization %d: %s", real.index, ", ".join(f"{k}={v.name}" for k, v in real.files.items()))
 
         # Per-cell statistics: replay the spill for the SEM decay, then exact chunked quantiles
         ever_zone = zone_count > 0
@@ -764,7 +800,9 @@ def build_ensemble(
     # Metrics
     have_dem = "dem" in kinds
     for m, (units, name) in METRICS.items():
-        if m.startswith("broken_bond") and not have_dem:
+        if (m.startswith("broken_bond") or m == "hanging_wall_subsidence") and not have_dem:
+            continue
+        if m == "clamped_fraction" and "model" not in kinds:
             continue
         if m == "surface_throw" and not have_surface:
             continue
@@ -797,8 +835,17 @@ def build_ensemble(
         _attrs(
             "1",
             "quality flag of the fault-band fit",
-            flag_values=np.arange(4, dtype=np.int8),
+            flag_values=np.arange(5, dtype=np.int8),
             flag_meanings=metrics.FLAG_MEANINGS,
+        ),
+    )
+    data["fault_not_found_count"] = (
+        ("throw",),
+        (fit_flag != metrics.FLAG_OK).sum(axis=0).astype(np.int32),
+        _attrs(
+            "1",
+            "realizations in which no fault band was found (fault_dip NaN; fault_fit_flag says why)",
+            f"{over}: sum",
         ),
     )
     data["fault_centre_x"] = (
@@ -1056,7 +1103,7 @@ def _run(args: argparse.Namespace) -> None:
     inputs = [p for r in realizations for p in r.files.values()]
     write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs)
     fin = ds["fault_dip"].isel(throw=-1).values
-    LOG.info(
+    LOG.debug(
         "wrote %s: %d realizations; dip at throw %.1f m: %s deg",
         args.out,
         len(realizations),
