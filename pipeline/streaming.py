@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 #: Default bytes for one chunk of an exact chunked pass (quantiles, Gram matrix).
-DEFAULT_BUDGET_BYTES = 32 * 2**20
+DEFAULT_BUDGET_BYTES = 8 * 2**20
 
 
 class Moments:
