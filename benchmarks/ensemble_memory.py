@@ -7,7 +7,7 @@ docs/contracts.md), then ``python -m pipeline.ensemble`` over the first 10, 100,
 each in a fresh child process that reports its own peak RSS (``getrusage(RUSAGE_SELF)``) and
 wall time. Optionally the report stage too (``--report``). Usage::
 
-    nice python benchmarks/ensemble_memory.py [--counts 10 100 1000] [--workdir DIR] [--budget-mib 32] [--report]
+    nice python benchmarks/ensemble_memory.py [--counts 10 100 1000] [--workdir DIR] [--budget-mib 8] [--report]
 
 Files are distinct per realization for the first ``--distinct`` realizations and copies (with
 their ``realization`` and ``seed`` attributes rewritten) after that, which is enough for

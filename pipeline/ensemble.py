@@ -679,7 +679,7 @@ def build_ensemble(
                 "quantile": quantile,
             }
         trace_stats = traces_acc.result() if traces_acc is not None else None
-    LOG.info("ensemble statistics of %d realizations (chunk budget %.0f MiB)", n_real, budget_bytes / 2**20)
+    LOG.debug("ensemble statistics of %d realizations (chunk budget %.0f MiB)", n_real, budget_bytes / 2**20)
 
     coords = {
         "realization": (
