@@ -43,6 +43,7 @@ def shrunk_packing(r: int):
 def batch_case(tmp_path, scene_dict):
     small = small_scene(scene_dict, checkpoint_every=700)
     small["particles"]["diameter_min"] = 1.8  # the shrunk radii lie in the scene's range
+    small["realizations"]["seeds"] = [100 + r for r in range(N_REAL)]  # each packing's seed is the scene's
     scene = scene_from_dict(small)
     scene_path = tmp_path / "scene.yaml"
     scene_path.write_text(scene.to_yaml())
