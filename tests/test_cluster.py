@@ -40,8 +40,8 @@ SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 SUBMITTED = re.compile(r"has been submitted with SLURM jobid (\d+)")
 # Attributes and variables that record when or how long something ran, or where: they differ
 # between any two runs, so the comparison leaves them out. Everything else must be equal.
-VOLATILE_ATTRS = {"history", "date_created", "date_modified", "inputs", "wall_seconds", "host", "device"}
-VOLATILE_WORDS = ("wall", "seconds_elapsed", "timing", "elapsed", "throughput", "per_second", "rss")
+VOLATILE_ATTRS = {"history", "created", "date_created", "date_modified", "host", "device"}
+VOLATILE_WORDS = ("wall", "seconds", "timing", "elapsed", "throughput", "per_second", "rss")
 
 
 def _workflow_copy(destination: Path) -> Path:
