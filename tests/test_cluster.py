@@ -201,7 +201,9 @@ def test_cancelled_job_is_resubmitted_and_files_stay_identical(cluster_run, loca
         queue = subprocess.run(["squeue", "-h", "-o", "%i %T %k"], capture_output=True, text=True).stdout
         for line in queue.splitlines():
             job_id, state, comment = (line.split() + ["", "", ""])[:3]
-            if comment == "rule_fault_wildcards_1" and state in ("RUNNING", "PENDING", "CONFIGURING"):
+            # the executor's comment names the rule and its wildcards: {run} is <scene>/r<k>
+            fault_r1 = comment.startswith("rule_fault_wildcards") and comment.endswith("r1")
+            if fault_r1 and state in ("RUNNING", "PENDING", "CONFIGURING"):
                 subprocess.run(["scancel", job_id], check=True)
                 cancelled = job_id
                 break
