@@ -2,7 +2,7 @@
 
 `tests/cluster/slurm.sh start` installs SLURM and munge from the distribution's packages,
 writes a one-node `slurm.conf` for this host and starts the daemons (it needs root, the way
-CI runs; `.ci/run` runs these tests with `-m cluster`). The tests then check that
+CI runs; run them with `python -m pytest -m cluster`). The tests then check that
 
 * every job of the default chain is submitted through SLURM: its job id is in Snakemake's
   log and in the controller's job-completion record, with state COMPLETED;
@@ -137,7 +137,7 @@ def _assert_same_files(run: Path, reference: Path) -> int:
 @pytest.fixture(scope="module")
 def slurm_cluster():
     if os.geteuid() != 0 or shutil.which("apt-get") is None:
-        pytest.skip("the SLURM test cluster needs root and apt-get (run by .ci/run)")
+        pytest.skip("the SLURM test cluster needs root and apt-get (python -m pytest -m cluster)")
     start = subprocess.run(["bash", str(SLURM_SH), "start"], capture_output=True, text=True, timeout=900)
     assert start.returncode == 0, start.stdout + start.stderr
     yield
