@@ -91,6 +91,12 @@ class Fault:
     direction: str
     throw: float
     rate: float
+    ramp_time: float
+
+    @property
+    def ramp_slip(self) -> float:
+        """Slip [m] during the loading ramp: ``rate * ramp_time / 2`` (half-cosine rate)."""
+        return 0.5 * self.rate * self.ramp_time
 
     @property
     def slip_vector(self) -> tuple[float, float]:
@@ -497,6 +503,14 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
         "snapshots.throws",
         f"largest snapshot {throws[-1]} m exceeds fault.throw {f['throw']} m",
     )
+    ramp_slip = 0.5 * f["rate"] * f["ramp_time"]
+    total_slip = f["throw"] / math.sin(math.radians(f["dip"]))
+    _check(
+        ramp_slip <= total_slip,
+        "fault.ramp_time",
+        f"{f['ramp_time']} s at fault.rate {f['rate']} m/s ramps over {ramp_slip:.6g} m of slip, more than the "
+        f"run's whole slip {total_slip:.6g} m (fault.throw {f['throw']} m)",
+    )
     g = raw["grid"]
     w = g.setdefault("window", {"x_min": 0.0, "x_max": d["width"], "z_min": 0.0, "z_max": d["height"]})
     _check(w["x_min"] < w["x_max"], "grid.window.x_max", f"{w['x_max']} must exceed x_min {w['x_min']}")
@@ -645,7 +659,7 @@ class SizeEstimate:
         Discs: ``0.85 W H / (pi E[R^2])``.
     dem_steps : float
         DEM time steps: settling at most ``settle_max_time / tau`` plus the faulting steps
-        ``slip / (rate tau)``, with ``tau = dt_safety sqrt(m_min / K_max)``.
+        ``slip / (rate tau) + ramp_time / (2 tau)`` (the ramp's slip at half the rate), with ``tau = dt_safety sqrt(m_min / K_max)``.
     timestep : float
         DEM time step estimate tau [s].
     grid_points : float
@@ -701,7 +715,7 @@ def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
     tau = num["dt_safety"] * math.sqrt(_ratio(m_min, k_max))
     f = raw["fault"]
     slip = max(raw["snapshots"]["throws"]) / math.sin(math.radians(f["dip"]))
-    dem_steps = _ratio(num["settle_max_time"], tau) + _ratio(slip, f["rate"] * tau)
+    dem_steps = _ratio(num["settle_max_time"], tau) + _ratio(slip, f["rate"] * tau) + _ratio(0.5 * f["ramp_time"], tau)
     n_throws = len(raw["snapshots"]["throws"]) + 1
     w, h = raw["grid"]["window"], raw["grid"]["spacing"]
     cells = _nodes(w["x_max"] - w["x_min"], h) * _nodes(w["z_max"] - w["z_min"], h)

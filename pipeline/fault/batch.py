@@ -192,6 +192,7 @@ class BatchEngine(DEMEngine):
         a["tau_r"] = wp.array(self.taus.astype(self.np_real), dtype=self.kern.real, device=dev)
         rate = self.boundaries.rate
         a["ds_r"] = wp.array(np.array([rate * t for t in self.taus], self.np_real), dtype=self.kern.real, device=dev)
+        a["ramp_r"] = wp.array(np.concatenate([e._a["ramp_r"].numpy() for e in engines]), dtype=self.kern.real, device=dev)
         self.contact_params = self._make_contact_params()
         # one cell grid that covers every realization (any grid of cells at least as large as
         # each realization's gives complete lists, hence the same forces)

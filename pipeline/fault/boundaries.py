@@ -2,9 +2,23 @@
 
 A segment's end points move linearly with the fault slip ``s`` (metres along the fault):
 ``p0(s) = a0 + b0 s`` and ``p1(s) = a1 + b1 s``; the material of the segment moves with
-velocity ``w * rate`` (what the friction sees). A segment whose length grows with the slip
+velocity ``w * ds/dt`` (what the friction sees). A segment whose length grows with the slip
 (the exposed footwall fault plane) is expressed the same way. Any other block kinematics
 can be written as such a list of segments.
+
+Loading ramp
+------------
+The slip rate starts at zero and reaches ``rate`` over ``ramp_time`` T along a half cosine,
+``ds/dt = rate (1 - cos(pi t / T)) / 2`` for ``t < T`` and ``rate`` after it, so velocity and
+acceleration are continuous (a sudden start at the full rate sends a stress wave of about
+``rho c rate`` through the cover, which breaks weak bonds). The slip is its integral,
+
+``s(t) = rate (t / 2 - T / (2 pi) sin(pi t / T))`` for ``t < T``, ``rate (t - T / 2)`` after,
+
+evaluated at the step times ``t = c tau`` (:func:`ramp_slip`, with T in steps; the
+integration kernel evaluates the same formula from the device step counter, so a CUDA
+graph replays it correctly). With ``T = 0`` it is ``s = c rate tau``, bit for bit the
+unramped loading.
 
 A vertex shared by two segments at a convex corner (seen from the discs) belongs to one
 segment only (``skip_start``/``skip_end`` on the other), so a disc touching the corner
@@ -15,6 +29,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 Vec = tuple[float, float]
 
@@ -62,19 +78,25 @@ class Boundaries:
     segments : tuple of Segment
         At most 32.
     rate : float
-        Slip rate [m/s] while the boundaries move (faulting phase).
+        Slip rate [m/s] while the boundaries move (faulting phase), once the ramp is over.
     friction_static, friction_dynamic : float
         Coulomb coefficients of the disc-segment contacts.
+    ramp_time : float
+        Duration T [s] of the half-cosine ramp of the slip rate from 0 to ``rate`` at the
+        start of the motion (0: the full rate at once).
     """
 
     segments: tuple[Segment, ...]
     rate: float = 0.0
     friction_static: float = 0.3
     friction_dynamic: float = 0.3
+    ramp_time: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.segments) > 32:
             raise ValueError(f"at most 32 boundary segments, got {len(self.segments)}")
+        if not (math.isfinite(self.ramp_time) and self.ramp_time >= 0.0):
+            raise ValueError(f"ramp_time must be a finite number >= 0, got {self.ramp_time}")
 
     @property
     def speed_per_slip(self) -> float:
@@ -83,6 +105,54 @@ class Boundaries:
         for seg in self.segments:
             best = max(best, math.hypot(*seg.b0), math.hypot(*seg.b1))
         return best
+
+
+def ramp_slip(steps: float | np.ndarray, ds: float, ramp_steps: float) -> float | np.ndarray:
+    """Slip [m] after ``steps`` steps of the ramped loading (module docstring).
+
+    Parameters
+    ----------
+    steps : float or ndarray
+        Steps c since the motion began.
+    ds : float
+        Slip per step at the full rate, ``rate * tau`` [m].
+    ramp_steps : float
+        Ramp duration in steps, ``T / tau`` (0: none).
+
+    Returns
+    -------
+    float or ndarray
+        ``ds (c / 2 - N / (2 pi) sin(pi c / N))`` for ``c < N``, ``ds (c - N / 2)`` after.
+    """
+    c = np.asarray(steps, dtype=np.float64)
+    n = float(ramp_steps)
+    after = (c - 0.5 * n) * ds
+    if n > 0.0:
+        ramp = (0.5 * c - n / (2.0 * math.pi) * np.sin(math.pi * np.minimum(c, n) / n)) * ds
+        after = np.where(c < n, ramp, after)
+    return after if np.ndim(after) else float(after)
+
+
+def steps_to_slip(slip: float, ds: float, ramp_steps: float) -> int:
+    """The first step count at which :func:`ramp_slip` reaches ``slip`` (to 1e-9 of a full-rate step).
+
+    ``ceil(slip / ds + N / 2 - 1e-9)`` past the ramp; within it, by bisection (the slip
+    grows monotonically).
+    """
+    n = float(ramp_steps)
+    target = slip / ds - 1e-9  # in full-rate steps
+    if target <= 0.0:
+        return 0
+    if target >= 0.5 * n:
+        return int(math.ceil(target + 0.5 * n))
+    lo, hi = 0, int(math.ceil(n))  # ramp_slip(lo) < slip <= ramp_slip(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ramp_slip(mid, 1.0, n) >= target:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def _mirror(seg: Segment, width: float) -> Segment:
@@ -107,6 +177,7 @@ def fault_boundaries(
     rate: float = 1.0,
     friction: float = 0.3,
     wall_height: float | None = None,
+    ramp_time: float = 0.0,
 ) -> Boundaries:
     """The rigid boundaries of a basement fault under a box of discs.
 
@@ -135,6 +206,8 @@ def fault_boundaries(
         Static and dynamic friction coefficient of the segments.
     wall_height : float, optional
         Height of the side walls [m] (default: twice the domain height).
+    ramp_time : float
+        Duration of the half-cosine ramp of the slip rate at the start [s] (:class:`Boundaries`).
 
     Returns
     -------
@@ -173,7 +246,7 @@ def fault_boundaries(
         segs = [_mirror(s, width) for s in segs]
         names = {"left_wall": "right_wall", "right_wall": "left_wall"}
         segs = [Segment(names.get(s.name, s.name), s.a0, s.b0, s.a1, s.b1, s.w, s.skip_start, s.skip_end) for s in segs]
-    return Boundaries(tuple(segs), rate=rate, friction_static=friction, friction_dynamic=friction)
+    return Boundaries(tuple(segs), rate=rate, friction_static=friction, friction_dynamic=friction, ramp_time=ramp_time)
 
 
 def box_boundaries(width: float, height: float, friction: float = 0.3) -> Boundaries:

@@ -18,8 +18,10 @@ Recipe (docs/design.md §3, §4.1; docs/contracts.md, dem.nc):
    reference (throw 0). How it went is recorded in dem.nc (``relax_*``,
    ``elastic_energy_settled/bonded/relaxed``). The relaxation writes no checkpoint: a run
    killed in it resumes from the last settling checkpoint and repeats it bit for bit;
-5. move the hanging-wall boundaries at ``fault.rate`` along the slip vector, saving each
-   requested throw, and stop at the largest one;
+5. move the hanging-wall boundaries along the slip vector, the rate rising from 0 to
+   ``fault.rate`` along a half cosine over ``fault.ramp_time`` (:mod:`pipeline.fault.boundaries`),
+   saving each requested throw (the first step at which the wall reaches it), and stop at
+   the largest one;
 6. write ``dem.nc`` atomically. Checkpoints (``--resume``) are written every
    ``numerics.checkpoint_every`` steps (at the next chunk boundary) and removed on success.
 """
@@ -127,6 +129,7 @@ def build_engine(scene: Scene, packing: xr.Dataset, device: str = "cpu") -> DEME
         rate=fault.rate,
         friction=scene.dem.wall_friction,
         wall_height=2.0 * scene.domain.height + max_throw,
+        ramp_time=fault.ramp_time,
     )
     num = scene.numerics
     try:
@@ -236,8 +239,7 @@ class FaultRun:
         self.last_checkpoint = 0
         fault = scene.fault
         self.slip_targets = [fault.slip_for_throw(t) for t in scene.snapshots.throws]
-        ds = fault.rate * self.tau
-        self.target_steps = [int(math.ceil(s / ds - 1e-9)) for s in self.slip_targets]
+        self.target_steps = [eng.steps_to_slip(s) for s in self.slip_targets]
 
     # ------------------------------------------------------------- checkpoints
     def save_checkpoint(self) -> None:
@@ -633,6 +635,10 @@ class FaultRun:
                 "settle_force_ratio_tolerance": self.scene.numerics.settle_force_ratio,
                 "settle_damping": self.settle_damping,
                 "fault_damping": self.scene.dem.damping,
+                "fault_rate": self.scene.fault.rate,
+                "fault_ramp_time": eng.boundaries.ramp_time,
+                "fault_ramp_steps": eng.ramp_steps,
+                "fault_ramp_shape": "half-cosine slip rate: rate (1 - cos(pi t / ramp_time)) / 2 for t < ramp_time",
                 **self._record(),
                 "n_bonds_initial": int(self.n_bonds),
                 "bonds_total": int(self.n_bonds),

@@ -28,7 +28,7 @@ import numpy as np
 import warp as wp
 
 from pipeline.fault import kernels as K
-from pipeline.fault.boundaries import Boundaries
+from pipeline.fault.boundaries import Boundaries, steps_to_slip
 
 wp.config.quiet = True
 
@@ -356,6 +356,7 @@ class DEMEngine:
         arr("active", np.ones(1, np.int32), wp.int32)
         arr("tau_r", np.array([self.tau], self.np_real), real)
         arr("ds_r", np.array([self.boundaries.rate * self.tau], self.np_real), real)
+        arr("ramp_r", np.array([self.ramp_steps], self.np_real), real)  # the loading ramp in steps
         arr("flags", np.zeros(K.N_FLAGS, np.int32), wp.int32)
         arr("energy", np.zeros(n, self.np_real), real)
 
@@ -454,6 +455,7 @@ class DEMEngine:
             step_limit,
             int(moving),
             a["ds_r"],
+            a["ramp_r"],
             real(bnd.rate),
             a["wall_a0"],
             a["wall_b0"],
@@ -768,6 +770,15 @@ class DEMEngine:
     def slip(self) -> float:
         """Current boundary slip [m]."""
         return float(self._a["slip"].numpy()[0])
+
+    @property
+    def ramp_steps(self) -> float:
+        """Duration of the loading ramp in time steps, ``boundaries.ramp_time / tau`` (0: none)."""
+        return self.boundaries.ramp_time / self.tau
+
+    def steps_to_slip(self, slip: float) -> int:
+        """Fault steps after which the boundary slip first reaches ``slip`` [m] (ramp included)."""
+        return steps_to_slip(slip, self.boundaries.rate * self.tau, self.ramp_steps)
 
     @property
     def fault_steps(self) -> int:

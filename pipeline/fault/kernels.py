@@ -234,6 +234,17 @@ def wall_contact(p: Any, r: Any, a: Any, b: Any, flag: int, best: Any):
 
 
 @wp.func
+def ramp_slip(c: Any, n_ramp: Any, ds: Any):
+    """Slip after c steps of a loading whose rate rises along a half cosine over n_ramp steps
+    (:func:`pipeline.fault.boundaries.ramp_slip`); ``c ds`` to the bit when n_ramp is 0."""
+    half = type(c)(0.5)
+    s = (c - half * n_ramp) * ds
+    if c < n_ramp:
+        s = (half * c - n_ramp / type(c)(6.283185307179586) * wp.sin(type(c)(3.141592653589793) * c / n_ramp)) * ds
+    return s
+
+
+@wp.func
 def pair_contact(dist2: Any, rsum: Any, bond_state: wp.int8, r0: Any) -> int:
     """What a listed pair at squared distance dist2 does: PAIR_APART, PAIR_ACTIVE (touching,
     or bonded with a gap below r0) or PAIR_BREAKS (bonded, gap r0 or more)."""
@@ -418,6 +429,7 @@ def make_kernels(
         step_limit: real,
         moving: int,
         ds_r: wp.array(dtype=real),
+        ramp_r: wp.array(dtype=real),
         rate: real,
         wall_a0: wp.array(dtype=vec),
         wall_b0: wp.array(dtype=vec),
@@ -466,8 +478,11 @@ def make_kernels(
             if moving != 0:
                 c = clock[r] + wp.int64(1)
                 clock[r] = c
-                s = real(c) * ds_r[r]
+                n_ramp = ramp_r[r]
+                s = ramp_slip(real(c), n_ramp, ds_r[r])
                 slip[2 * r] = s
+                if real(c - wp.int64(1)) < n_ramp:  # the material speed of this step's motion
+                    u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, ds_r[r])) / tau_r[r]
             else:
                 u = real(0.0)
             for k0 in range(n_wall):

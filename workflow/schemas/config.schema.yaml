@@ -99,6 +99,17 @@ properties:
         $ref: "#/$defs/positive"
         maximum: 1000.0
         description: "loading velocity along the fault [m/s]; also refused where a time step moves the walls by more than 5% of the smallest radius"
+      ramp_time:
+        type: number
+        minimum: 0
+        maximum: 1000.0
+        default: 1.0
+        description: >-
+          duration [s] of the start of the loading, over which the slip rate rises from 0 to
+          fault.rate along a half cosine (continuous velocity and acceleration; 0: the full rate
+          at once). A sudden start sends a stress wave of about rho c rate through the cover; a
+          ramp of several P-wave transit times of the cover (H / c) avoids it. The slip during
+          the ramp, rate ramp_time / 2, must not exceed the run's total slip
   snapshots:
     type: object
     additionalProperties: false
