@@ -947,6 +947,23 @@ def read_yaml_file(path: str | Path, what: str) -> Any:
         raise ConfigError(f"{path}: not valid YAML: {yaml_error_line(exc)}") from None
 
 
+def read_validated_yaml(path: str | Path, schema_path: str | Path, what: str) -> Any:
+    """Read a user's YAML file and validate it against a JSON schema (no defaults filled).
+
+    Raises
+    ------
+    ConfigError
+        ``<path>: <key>: <message>`` for the first error in key order, or the reading error.
+    """
+    raw = read_yaml_file(path, what)
+    schema = read_yaml(schema_path)
+    errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(raw), key=lambda e: list(e.path))
+    if errors:
+        where = ".".join(str(p) for p in errors[0].absolute_path) or f"<{what}>"
+        raise ConfigError(f"{path}: {where}: {errors[0].message}")
+    return raw
+
+
 def yaml_error_line(exc: yaml.YAMLError) -> str:
     """One line describing a YAML error (problem and position)."""
     problem = getattr(exc, "problem", None)

@@ -42,26 +42,23 @@ every snapshot throw (mean, standard error, Welch's t-test).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
+import io
 import logging
 import math
-import os
-import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 import xarray as xr
 
 from pipeline import grid, metrics, pack
 from pipeline.cli import stage_entry
-from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_yaml, read_yaml_file
-from pipeline.io import InputError, write_dataset
+from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_validated_yaml
+from pipeline.io import InputError, atomic_write_text, write_dataset
 
 LOG = logging.getLogger("pipeline.regime")
 MAP_SCHEMA = SCHEMA_PATH.with_name("regime_map.schema.yaml")
@@ -335,12 +332,7 @@ class RegimeMap:
 def load_map(path: str | Path) -> RegimeMap:
     """Read and validate a regime-map study; ConfigError names the key on refusal."""
     path = Path(path)
-    raw = read_yaml_file(path, "regime map")
-    schema = read_yaml(MAP_SCHEMA)
-    errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(raw), key=lambda e: list(e.path))
-    if errors:
-        where = ".".join(str(p) for p in errors[0].absolute_path) or "<study>"
-        raise ConfigError(f"{path}: {where}: {errors[0].message}")
+    raw = read_validated_yaml(path, MAP_SCHEMA, "regime map")
     overrides = dict(raw.get("overrides", {}))
     base = load_scene((path.parent / raw["scene"]).resolve())
     try:
@@ -403,19 +395,12 @@ def write_csv(rows: Sequence[dict[str, Any]], out: Path) -> Path:
     """Write rows atomically (temporary file then rename)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(TABLE_FIELDS))
-            writer.writeheader()
-            for row in rows:
-                writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    return out
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(TABLE_FIELDS))
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    return atomic_write_text(out, text.getvalue())
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:

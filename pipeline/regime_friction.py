@@ -18,13 +18,10 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import contextlib
 import json
 import logging
 import math
 import multiprocessing
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -33,6 +30,7 @@ import numpy as np
 import xarray as xr
 
 from pipeline.config import ConfigError, Scene, load_scene
+from pipeline.io import atomic_write_text
 
 LOG = logging.getLogger("pipeline.regime")
 
@@ -70,7 +68,8 @@ def estimate_cost(scene: Scene) -> dict[str, float]:
     The particle count is ``PACKED_FRACTION W H / (pi <R^2>)`` (uniform diameters); the time
     step ``dt_safety sqrt(m_min / K_max)`` with ``m_min`` the lightest disc's mass (times
     the mass scaling); the faulting steps are the slip to the largest throw over
-    ``rate tau``; settling is taken as :data:`SETTLE_TIME_60M` scaled with ``sqrt(H / 60 m)``.
+    ``rate tau``, plus ``ramp_time / (2 tau)`` for the loading ramp; settling is taken as
+    :data:`SETTLE_TIME_60M` scaled with ``sqrt(H / 60 m)``.
     """
     p, d = scene.particles, scene.domain
     r1, r2 = p.radius_min, p.radius_max
@@ -83,7 +82,7 @@ def estimate_cost(scene: Scene) -> dict[str, float]:
     m_min = rho * math.pi * r1**2 * scene.numerics.mass_scaling
     tau = scene.numerics.dt_safety * math.sqrt(m_min / k)
     slip = scene.fault.slip_for_throw(scene.fault.throw)
-    fault_steps = slip / (scene.fault.rate * tau)
+    fault_steps = slip / (scene.fault.rate * tau) + 0.5 * scene.fault.ramp_time / tau  # the ramp: half the rate
     settle_steps = SETTLE_TIME_60M * math.sqrt(d.height / 60.0) / tau
     return {
         "particles": n,
@@ -212,17 +211,9 @@ def _nan_to_none(obj: Any) -> Any:
 
 def write_json(obj: Any, out: Path) -> Path:
     """Write ``obj`` as JSON atomically (NaN as null)."""
+    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(_nan_to_none(obj), fh, indent=1)
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    return out
+    return atomic_write_text(out, json.dumps(_nan_to_none(obj), indent=1))
 
 
 def vp_panels(models: list[Path], path: Path, title: str) -> Path:

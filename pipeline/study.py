@@ -30,14 +30,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 import xarray as xr
 import yaml
 
 from pipeline import stages
 from pipeline.cli import stage_entry
-from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_yaml, read_yaml_file
+from pipeline.config import SCHEMA_PATH, ConfigError, Scene, load_scene, read_validated_yaml
 from pipeline.io import InputError, read_dataset, write_dataset
 
 LOG = logging.getLogger("pipeline.study")
@@ -73,12 +72,7 @@ class Study:
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file; ConfigError names the key on refusal."""
     path = Path(path)
-    raw = read_yaml_file(path, "study")
-    schema = read_yaml(STUDY_SCHEMA)
-    errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(raw), key=lambda e: list(e.path))
-    if errors:
-        where = ".".join(str(p) for p in errors[0].absolute_path) or "<study>"
-        raise ConfigError(f"{path}: {where}: {errors[0].message}")
+    raw = read_validated_yaml(path, STUDY_SCHEMA, "study")
     base = load_scene((path.parent / raw["scene"]).resolve())
     reference = dict(raw["reference"])
     upto = raw.get("upto", "model")

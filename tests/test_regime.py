@@ -79,12 +79,13 @@ def test_estimated_particle_count_matches_a_packing(scene):
 
 
 def test_estimated_steps_follow_the_driver_time_step(scene):
-    """Faulting steps = slip / (rate tau) with tau = dt_safety sqrt(m_min / K)."""
+    """Faulting steps = slip / (rate tau) + ramp_time / (2 tau) with tau = dt_safety sqrt(m_min / K)."""
     est = estimate_cost(scene)
     tau = 0.1 * math.sqrt(2500.0 * math.pi * 1.0**2 / 1.0e9)
     assert est["timestep"] == pytest.approx(tau, rel=1e-12)
     slip = 12.0 / math.sin(math.radians(60.0))
-    assert est["steps"] == pytest.approx(slip / (scene.fault.rate * tau) + 0.42 / tau, rel=1e-9)
+    ramp = scene.fault.ramp_time / (2.0 * tau)
+    assert est["steps"] == pytest.approx(slip / (scene.fault.rate * tau) + ramp + 0.42 / tau, rel=1e-9)
 
 
 def test_welch_against_known_values():

@@ -1,25 +1,23 @@
 """Warp kernels of the rock laboratory: the normal force each rigid wall carries.
 
-The wall reduction mirrors the disc-segment contact of :mod:`pipeline.fault.kernels` (a disc
-overlapping a segment is pushed off it by ``K_r^- (R - d)``); walls of the laboratory are
-frictionless, so the normal force is the whole wall force. One thread per wall sums over the
+The wall reduction mirrors the disc-segment contact of :mod:`pipeline.fault.kernels`, whose
+segment geometry it uses (a disc overlapping a segment is pushed off it by ``K_r^- (R - d)``);
+walls of the laboratory are frictionless, so the normal force is the whole wall force. One thread per wall sums over the
 discs in index order: the result is deterministic (no float atomics). Only Warp 1.5.1 API.
 """
 
 import warp as wp
+
+from pipeline.fault.kernels import closest_on_segment
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
 def segment_distance(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d) -> wp.float64:
-    """Distance [m] from ``p`` to the closest point of segment ``ab``."""
-    ab = b - a
-    den = wp.dot(ab, ab)
-    s = wp.float64(0.0)
-    if den > wp.float64(0.0):
-        s = wp.clamp(wp.dot(p - a, ab) / den, wp.float64(0.0), wp.float64(1.0))
-    d = p - (a + ab * s)
+    """Distance [m] from ``p`` to the closest point of segment ``ab`` (``a`` if it has no length)."""
+    s = wp.max(closest_on_segment(p, a, b), wp.float64(0.0))
+    d = p - (a + (b - a) * s)
     return wp.sqrt(wp.dot(d, d))
 
 

@@ -39,6 +39,23 @@ from pipeline.fault.engine import DEMEngine, DEMError
 
 #: particle arrays (internal order) concatenated as they are
 _PARTICLE_KEYS = ("x", "v", "f", "x_ref", "radius", "inv_mass", "weight", "material", "broken", "wall_mask")
+#: engine settings every realization of a batch must share (the batch takes them over)
+_SHARED = (
+    "precision",
+    "bonds_on",
+    "friction_on",
+    "gravity",
+    "damping",
+    "damping_compiled",
+    "r0",
+    "skin",
+    "cap",
+    "n_mat",
+    "n_wall",
+    "boundaries",
+)
+#: settings that follow from the shared ones and the device (taken from the first engine)
+_DERIVED = ("slot_major", "np_real", "batch", "reach")
 #: segment arrays, one block of n_wall entries per realization
 _WALL_KEYS = ("wall_a0", "wall_b0", "wall_a1", "wall_b1", "wall_w", "wall_p0", "wall_p1", "wall_u", "wall_flag")
 
@@ -77,20 +94,7 @@ class BatchEngine(DEMEngine):
             raise DEMError("a batch needs at least one engine")
         e0 = engines[0]
         for r, e in enumerate(engines[1:], start=1):
-            for attr in (
-                "precision",
-                "bonds_on",
-                "friction_on",
-                "gravity",
-                "damping",
-                "damping_compiled",
-                "r0",
-                "skin",
-                "cap",
-                "n_mat",
-                "n_wall",
-                "boundaries",
-            ):
+            for attr in _SHARED:
                 if getattr(e, attr) != getattr(e0, attr):
                     raise DEMError(f"realization {r} differs from realization 0 in '{attr}'; it cannot join the batch")
             if str(e.device) != str(e0.device):
@@ -105,24 +109,7 @@ class BatchEngine(DEMEngine):
         self.sizes = np.array([e.n for e in engines], np.int64)
         self.offsets = np.concatenate([[0], np.cumsum(self.sizes)[:-1]]).astype(np.int64)
         self.n = n = int(self.sizes.sum())
-        for attr in (
-            "precision",
-            "bonds_on",
-            "friction_on",
-            "gravity",
-            "damping",
-            "damping_compiled",
-            "slot_major",
-            "np_real",
-            "r0",
-            "skin",
-            "boundaries",
-            "cap",
-            "batch",
-            "n_mat",
-            "n_wall",
-            "reach",
-        ):
+        for attr in _SHARED + _DERIVED:
             setattr(self, attr, getattr(e0, attr))
         self.block_dim = int(e0.block_dim if block_dim is None else block_dim)
         self.rebuild_blocks = int(e0.rebuild_blocks if rebuild_blocks is None else rebuild_blocks)
@@ -192,7 +179,9 @@ class BatchEngine(DEMEngine):
         a["tau_r"] = wp.array(self.taus.astype(self.np_real), dtype=self.kern.real, device=dev)
         rate = self.boundaries.rate
         a["ds_r"] = wp.array(np.array([rate * t for t in self.taus], self.np_real), dtype=self.kern.real, device=dev)
-        a["ramp_r"] = wp.array(np.concatenate([e._a["ramp_r"].numpy() for e in engines]), dtype=self.kern.real, device=dev)
+        a["ramp_r"] = wp.array(
+            np.concatenate([e._a["ramp_r"].numpy() for e in engines]), dtype=self.kern.real, device=dev
+        )
         self.contact_params = self._make_contact_params()
         # one cell grid that covers every realization (any grid of cells at least as large as
         # each realization's gives complete lists, hence the same forces)

@@ -507,28 +507,11 @@ class DEMEngine:
             n,
         ]
         forces = [
-            a["x"],
+            *self._contact_inputs(),
             a["v"],
-            a["radius"],
-            a["material"],
-            a["weight"],
-            a["nbr"],
-            a["nbr_count"],
-            a["hist"],
-            a["bond"],
             a["broken"],
-            a["law"],
-            self.n_mat,
-            self.contact_params,
-            a["wall_mask"],
-            a["wall_p0"],
-            a["wall_p1"],
             a["wall_u"],
-            a["wall_flag"],
-            a["wall_hist"],
             a["flags"],
-            a["rid"],
-            self.n_wall,
             a["active"],
             a["tau_r"],
             a["f"],
@@ -540,6 +523,32 @@ class DEMEngine:
             ("bin", k.bin_particles, n, [a["flags"], a["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]),
             ("build", k.build_lists, n + self.n_real, build),
             ("forces", k.forces, n, forces),
+        ]
+
+    def _contact_inputs(self) -> list:
+        """The leading arguments of the contact kernels (``forces``, ``contact_state``):
+        positions, radii, materials, weights, neighbour slots with their history and bonds,
+        the contact law and the boundary segments' state."""
+        a = self._a
+        return [
+            a["x"],
+            a["radius"],
+            a["material"],
+            a["weight"],
+            a["nbr"],
+            a["nbr_count"],
+            a["hist"],
+            a["bond"],
+            a["law"],
+            self.n_mat,
+            self.contact_params,
+            a["wall_mask"],
+            a["wall_p0"],
+            a["wall_p1"],
+            a["wall_flag"],
+            a["wall_hist"],
+            a["rid"],
+            self.n_wall,
         ]
 
     def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
@@ -889,40 +898,10 @@ class DEMEngine:
         v = self._velocities_internal()
         return float(0.5 * np.sum(self._external(self.inertial_mass * np.sum(v * v, axis=1))))
 
-    def elastic_energy(self) -> float:
-        """Energy stored in the contact springs (normal and tangential) [J/m]."""
-        a = self._a
-        wp.launch(
-            self.kern.potential_energy,
-            dim=self.n,
-            inputs=[
-                a["x"],
-                a["radius"],
-                a["material"],
-                a["nbr"],
-                a["nbr_count"],
-                a["hist"],
-                a["bond"],
-                a["law"],
-                self.n_mat,
-                self.contact_params,
-                a["wall_mask"],
-                a["wall_p0"],
-                a["wall_p1"],
-                a["wall_flag"],
-                a["wall_hist"],
-                a["rid"],
-                self.n_wall,
-                a["energy"],
-                self.cap,
-                self.n,
-            ],
-            device=self.device,
-        )
-        return float(np.sum(self._external(a["energy"].numpy().astype(np.float64))))
-
-    def force_balance(self) -> ForceBalance:
-        """Equilibrium measure of the current state (see :class:`ForceBalance`)."""
+    def _contact_state(self) -> dict[str, np.ndarray]:
+        """Per-particle contact diagnostics of the current state, in input order (the
+        ``contact_state`` kernel): ``energy``, ``unbalanced``, ``contact_sum`` (float64)
+        and ``contact_count``."""
         a = self._a
         n = self.n
         if "unbalanced" not in a:
@@ -930,27 +909,11 @@ class DEMEngine:
             a["contact_sum"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
             a["contact_count"] = wp.zeros(n, dtype=wp.int32, device=self.device)
         wp.launch(
-            self.kern.contact_stats,
+            self.kern.contact_state,
             dim=n,
             inputs=[
-                a["x"],
-                a["radius"],
-                a["material"],
-                a["weight"],
-                a["nbr"],
-                a["nbr_count"],
-                a["hist"],
-                a["bond"],
-                a["law"],
-                self.n_mat,
-                self.contact_params,
-                a["wall_mask"],
-                a["wall_p0"],
-                a["wall_p1"],
-                a["wall_flag"],
-                a["wall_hist"],
-                a["rid"],
-                self.n_wall,
+                *self._contact_inputs(),
+                a["energy"],
                 a["unbalanced"],
                 a["contact_sum"],
                 a["contact_count"],
@@ -960,11 +923,23 @@ class DEMEngine:
             device=self.device,
         )
         # host sums in input order: the same bits whatever the memory order (reorder)
-        unbalanced = self._external(a["unbalanced"].numpy().astype(np.float64))
-        count = int(np.sum(a["contact_count"].numpy(), dtype=np.int64))
-        total = float(np.sum(self._external(a["contact_sum"].numpy().astype(np.float64))))
+        out = {
+            key: self._external(a[key].numpy().astype(np.float64)) for key in ("energy", "unbalanced", "contact_sum")
+        }
+        out["contact_count"] = a["contact_count"].numpy()
+        return out
+
+    def elastic_energy(self) -> float:
+        """Energy stored in the contact springs (normal and tangential) [J/m]."""
+        return float(np.sum(self._contact_state()["energy"]))
+
+    def force_balance(self) -> ForceBalance:
+        """Equilibrium measure of the current state (see :class:`ForceBalance`)."""
+        state = self._contact_state()
+        count = int(np.sum(state["contact_count"], dtype=np.int64))
+        total = float(np.sum(state["contact_sum"]))
         mean_contact = total / count if count > 0 else 0.0
-        mean_unbalanced = float(np.mean(unbalanced))
+        mean_unbalanced = float(np.mean(state["unbalanced"]))
         ratio = mean_unbalanced / mean_contact if mean_contact > 0 else math.inf
         return ForceBalance(mean_unbalanced, mean_contact, count, ratio)
 
