@@ -15,7 +15,8 @@ faulting (``broken_before_faulting``: during the relaxation after bonding, left 
 at the end: ``broken_near_fault`` (discs whose settled centre lies in the fault zone, the
 wedge between the basement fault plane and the vertical through its tip, widened by
 ``--band`` m on either side), ``broken_away`` (outside it; split into ``broken_away_hanging``,
-beyond the fault plane, and ``broken_away_foot``, beyond the vertical), and ``arrival_time`` [s]: when the mean vertical speed of the top
+beyond the fault plane, and ``broken_away_foot``, beyond the vertical), and
+``arrival_time`` [s]: when the mean vertical speed of the top
 row of discs over the hanging wall first exceeds 10 % of the rate's vertical component
 (the loading's first wave across the cover; its speed is ``height / arrival_time``).
 """

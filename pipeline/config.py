@@ -659,7 +659,8 @@ class SizeEstimate:
         Discs: ``0.85 W H / (pi E[R^2])``.
     dem_steps : float
         DEM time steps: settling at most ``settle_max_time / tau`` plus the faulting steps
-        ``slip / (rate tau) + ramp_time / (2 tau)`` (the ramp's slip at half the rate), with ``tau = dt_safety sqrt(m_min / K_max)``.
+        ``slip / (rate tau) + ramp_time / (2 tau)`` (the ramp's slip at half the rate), with
+        ``tau = dt_safety sqrt(m_min / K_max)``.
     timestep : float
         DEM time step estimate tau [s].
     grid_points : float
