@@ -98,6 +98,7 @@ def measure(scene, seed: int, ramps: list[float], throw: float, every: int, band
         out.append(
             {
                 "seed": seed,
+                "rate": f.rate,
                 "ramp_time": ramp,
                 "ramp_steps": eng.ramp_steps,
                 "ramp_slip": f.rate * ramp / 2.0,
@@ -134,10 +135,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--throw", type=float, default=1.5, help="vertical throw at which each run stops [m]")
     parser.add_argument("--every", type=int, default=50, help="steps between samples")
     parser.add_argument("--band", type=float, default=15.0, help="half-width of the fault zone [m]")
+    parser.add_argument("--rate", type=float, default=None, help="fault.rate [m/s] (default: the scene's)")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args(argv)
     init_warp_quietly()
     scene = load_scene(args.scene)
+    if args.rate is not None:
+        scene = scene.replace(**{"fault.rate": args.rate})
     for seed in args.seeds:
         measure(scene, seed, args.ramps, args.throw, args.every, args.band, args.device)
     return 0

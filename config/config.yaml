@@ -18,7 +18,9 @@ particles:
 # the bonds would hold 35 times more (Pi 11): the cover hangs as a cantilever.
 # A rock this weak needs a slow loading: at fault.rate 2 m/s the loading's stress waves break
 # the bonds all through the hanging wall (most of them by 1 m of throw), at 0.5 m/s they do
-# not (measured on a 120 x 30 m cover, README "Failure regimes").
+# not (measured on a 120 x 30 m cover, README "Failure regimes"). The loading also starts
+# smoothly (fault.ramp_time 1 s, about 14 P-wave transit times of this cover): a sudden start
+# at the full rate sends a stress wave through the cover (README "Failure regimes", the ramp).
 materials:
   rock:
     stiffness_repulsion: 1.0e9   # K_r^- [Pa] (force per metre thickness per metre overlap)
@@ -39,6 +41,7 @@ fault:
   direction: normal              # normal | reverse
   throw: 12.0                    # the DEM run ends at this vertical throw [m] (always saved)
   rate: 0.5                      # loading velocity along the fault [m/s]: quasi-static for this rock (see below)
+  ramp_time: 1.0                 # [s] the rate rises from 0 along a half cosine (see the note on materials)
 snapshots:
   throws: [3.0, 6.0, 9.0, 12.0]  # vertical throws at which positions are saved [m]
 dem:

@@ -503,14 +503,6 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
         "snapshots.throws",
         f"largest snapshot {throws[-1]} m exceeds fault.throw {f['throw']} m",
     )
-    ramp_slip = 0.5 * f["rate"] * f["ramp_time"]
-    total_slip = f["throw"] / math.sin(math.radians(f["dip"]))
-    _check(
-        ramp_slip <= total_slip,
-        "fault.ramp_time",
-        f"{f['ramp_time']} s at fault.rate {f['rate']} m/s ramps over {ramp_slip:.6g} m of slip, more than the "
-        f"run's whole slip {total_slip:.6g} m (fault.throw {f['throw']} m)",
-    )
     g = raw["grid"]
     w = g.setdefault("window", {"x_min": 0.0, "x_max": d["width"], "z_min": 0.0, "z_max": d["height"]})
     _check(w["x_min"] < w["x_max"], "grid.window.x_max", f"{w['x_max']} must exceed x_min {w['x_min']}")
@@ -755,7 +747,8 @@ def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
     Limits: :data:`MEMORY_LIMIT_ENV` (GB, default 64) on every stage's estimated memory and
     :data:`STEPS_LIMIT_ENV` (default 1e9) on the DEM time steps; the wall displacement per
     step must stay below :data:`MAX_SLIP_PER_STEP` of the smallest radius (else a loading
-    rate so fast that the walls pass through discs, or a single step covers the throw).
+    rate so fast that the walls pass through discs, or a single step covers the throw), and
+    the loading ramp may not cover more than the run's whole slip.
 
     Raises
     ------
@@ -785,6 +778,14 @@ def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
         "fault.rate",
         f"{f['rate']} m/s moves the walls {per_step:.3g} m per DEM time step ({est.timestep:.3g} s), more than "
         f"{MAX_SLIP_PER_STEP:g} of the smallest radius {r_min:g} m: the loading would not be quasi-static",
+    )
+    ramp_slip = 0.5 * f["rate"] * f["ramp_time"]
+    total_slip = f["throw"] / math.sin(math.radians(f["dip"]))
+    _check(
+        ramp_slip <= total_slip,
+        "fault.ramp_time",
+        f"{f['ramp_time']} s at fault.rate {f['rate']} m/s ramps over {ramp_slip:.6g} m of slip, more than the "
+        f"run's whole slip {total_slip:.6g} m (fault.throw {f['throw']} m)",
     )
     max_steps = _limit(STEPS_LIMIT_ENV, DEFAULT_STEPS_LIMIT)
     settle_steps = _ratio(raw["numerics"]["settle_max_time"], est.timestep)

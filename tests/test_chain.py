@@ -56,8 +56,8 @@ def test_default_scene_hanging_wall_moves_by_the_throw(default_chain):
     assert abs(np.median(dz[footwall])) < 0.05 * f.throw
     # bonds broke mostly in the zone above the basement fault: the discs there lose bonds
     # at least four times as often as elsewhere. Elsewhere they break in the hanging wall
-    # that rides on its moving base and in the stress wave of the loading's sudden start
-    # (seed 1: 79 % of the discs with a broken bond near the fault, 6.5 times as often)
+    # that rides on its moving base (with the 1 s loading ramp, seed 1: 92 % of the discs
+    # with a broken bond near the fault, 18.5 times as often; a sudden start: 88 %, 12.6)
     assert broken.sum() > 10
     near_fault = np.abs(x0 - f.x0) < 0.75 * h
     assert near_fault[broken].mean() >= 0.7
@@ -91,8 +91,9 @@ def test_default_scene_shear_faults(default_chain):
         scene.fault.dip_direction,
     )
     # inclined or steep: the cover of this small scene shears along a steep band (measured with
-    # the Luding tangential cap: 90.2 degrees at seed 1, band-fit bounds 75.6-95.7), not along
-    # the 60-degree basement fault; overturned beyond 95 degrees would be a collapse, not a fault
+    # the Luding tangential cap and the 1 s loading ramp: 78.5 and 78.6 degrees at seeds 1 and 2,
+    # band-fit bounds 64-94; 90.2 and 83.8 with a sudden start), not along the 60-degree
+    # basement fault; overturned beyond 95 degrees would be a collapse, not a fault
     assert fit.ok and 55.0 <= fit.dip <= 95.0, fit
     assert fit.z_top - fit.z_bottom >= 0.8 * scene.domain.height  # through-going, base to surface
     model = rockphys.compute_model(strain, scene)

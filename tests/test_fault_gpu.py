@@ -157,3 +157,26 @@ def test_fast_graphs_with_rollback_match_safe_graphs_bit_for_bit():
         engines.append(eng)
     assert engines[1].rollbacks > 0
     assert np.array_equal(out[0], out[1])
+
+
+@pytest.mark.parametrize("fast_graphs", [False, True])
+def test_loading_ramp_inside_cuda_graphs_follows_the_formula(fast_graphs):
+    """The ramp is evaluated in the integration kernel from the device step counter, so a
+    CUDA graph (replayed with fixed arguments) still follows it step by step, and a batch
+    of a graph gives the slip of the CPU engine."""
+    from pipeline.fault.boundaries import ramp_slip
+    from tests.test_fault_ramp import RATE, lone_disc_engine
+
+    gpu = lone_disc_engine(ramp_time=0.05, device="cuda", batch=50, fast_graphs=fast_graphs)
+    cpu = lone_disc_engine(ramp_time=0.05, device="cpu", batch=50)
+    n, ds = gpu.ramp_steps, RATE * gpu.tau
+    slips = []
+    for _ in range(8):  # the same 50-step graph replayed across the ramp and past its end
+        gpu.run(50, moving=True)
+        cpu.run(50, moving=True)
+        slips.append(gpu.slip)
+        assert gpu.slip == pytest.approx(cpu.slip, rel=1e-14, abs=1e-18)
+    c = 50 * np.arange(1, 9)
+    assert c[-1] > n  # past the end of the ramp
+    assert np.allclose(slips, ramp_slip(c, ds, n), rtol=1e-13, atol=1e-18)
+    assert np.allclose(gpu._a["wall_u"].numpy(), cpu._a["wall_u"].numpy(), rtol=1e-12, atol=1e-15)

@@ -16,16 +16,20 @@ import math
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from pipeline.config import ConfigError, scene_from_dict
+from pipeline.fault import driver
+from pipeline.fault.batch_run import run_fault_batch
 from pipeline.fault.boundaries import fault_boundaries, ramp_slip, steps_to_slip
 from pipeline.fault.engine import ContactMaterial, DEMEngine
-from tests.test_fault_batch import batch_case, check_batch_engine_matches_alone  # noqa: F401
+from tests.test_fault_batch import N_REAL, batch_case, check_batch_engine_matches_alone  # noqa: F401
+from tests.test_fault_run import DATA_VARS, THROWS
 
 RATE = 0.5
 
 
-def lone_disc_engine(ramp_time: float, device: str = "cpu", batch: int = 7) -> DEMEngine:
+def lone_disc_engine(ramp_time: float, device: str = "cpu", batch: int = 7, fast_graphs: bool = False) -> DEMEngine:
     """One disc far above the boundaries of a 60-degree normal fault (no contact, no gravity)."""
     bnd = fault_boundaries(100.0, 20.0, 40.0, 60.0, rate=RATE, ramp_time=ramp_time)
     k = 1e9
@@ -45,6 +49,7 @@ def lone_disc_engine(ramp_time: float, device: str = "cpu", batch: int = 7) -> D
         max_slip=5.0,
         device=device,
         batch=batch,
+        fast_graphs=fast_graphs,
     )
 
 
@@ -134,3 +139,31 @@ def test_batch_with_ramps_of_different_lengths_matches_each_run_alone(batch_case
     scene, _, packings = batch_case
     ramp = scene.replace(**{"fault.ramp_time": 2.0})  # ~2200 of the 3000 steps
     check_batch_engine_matches_alone(ramp, packings, "cpu")
+
+
+@pytest.mark.slow
+def test_ramped_runs_alone_and_batched_give_the_same_files_and_reach_each_throw(batch_case, tmp_path):  # noqa: F811
+    """A 3 s ramp (3 m of slip at 2 m/s): the first snapshot (2 m of throw) is taken inside it,
+    the second after it; each realization's ramp spans another number of its own steps. The
+    files alone and batched are the same bits, each snapshot is the first step at which the
+    boundary reaches its throw, and the ramp is recorded."""
+    scene, _, packings = batch_case
+    scene = scene.replace(**{"fault.ramp_time": 3.0})
+    scene_path = tmp_path / "ramp.yaml"
+    scene_path.write_text(scene.to_yaml())
+    alone = [driver.run_fault(scene_path, pk, tmp_path / f"alone{r}.nc") for r, pk in enumerate(packings)]
+    batched = run_fault_batch(scene_path, packings, [tmp_path / f"batch{r}.nc" for r in range(N_REAL)])
+    sin = math.sin(math.radians(scene.fault.dip))
+    for a, b in zip(alone, batched, strict=True):
+        with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
+            for var in DATA_VARS:
+                assert np.array_equal(da[var].values, db[var].values), var
+            tau, n = da.attrs["timestep"], da.attrs["fault_ramp_steps"]
+            assert da.attrs["fault_ramp_time"] == 3.0 and n == pytest.approx(3.0 / tau, rel=1e-12)
+            ds = scene.fault.rate * tau
+            steps = da["step"].values[1:] - da["step"].values[0]
+            assert steps[0] < n < steps[1]  # one snapshot inside the ramp, one after it
+            wall = da["wall_throw"].values[1:]
+            assert np.allclose(wall, ramp_slip(steps, ds, n) * sin, rtol=1e-12, atol=0)
+            assert np.all(wall >= np.array(THROWS) - 1e-9 * ds)
+            assert np.all(ramp_slip(steps - 1, ds, n) * sin < np.array(THROWS))

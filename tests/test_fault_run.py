@@ -37,6 +37,11 @@ def small_scene(scene_dict: dict, **numerics) -> dict:
     d["fault"].update({"x0": X0, "throw": THROWS[-1]})
     d["snapshots"]["throws"] = list(THROWS)
     d["fault"].update({"dip": 60.0, "dip_direction": "right", "direction": "normal", "rate": 2.0})
+    # a sudden start: this lattice cover is strong (bond strength ~3 rho g H) and the tests
+    # below were measured with it; with the default 1 s ramp the stress wave of the start no
+    # longer breaks it through, and a reverse fault lifts the whole cover (measured: the
+    # footwall 3.0 m up at 4 m of throw). The ramp's own tests set it (tests/test_fault_ramp.py)
+    d["fault"]["ramp_time"] = 0.0
     d["particles"].update({"diameter_min": 2.0, "diameter_max": 4.0})
     d["materials"] = {
         "rock": {
