@@ -425,25 +425,52 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
     return [{k: (v if k == "regime" else float(v)) for k, v in row.items()} for row in rows]
 
 
-def run_map(study: RegimeMap, workdir: Path, device: str = "cpu") -> list[RunMeasure]:
-    """Run and measure every (Pi, mu_d, seed) point of ``study``."""
-    runs = []
-    for pi in study.pi:
-        for mu in study.friction_dynamic:
-            scene = with_pi(study.scene, pi, mu, study.material)
-            for k in range(len(study.seeds)):
-                m = run_and_measure(scene, k, workdir, device, study.material)
-                LOG.info(
-                    "Pi %.3g mu_d %.2f seed %d: %s (subsidence %.2f, opening %.2f, dip %.1f)",
-                    pi,
-                    mu,
-                    m.seed,
-                    m.regime,
-                    m.subsidence[-1],
-                    m.opening[-1],
-                    m.dip[-1],
-                )
-                runs.append(m)
+def _measure_in_worker(
+    scene_yaml: str, realization: int, workdir: str, device: str, material: str | None
+) -> RunMeasure:
+    """:func:`run_and_measure` in a worker process (the scene travels as its YAML)."""
+    import yaml
+
+    from pipeline.config import scene_from_dict
+
+    scene = scene_from_dict(yaml.safe_load(scene_yaml), source="regime map")
+    return run_and_measure(scene, realization, Path(workdir), device, material)
+
+
+def run_map(study: RegimeMap, workdir: Path, device: str = "cpu", jobs: int = 1) -> list[RunMeasure]:
+    """Run and measure every (Pi, mu_d, seed) point of ``study``, ``jobs`` runs at a time.
+
+    The runs come back in the study's order (Pi, then mu_d, then seed) whatever ``jobs`` is;
+    on a GPU the worker processes share the device.
+    """
+    points = [
+        (pi, mu, with_pi(study.scene, pi, mu, study.material)) for pi in study.pi for mu in study.friction_dynamic
+    ]
+    tasks = [(pi, mu, scene, k) for pi, mu, scene in points for k in range(len(study.seeds))]
+    if jobs <= 1:
+        runs = [run_and_measure(scene, k, workdir, device, study.material) for _, _, scene, k in tasks]
+    else:
+        import concurrent.futures
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = [
+                pool.submit(_measure_in_worker, scene.to_yaml(), k, str(workdir), device, study.material)
+                for _, _, scene, k in tasks
+            ]
+            runs = [f.result() for f in futures]
+    for (pi, mu, _, _), m in zip(tasks, runs, strict=True):
+        LOG.info(
+            "Pi %.3g mu_d %.2f seed %d: %s (subsidence %.2f, opening %.2f, dip %.1f)",
+            pi,
+            mu,
+            m.seed,
+            m.regime,
+            m.subsidence[-1],
+            m.opening[-1],
+            m.dip[-1],
+        )
     return runs
 
 
@@ -607,7 +634,7 @@ def report_section(table: Path, out_dir: Path) -> str:
 def _map(args: argparse.Namespace) -> None:
     study = load_map(args.study)
     workdir = Path(args.workdir or Path(args.out).with_suffix("").as_posix() + "_work")
-    runs = run_map(study, workdir, args.device)
+    runs = run_map(study, workdir, args.device, args.jobs)
     rows = table_rows(runs)
     write_csv(rows, Path(args.out))
     if args.figure:
@@ -631,6 +658,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workdir", help="cache of the runs (default: beside --out)")
     p.add_argument("--device", default="cpu", help="device of the DEM stage")
     p.add_argument("--figure", help="also write the map figure (PNG)")
+    p.add_argument("--jobs", type=int, default=1, help="runs at once (processes; on a GPU they share it)")
     p.set_defaults(func=_map)
     p = sub.add_parser("figure", help="the map figure and table of a written table")
     p.add_argument("--table", required=True, help="table written by 'map'")

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# One GPU round of the DEM measurements (run on the device machine from the project root,
+# after `source .device/setup.sh`). Each part has its own time limit and writes its JSON
+# lines under $OUT (few files: the device returns at most 8), so a part that runs long costs only itself.
+set -u
+OUT=${OUT:-results/gpu_round}
+mkdir -p "$OUT"
+part() {  # part NAME SECONDS COMMAND...
+  local name=$1 limit=$2; shift 2
+  local t0=$(date +%s)
+  timeout "$limit" "$@" >"$OUT/$name.log" 2>&1
+  echo "$name rc=$? ${SECONDS}s total, $(( $(date +%s) - t0 ))s part" | tee -a "$OUT/summary.txt"
+}
+for what in "$@"; do
+  case $what in
+    card) nvidia-smi --query-gpu=name,memory.total,clocks.max.mem --format=csv >"$OUT/card.txt" 2>&1 ;;
+    tests) part gpu_tests 240 python3 -m pytest -m gpu tests/test_fault_gpu.py tests/test_fault_batch_gpu.py -q -p no:cacheprovider ;;
+    throughput) part dem_throughput 240 python3 benchmarks/dem_throughput.py --device cuda \
+      --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 0 1 ;;
+    batch) part dem_batch 200 python3 benchmarks/dem_batch.py --device cuda --batch-sizes 1 4 16 64 256 --fast-graphs 1 ;;
+    warp) part warp_example 60 python3 benchmarks/warp_example_dem.py --device cuda \
+      --example .device/warp_examples/example_dem.py ;;
+    friction) part paper_friction 420 python3 -m pipeline.regime friction \
+      --scene config/scenes/paper_homogeneous_mu03.yaml --scene config/scenes/paper_homogeneous_mu01.yaml \
+      --layered config/scenes/paper_layered.yaml --layered-seeds 3 --seeds 8 \
+      --set particles.diameter_min=2.5 --set particles.diameter_max=5.0 --device cuda --jobs 4 \
+      --workdir /tmp/paper_friction_work --out "$OUT/paper_friction.json" --figures /tmp/paper_friction_figures
+      tar -C /tmp -czf "$OUT/paper_friction_figures.tar.gz" paper_friction_figures 2>/dev/null ;;
+    map)  # the map at the default scene's loading rate (0.5 m/s), five seeds a point
+      sed '/fault.rate/d; /^overrides:/d; s/^seeds: .*/seeds: [1, 2, 3, 4, 5]/' config/regime/regime_map.yaml \
+        >config/regime/regime_map_rate05.yaml
+      part regime_map 400 python3 -m pipeline.regime map --study config/regime/regime_map_rate05.yaml \
+      --out "$OUT/regime_map.csv" --figure "$OUT/regime_map.png" --workdir /tmp/regime_map_work --device cuda --jobs 6 ;;
+    *) echo "unknown part $what" >&2; exit 2 ;;
+  esac
+done
