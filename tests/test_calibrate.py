@@ -154,8 +154,11 @@ def _small_scene(scene_dict: dict, bonds: bool) -> object:
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="the laboratory overestimates unbonded strength: measured c = 0.47-0.81 MPa, sigma_1 / sigma_3 = 23 "
-    "at sigma_3 = 0.3 MPa (8-diameter specimen, I = 5e-3); cause not found yet",
+    reason="measured (2-core CPU, seed 1): peaks 6.9, 10.5, 17.8 MPa at sigma_3 0.30, 0.60, 1.21 MPa, so "
+    "phi 58 deg and c 0.47 MPa. The discs do not rotate (the paper's model), which makes the assembly far stronger "
+    "than rotating discs, and an 8-diameter specimen's curve collapses and re-jams (at sigma_3 0.3 MPa: 5.4 MPa, "
+    "then 0.9 at 3 % strain, then 6.9 at 6 %): three peaks of such curves leave c to their noise; a wider "
+    "specimen at I <= 1e-3 (a GPU run) is needed",
 )
 def test_cohesionless_envelope_passes_through_the_origin(scene_dict):
     """No bonds: |c| below 5 % of the largest confining pressure; friction angle positive."""
