@@ -241,7 +241,9 @@ def ramp_slip(c: Any, n_ramp: Any, ds: Any):
     half = type(c)(0.5)
     s = (c - half * n_ramp) * ds
     if c < n_ramp:
-        s = (half * c - n_ramp / type(c)(6.283185307179586) * wp.sin(type(c)(3.141592653589793) * c / n_ramp)) * ds
+        # pi from acos(-1): a literal pi would be a float32 constant in Warp 1.5.1 kernels
+        pi = wp.acos(type(c)(-1.0))
+        s = (half * c - n_ramp / (type(c)(2.0) * pi) * wp.sin(pi * c / n_ramp)) * ds
     return s
 
 
