@@ -159,6 +159,30 @@ def test_adjoint_of_demigration_is_the_imaging_condition(migrator):
     assert abs(lhs - rhs) <= 1e-5 * abs(lhs)
 
 
+def test_buoyancy_at_half_nodes_is_the_seismic_stages_inverse_mean_density(migrator):
+    """A density step 1500 -> 3000 kg/m3 between two rows: the half node between them carries
+    1 / mean(rho) = 1/2250 (the seismic stage's averaging), not the mean buoyancy 1/2000
+    (12.5 % apart); away from the step the nodes' own value, and columns (x) untouched."""
+    from pipeline.seismic.solver import half_node_buoyancy
+
+    lay = layout()
+    shape = lay.shape
+    j_step = lay.n_top + 40
+    rho = np.where(np.arange(shape[1])[None, :] < j_step, 1500.0, 3000.0) * np.ones(shape)
+    migrator.set_model(np.full(shape, V0), rho)
+    bz = np.array(migrator.fields.coeffs["bz"].data)
+    bx = np.array(migrator.fields.coeffs["bx"].data)
+    i = shape[0] // 2
+    assert bz[i, j_step - 1] == pytest.approx(1.0 / 2250.0, rel=1e-6)
+    assert abs(bz[i, j_step - 1] - 1.0 / 2000.0) > 0.1 / 2000.0
+    assert bz[i, j_step - 5] == pytest.approx(1.0 / 1500.0, rel=1e-6)
+    assert bz[i, j_step + 5] == pytest.approx(1.0 / 3000.0, rel=1e-6)
+    assert np.allclose(bx[:, lay.n_top :], 1.0 / rho[:, lay.n_top :], rtol=1e-6)
+    # one owner: the arrays are those of the seismic stage's function on the same buoyancy
+    ref_x, ref_z = half_node_buoyancy(migrator.buoyancy)
+    assert np.allclose(bx, ref_x, rtol=1e-6) and np.allclose(bz, ref_z, rtol=1e-6)
+
+
 # -- imaging ---------------------------------------------------------------------------------
 def _central(image: np.ndarray, x_lo: float = 60.0, x_hi: float = 180.0) -> np.ndarray:
     x, _ = grid_xz()

@@ -27,7 +27,7 @@ import xarray as xr
 
 from pipeline.image.solver import Migrator, snapshot_factor, storage_bytes
 from pipeline.seismic.driver import scene_vmax, select_model
-from pipeline.seismic.model import FDModel, resample_model
+from pipeline.seismic.model import FDModel, resample_selection
 from pipeline.seismic.solver import GridLayout
 
 log = logging.getLogger("pipeline.image")
@@ -449,15 +449,7 @@ def run(args: argparse.Namespace) -> Path:
     sel, throw = select_model(args.model, throw)
     dx = float(shots.attrs["dx"])
     try:
-        fdm = resample_model(
-            sel["vp"].values,
-            sel["vs"].values,
-            sel["rho"].values,
-            sel["x"].values,
-            sel["z"].values,
-            scene.domain.height,
-            dx,
-        )
+        fdm = resample_selection(sel, scene.domain.height, dx)
     except ValueError as exc:
         raise InputError(f"{args.model}: {exc}") from None
     settings = scene.image

@@ -52,6 +52,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from devito import ConditionalDimension, Eq, Function, Grid, SparseTimeFunction, TimeFunction
 
+from pipeline.seismic.operators import absorbing_ramp
+
 __all__ = [
     "RTMFields",
     "build_fields",
@@ -85,13 +87,7 @@ def sponge_profile(n: int, n_lo: int, n_hi: int, h: float, vmax: float, reflecti
     ndarray, shape (n,)
         The damping profile.
     """
-    pos = np.arange(n, dtype=float)
-    s = np.zeros(n)
-    if n_lo > 0:
-        s = np.maximum(s, (n_lo - pos) / n_lo)
-    if n_hi > 0:
-        s = np.maximum(s, (pos - (n - 1 - n_hi)) / n_hi)
-    s = np.clip(s, 0.0, 1.0)
+    s = absorbing_ramp(n, n_lo, n_hi)
     width = max(n_lo, n_hi, 1) * h
     d0 = 3.0 * vmax * np.log(1.0 / reflection) / (2.0 * width)
     return d0 * s**2

@@ -15,7 +15,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-from devito import Grid, Operator, SpaceDimension
+from devito import Operator
 
 from pipeline.image.operators import (
     adjoint_equations,
@@ -25,7 +25,7 @@ from pipeline.image.operators import (
     sponge_profile,
 )
 from pipeline.seismic.analytic import ricker_upper_frequency
-from pipeline.seismic.solver import GridLayout, critical_dt
+from pipeline.seismic.solver import GridLayout, check_discretization, half_node_buoyancy, validated_model
 
 __all__ = ["SNAPSHOT_OVERSAMPLING", "snapshot_factor", "storage_bytes", "fill_air", "Migrator"]
 
@@ -126,16 +126,9 @@ class Migrator:
         nthreads: int = 1,
         sponge_reflection: float = 1e-3,
     ) -> None:
-        if space_order % 2 or space_order < 2:
-            raise ValueError(f"space_order must be even and >= 2, not {space_order}")
+        check_discretization(layout.dx, dt, vmax, space_order)
         if factor < 1:
             raise ValueError(f"factor must be >= 1, not {factor}")
-        limit = critical_dt(layout.dx, vmax, space_order)
-        if dt > limit:
-            raise ValueError(
-                f"dt = {dt:.4g} s exceeds the stability limit {limit:.4g} s "
-                f"(dx = {layout.dx:g} m, vmax = {vmax:g} m/s, space order {space_order})"
-            )
         self.layout = layout
         self.space_order = int(space_order)
         self.dt = float(dt)
@@ -145,15 +138,7 @@ class Migrator:
         self.factor = int(factor)
         self.nthreads = int(nthreads)
         self.sponge_reflection = float(sponge_reflection)
-        nx, nz = layout.shape
-        dims = (SpaceDimension(name="x"), SpaceDimension(name="z"))
-        self.grid = Grid(
-            shape=(nx, nz),
-            extent=((nx - 1) * layout.dx, (nz - 1) * layout.dx),
-            origin=layout.origin,
-            dimensions=dims,
-            dtype=np.float32,
-        )
+        self.grid = layout.devito_grid()
         self.fields = build_fields(self.grid, self.space_order, self.nt, self.nrec, self.factor)
         self._ops: dict[str, Operator] = {}
         self.build_seconds: dict[str, float] = {}
@@ -197,17 +182,7 @@ class Migrator:
         """
         lay = self.layout
         shape = lay.shape
-        vp = np.asarray(vp, dtype=float)
-        rho = np.asarray(rho, dtype=float)
-        for name, arr in (("vp", vp), ("rho", rho)):
-            if arr.shape != shape:
-                raise ValueError(f"{name} has shape {arr.shape}, the grid is {shape}")
-            if not np.isfinite(arr).all():
-                raise ValueError(f"{name} holds NaN or inf")
-        air = (vp <= 0) | (rho <= 0)
-        vmax = float(vp[~air].max()) if (~air).any() else 0.0
-        if vmax > self.vmax * (1 + 1e-6):
-            raise ValueError(f"migration model vp max {vmax:g} m/s exceeds the solver's vmax {self.vmax:g} m/s")
+        vp, rho, _, air, vmax = validated_model(shape, self.vmax, vp, rho)
         self.model_vmax = vmax
         vp_f = fill_air(vp, air)
         rho_f = fill_air(rho, air)
@@ -234,10 +209,9 @@ class Migrator:
         if j0 is not None:
             mask[:, : j0 + 1] = 0.0  # the image rows and the surface row are set by the image method
         c["mask"].data[:] = mask
-        # buoyancy of the half nodes i + 1/2 (j + 1/2): arithmetic mean of the two nodes
-        bp = np.pad(b, ((0, 1), (0, 1)), mode="edge")
-        bx = 0.5 * (bp[:-1, :-1] + bp[1:, :-1])
-        bz = 0.5 * (bp[:-1, :-1] + bp[:-1, 1:])
+        # buoyancy of the half nodes i + 1/2 (j + 1/2): the seismic stage's 1/mean(rho); the
+        # filled vacuum nodes give the rock's own value next to vacuum, as there
+        bx, bz = half_node_buoyancy(b)
         h = self.space_order
         for name, arr in (("bx", bx), ("bz", bz)):
             c[name].data_with_halo[:] = np.pad(arr, h, mode="edge")

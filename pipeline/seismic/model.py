@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FDModel", "resample_model"]
+__all__ = ["FDModel", "resample_model", "resample_selection"]
 
 
 @dataclass
@@ -142,3 +142,24 @@ def resample_model(
         return a[np.ix_(cj, ci)].T.copy()
 
     return FDModel(take(vp), take(vs), take(rho), float(x_lo), float(depth0), float(dx), (hx, hz))
+
+
+def resample_selection(sel, height: float, dx: float) -> FDModel:
+    """:func:`resample_model` of one throw of ``model.nc`` (an xarray selection over ``(z, x)``).
+
+    Parameters
+    ----------
+    sel : xarray.Dataset
+        ``vp``, ``vs``, ``rho`` over ``(z, x)`` with their coordinates.
+    height : float
+        Height of the initial free surface (``domain.height``) [m].
+    dx : float
+        FD spacing [m].
+
+    Returns
+    -------
+    FDModel
+    """
+    return resample_model(
+        sel["vp"].values, sel["vs"].values, sel["rho"].values, sel["x"].values, sel["z"].values, height, dx
+    )

@@ -70,6 +70,7 @@ from devito import (
 
 __all__ = [
     "FieldSet",
+    "absorbing_ramp",
     "cpml_profile",
     "staggered_weight_sum",
     "acoustic_equations",
@@ -98,6 +99,32 @@ def staggered_weight_sum(space_order: int) -> float:
     pts = [-p for p in reversed(pts)] + pts
     weights = finite_diff_weights(1, pts, 0)[1][-1]
     return float(sum(abs(float(w)) for w in weights)) / 2.0
+
+
+def absorbing_ramp(n: int, n_lo: int, n_hi: int, staggered: bool = False) -> np.ndarray:
+    """Normalized depth ``s`` into the absorbing layers along one axis: 0 inside, 1 at the edge.
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes along the axis.
+    n_lo, n_hi : int
+        Layer widths in nodes at the low and high ends (0: no layer).
+    staggered : bool
+        Evaluate at ``i + 1/2`` instead of ``i``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``s`` in [0, 1], linear across each layer.
+    """
+    pos = np.arange(n, dtype=float) + (0.5 if staggered else 0.0)
+    s = np.zeros(n)
+    if n_lo > 0:
+        s = np.maximum(s, (n_lo - pos) / n_lo)
+    if n_hi > 0:
+        s = np.maximum(s, (pos - (n - 1 - n_hi)) / n_hi)
+    return np.clip(s, 0.0, 1.0)
 
 
 def cpml_profile(
@@ -135,13 +162,7 @@ def cpml_profile(
     a, b : ndarray
         ``psi <- b psi + a df``; both zero outside the layers.
     """
-    pos = np.arange(n, dtype=float) + (0.5 if staggered else 0.0)
-    s = np.zeros(n)
-    if n_lo > 0:
-        s = np.maximum(s, (n_lo - pos) / n_lo)
-    if n_hi > 0:
-        s = np.maximum(s, (pos - (n - 1 - n_hi)) / n_hi)
-    s = np.clip(s, 0.0, 1.0)
+    s = absorbing_ramp(n, n_lo, n_hi, staggered)
     a = np.zeros(n)
     b = np.zeros(n)
     inside = s > 0

@@ -36,6 +36,9 @@ __all__ = [
     "DispersionError",
     "check_dispersion",
     "GridLayout",
+    "check_discretization",
+    "half_node_buoyancy",
+    "validated_model",
     "Solver",
     "vacuum_boundary_nodes",
     "vacuum_image_entries",
@@ -221,6 +224,17 @@ class GridLayout:
         """Index slices of the region of interest in the full grid."""
         return (slice(self.npml, self.npml + self.nx_roi), slice(self.n_top, self.n_top + self.nz_roi))
 
+    def devito_grid(self) -> Grid:
+        """The Devito ``Grid`` ``(x, z)`` of the full grid (float32), origin at :attr:`origin`."""
+        nx, nz = self.shape
+        return Grid(
+            shape=(nx, nz),
+            extent=((nx - 1) * self.dx, (nz - 1) * self.dx),
+            origin=self.origin,
+            dimensions=(SpaceDimension(name="x"), SpaceDimension(name="z")),
+            dtype=np.float32,
+        )
+
     def pad(self, arr: np.ndarray) -> np.ndarray:
         """Extend a region-of-interest array ``(nx_roi, nz_roi)`` to the full grid.
 
@@ -240,6 +254,82 @@ class GridLayout:
         else:
             top = np.repeat(out[:, :1], self.n_top, axis=1)
         return np.concatenate([top, out], axis=1)
+
+
+def check_discretization(dx: float, dt: float, vmax: float, space_order: int) -> None:
+    """Refuse an odd or too small space order, or a time step above the stability limit.
+
+    Raises
+    ------
+    ValueError
+        Naming the value and the limit.
+    """
+    if space_order % 2 or space_order < 2:
+        raise ValueError(f"space_order must be even and >= 2, not {space_order}")
+    limit = critical_dt(dx, vmax, space_order)
+    if dt > limit:
+        raise ValueError(
+            f"dt = {dt:.4g} s exceeds the stability limit {limit:.4g} s "
+            f"(dx = {dx:g} m, vmax = {vmax:g} m/s, space order {space_order})"
+        )
+
+
+def validated_model(
+    shape: tuple[int, int], vmax_limit: float, vp: np.ndarray, rho: np.ndarray, vs: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, float]:
+    """Check a model given on the full grid; return it as float arrays with its vacuum and vmax.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        The full grid's shape.
+    vmax_limit : float
+        Largest velocity the solver was built for [m/s].
+    vp, rho : ndarray
+        P velocity [m/s] and density [kg/m3]; ``vp <= 0`` or ``rho <= 0`` is vacuum.
+    vs : ndarray, optional
+        S velocity [m/s].
+
+    Returns
+    -------
+    vp, rho, vs, air, vmax
+        The arrays (``vs`` None if not given), the vacuum mask and the largest non-vacuum vp.
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, NaN or inf, or a velocity above ``vmax_limit``.
+    """
+    vp = np.asarray(vp, dtype=float)
+    rho = np.asarray(rho, dtype=float)
+    vs = None if vs is None else np.asarray(vs, dtype=float)
+    for name, arr in (("vp", vp), ("vs", vs), ("rho", rho)):
+        if arr is None:
+            continue
+        if arr.shape != shape:
+            raise ValueError(f"{name} has shape {arr.shape}, the grid is {shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{name} holds NaN or inf")
+    air = (vp <= 0) | (rho <= 0)
+    vmax = float(vp[~air].max()) if (~air).any() else 0.0
+    if vmax > vmax_limit * (1 + 1e-6):
+        raise ValueError(f"model vp max {vmax:g} m/s exceeds the solver's vmax {vmax_limit:g} m/s")
+    return vp, rho, vs, air, vmax
+
+
+def half_node_buoyancy(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Buoyancy at the half nodes ``(i + 1/2, j)`` and ``(i, j + 1/2)`` from the nodes' ``b = 1/rho``.
+
+    ``1 / mean(rho)`` of the two nodes (Graves 1996; Moczo et al. 2002; see :func:`_pair_mean`),
+    the node's own value past the last node (edge), the non-vacuum node's where one is vacuum
+    (``b = 0``). Array ``[i, j]`` holds the half node after node ``(i, j)``.
+
+    Returns
+    -------
+    bx, bz : ndarray
+        Same shape as ``b``.
+    """
+    return _mean_x(b), _mean_z(b)
 
 
 def _harmonic4(mu: np.ndarray) -> np.ndarray:
@@ -408,8 +498,7 @@ class Solver:
     ) -> None:
         if physics not in ("acoustic", "elastic"):
             raise ValueError(f"physics must be 'acoustic' or 'elastic', not {physics!r}")
-        if space_order % 2 or space_order < 2:
-            raise ValueError(f"space_order must be even and >= 2, not {space_order}")
+        check_discretization(layout.dx, dt, vmax, space_order)
         bad = set(components) - {"pressure", "vx", "vz"}
         if bad or not components:
             raise ValueError(f"unknown or no components: {sorted(bad)}")
@@ -417,12 +506,6 @@ class Solver:
         allowed = ("pressure",) if physics == "acoustic" else ("explosive", "fz", "fx")
         if source not in allowed:
             raise ValueError(f"source {source!r} not available for {physics} (use one of {allowed})")
-        limit = critical_dt(layout.dx, vmax, space_order)
-        if dt > limit:
-            raise ValueError(
-                f"dt = {dt:.4g} s exceeds the stability limit {limit:.4g} s "
-                f"(dx = {layout.dx:g} m, vmax = {vmax:g} m/s, space order {space_order})"
-            )
         self.physics = physics
         self.layout = layout
         self.space_order = space_order
@@ -471,14 +554,7 @@ class Solver:
                 self.operator_source = "cache"
                 self._set_pml()
                 return
-        dims = (SpaceDimension(name="x"), SpaceDimension(name="z"))
-        self.grid = Grid(
-            shape=(nx, nz),
-            extent=((nx - 1) * layout.dx, (nz - 1) * layout.dx),
-            origin=layout.origin,
-            dimensions=dims,
-            dtype=np.float32,
-        )
+        self.grid = layout.devito_grid()
         widths = (layout.npml, layout.npml if layout.top == "absorbing" else 0) if pml_subdomains else None
         if physics == "acoustic":
             self.fields, self._eqs = acoustic_equations(
@@ -549,18 +625,8 @@ class Solver:
             Wrong shape, NaN, or a velocity above the solver's ``vmax`` (dt was fixed for it).
         """
         shape = self.layout.shape
-        vp = np.asarray(vp, dtype=float)
-        rho = np.asarray(rho, dtype=float)
-        vs = np.zeros(shape) if vs is None else np.asarray(vs, dtype=float)
-        for name, arr in (("vp", vp), ("vs", vs), ("rho", rho)):
-            if arr.shape != shape:
-                raise ValueError(f"{name} has shape {arr.shape}, the grid is {shape}")
-            if not np.isfinite(arr).all():
-                raise ValueError(f"{name} holds NaN or inf")
-        air = (vp <= 0) | (rho <= 0)
-        vmax = float(vp[~air].max()) if (~air).any() else 0.0
-        if vmax > self.vmax * (1 + 1e-6):
-            raise ValueError(f"model vp max {vmax:g} m/s exceeds the solver's vmax {self.vmax:g} m/s")
+        vs = np.zeros(shape) if vs is None else vs
+        vp, rho, vs, air, vmax = validated_model(shape, self.vmax, vp, rho, vs)
         if self.physics == "elastic" and np.any(vs[~air] * math.sqrt(2) > vp[~air] * (1 + 1e-9)):
             raise ValueError("vs > vp / sqrt(2): negative lambda")
         self.model_vmax = vmax
@@ -569,7 +635,7 @@ class Solver:
         c2 = np.where(air, 0.0, vp**2)
         j0 = self.layout.free_surface_row
         c = self.fields.coeffs
-        bx_arr, bz_arr = _mean_x(b), _mean_z(b)
+        bx_arr, bz_arr = half_node_buoyancy(b)
         c["c2"].data[:] = c2
         if self.physics == "acoustic":
             c["bx"].data[:] = bx_arr
