@@ -4,7 +4,8 @@ Prints JSON. Cost: one Migrator on a square region of interest (``--size`` nodes
 free surface, 30 m sponge) with ``--steps`` time steps: Operator build time (forward and
 adjoint: lowering + JIT, cached or not as Devito's cache has it), the wall time of one
 shot's forward and adjoint runs (best of 2), grid-point updates per shot (whole grid, both
-runs) and the throughput.
+runs) and the throughput; the same shot checkpointed (``checkpoint_plan``: its memory and
+its wall time against storing).
 
 Study (``--study``): the imaging knobs grid spacing and number of shots on the flat
 reflector of tests/test_image.py (velocity step at 81 m): for each setting the image wall
@@ -36,7 +37,7 @@ def cost(size: int, steps: int, threads: int) -> dict:
     from devito import configuration
 
     configuration["log-level"] = "ERROR"
-    from pipeline.image.solver import Migrator, snapshot_factor, storage_bytes
+    from pipeline.image.solver import Migrator, checkpoint_plan, snapshot_factor, storage_bytes
     from pipeline.seismic.analytic import ricker
     from pipeline.seismic.solver import GridLayout, choose_dt
 
@@ -67,6 +68,16 @@ def cost(size: int, steps: int, threads: int) -> dict:
         adj.append(t3 - t2)
     nx, nz = lay.shape
     updates = 2.0 * nx * nz * nt
+    plan = checkpoint_plan(lay.shape, nt, factor)
+    ckpt = Migrator(lay, so, dt, nt, vp, nrec, factor, threads, segment=plan.segment)
+    ckpt.set_model(np.full(lay.shape, vp), np.full(lay.shape, 2300.0))
+    ckpt.operator("forward")
+    ckpt.operator("adjoint")
+    shot_ckpt = []
+    for _ in range(2):
+        t1 = time.perf_counter()
+        ckpt.migrate_shot(src, ckpt.point_source(src, wavelet), rec, data)
+        shot_ckpt.append(time.perf_counter() - t1)
     return {
         "grid_shape": [nx, nz],
         "nt": nt,
@@ -79,6 +90,11 @@ def cost(size: int, steps: int, threads: int) -> dict:
         "shot_seconds": min(fwd) + min(adj),
         "grid_point_updates_per_shot": updates,
         "mpoints_per_second": updates / (min(fwd) + min(adj)) / 1e6,
+        "checkpoint_storage_mib": plan.bytes / 2**20,
+        "checkpoint_segment_steps": plan.segment,
+        "checkpoints": plan.checkpoints,
+        "checkpoint_shot_seconds": min(shot_ckpt),
+        "checkpoint_time_ratio": min(shot_ckpt) / (min(fwd) + min(adj)),
     }
 
 

@@ -260,6 +260,49 @@ def test_point_diffractor_focuses(migrator):
     assert energy[far].max() < 0.01 * energy[i, j]
 
 
+@pytest.mark.slow  # ~50 s on the 2-core sandbox: the checkpointing Operators are built for it
+def test_checkpointed_image_equals_the_stored_one():
+    """The flat-reflector shots migrated with the whole record stored and, under a memory limit
+    the snapshots exceed, in checkpointed segments: the same image (float32 arithmetic in the
+    same order: measured max |difference| 0; the bound is 1e-6 of the image's max) and the
+    same illumination, the choice recorded, and the checkpoints within the limit."""
+    from pipeline.image.solver import checkpoint_plan
+
+    dt, nt = time_setup()
+    factor = snapshot_factor(dt, F0)
+    full = storage_bytes(layout().shape, nt, factor)
+    plan = checkpoint_plan(layout().shape, nt, factor)
+    assert plan.bytes < full / 2 and plan.segment % factor == 0
+    _, d = grid_xz()
+    true = np.where(d > 81.0, V1, V0)
+    stored_migrator = migrator_for(layout(), SO, dt, nt, VMAX, NREC, factor)
+    shots = shots_for(stored_migrator, model(true))
+    mig = model(np.full(true.shape, V0))
+    stored = migrate(mig, shots, layout(), vmax=VMAX, settings=SETTINGS, shot_indices=[1, 2])
+    limit = SimpleNamespace(**{**vars(SETTINGS), "memory_limit": (plan.bytes + full) / 2 / 2**20})
+    ckpt = migrate(mig, shots, layout(), vmax=VMAX, settings=limit, shot_indices=[1, 2])
+    assert stored["settings"]["wavefield_strategy"] == "store"
+    s = ckpt["settings"]
+    assert s["wavefield_strategy"] == "checkpoint" and s["checkpoints"] == plan.checkpoints
+    assert s["checkpoint_segment_steps"] == plan.segment and s["storage_mib"] <= s["memory_limit_mib"]
+    assert s["forward_runs_per_shot"] == 2
+    scale = np.abs(stored["image"]).max()
+    assert scale > 0
+    assert np.abs(ckpt["image"] - stored["image"]).max() <= 1e-6 * scale
+    assert np.allclose(ckpt["illumination"], stored["illumination"], rtol=1e-6, atol=0)
+
+
+def test_checkpoint_plan_needs_least_memory():
+    """The plan's 2 S + m wavefields are the least over every segment length (a brute-force check)."""
+    from pipeline.image.solver import checkpoint_plan
+
+    for nt, factor in ((620, 10), (2001, 7), (50, 1), (5, 3)):
+        plan = checkpoint_plan((10, 10), nt, factor)
+        costs = [2 * -(-nt // (m * factor)) + m for m in range(1, (nt - 1) // factor + 2)]
+        assert plan.bytes == min(costs) * 100 * 4
+        assert plan.checkpoints == -(-nt // plan.segment) and plan.segment == plan.snapshots * factor
+
+
 # -- small parts -----------------------------------------------------------------------------
 def test_mute_zeroes_until_the_direct_wave_has_passed():
     t = np.linspace(0.0, 0.2, 201)
@@ -325,6 +368,7 @@ def test_stage_refuses_a_wavefield_above_the_memory_limit(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and not out.exists()
     assert len(err) == 1 and "image.memory_limit" in err[0] and "MiB" in err[0]
+    assert "checkpointing it" in err[0]  # the refusal comes only once checkpoints do not fit either
 
 
 def test_stage_refuses_shots_without_pressure(tmp_path, capsys):

@@ -9,8 +9,11 @@ to the stack (:func:`phase_filter`); divide by the
 stacked source illumination, optionally apply a Laplacian filter; write ``image.nc`` over
 the region of interest with depth below the initial free surface as ``z``.
 
-The source wavefield is stored in memory when it fits ``image.memory_limit``; a larger
-setup is refused before any work with the size it would need (no checkpointing).
+Wavefield strategy, chosen by memory before any work: the source wavefield's snapshots of
+the whole record are stored when they fit ``image.memory_limit``; otherwise the record is
+migrated in checkpointed segments (:func:`pipeline.image.solver.checkpoint_plan`: one more
+forward run, the same image); a setup whose checkpoints do not fit either is refused with
+both sizes. The choice and its parameters are attributes of ``image.nc``.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from pipeline.image.solver import Migrator, snapshot_factor, storage_bytes
+from pipeline.image.solver import Migrator, checkpoint_plan, snapshot_factor, storage_bytes
 from pipeline.seismic.driver import scene_vmax, select_model
 from pipeline.seismic.model import FDModel, resample_selection
 from pipeline.seismic.solver import GridLayout
@@ -227,19 +230,25 @@ def migrate(
     so = int(shots.attrs["space_order"])
     factor = snapshot_factor(dt, f0)
     need = storage_bytes(layout.shape, nt, factor)
+    plan = checkpoint_plan(layout.shape, nt, factor)
     limit = float(settings.memory_limit) * 2**20
-    if need > limit:
+    if need <= limit:
+        segment, held = None, need
+    elif plan.bytes <= limit:
+        segment, held = plan.segment, plan.bytes
+    else:
         raise StorageLimitError(
             f"storing the source wavefield needs {need / 2**20:.1f} MiB "
-            f"({(nt - 1) // factor + 1} snapshots of {layout.shape[0]} x {layout.shape[1]} nodes) "
-            f"> image.memory_limit = {settings.memory_limit:g} MiB; raise the limit, coarsen "
-            f"acquisition.dx or shorten record_length"
+            f"({(nt - 1) // factor + 1} snapshots of {layout.shape[0]} x {layout.shape[1]} nodes) and "
+            f"checkpointing it {plan.bytes / 2**20:.1f} MiB ({plan.checkpoints} checkpoints, "
+            f"{plan.snapshots} snapshots per segment) > image.memory_limit = {settings.memory_limit:g} MiB; "
+            f"raise the limit, coarsen acquisition.dx or shorten record_length"
         )
     sx = np.asarray(shots["source_x"].values, dtype=float)
     sd = np.asarray(shots["source_depth"].values, dtype=float)
     rec_xz = np.column_stack([shots["receiver_x"].values, shots["receiver_depth"].values]).astype(float)
     wavelet = np.asarray(shots["wavelet"].values, dtype=float)
-    migrator = migrator_for(layout, so, dt, nt, vmax, rec_xz.shape[0], factor, nthreads)
+    migrator = migrator_for(layout, so, dt, nt, vmax, rec_xz.shape[0], factor, nthreads, segment)
     migrator.set_model(layout.pad(mig.vp), layout.pad(mig.rho))
     migrator.reset_images()
     steps0 = migrator.steps
@@ -260,8 +269,7 @@ def migrate(
             data = mute_direct_wave(data, t_axis, dist, v_src, f0)
             muted += 1
         src = (sx[k], sd[k])
-        migrator.forward(src, migrator.point_source(src, wavelet))
-        migrator.adjoint(rec_xz, data)
+        migrator.migrate_shot(src, migrator.point_source(src, wavelet), rec_xz, data)
         log.info("shot %d/%d at x = %.1f m migrated: %.2f s", k + 1, sx.size, sx[k], time.perf_counter() - t0)
     wall = time.perf_counter() - t_start
     raw = migrator.image
@@ -289,12 +297,21 @@ def migrate(
         f"{MUTE_TAPER_PERIODS:g} / f0",
         "shots_migrated": len(list(indices)),
         "shots_muted": muted,
-        "wavefield_strategy": "store",
-        "wavefield_strategy_note": "source wavefield stored in memory every snapshot_factor steps "
-        "(chosen because it fits memory_limit; larger setups are refused, no checkpointing)",
+        "wavefield_strategy": migrator.strategy,
+        "wavefield_strategy_note": (
+            "source wavefield snapshots of the whole record stored in memory (they fit memory_limit)"
+            if segment is None
+            else "checkpointed: the whole record's snapshots exceed memory_limit; the record is cut into "
+            "segments, the forward run recomputed segment by segment from checkpoints of two time levels"
+        ),
         "snapshot_factor": factor,
         "snapshots": (nt - 1) // factor + 1,
-        "storage_mib": need / 2**20,
+        "storage_mib": held / 2**20,
+        "full_storage_mib": need / 2**20,
+        "checkpoint_storage_mib": plan.bytes / 2**20,
+        "checkpoint_segment_steps": plan.segment if segment is not None else 0,
+        "checkpoints": plan.checkpoints if segment is not None else 0,
+        "forward_runs_per_shot": 1 if segment is None else 2,
         "memory_limit_mib": float(settings.memory_limit),
         "absorbing": "sponge d0 (s/L)^2, d0 = 3 v_max ln(1/R) / (2 L)",
         "sponge_reflection": migrator.sponge_reflection,
@@ -333,12 +350,20 @@ _MIGRATORS: dict[tuple, Migrator] = {}
 
 
 def migrator_for(
-    layout: GridLayout, space_order: int, dt: float, nt: int, vmax: float, nrec: int, factor: int, nthreads: int = 1
+    layout: GridLayout,
+    space_order: int,
+    dt: float,
+    nt: int,
+    vmax: float,
+    nrec: int,
+    factor: int,
+    nthreads: int = 1,
+    segment: int | None = None,
 ) -> Migrator:
     """The process's :class:`Migrator` of one configuration (its Operators compile once)."""
-    key = (layout, space_order, dt, nt, vmax, nrec, factor, nthreads)
+    key = (layout, space_order, dt, nt, vmax, nrec, factor, nthreads, segment)
     if key not in _MIGRATORS:
-        _MIGRATORS[key] = Migrator(layout, space_order, dt, nt, vmax, nrec, factor, nthreads)
+        _MIGRATORS[key] = Migrator(layout, space_order, dt, nt, vmax, nrec, factor, nthreads, segment=segment)
     return _MIGRATORS[key]
 
 
@@ -484,10 +509,11 @@ def run(args: argparse.Namespace) -> Path:
     )
     s = result["settings"]
     log.info(
-        "%d shots, %s migration model, factor %d (%.1f MiB stored), %.1f s, %.3g Mpt/s -> %s",
+        "%d shots, %s migration model, factor %d, %s (%.1f MiB held), %.1f s, %.3g Mpt/s -> %s",
         s["shots_migrated"],
         s["migration_velocity"],
         s["snapshot_factor"],
+        s["wavefield_strategy"],
         s["storage_mib"],
         s["wall_seconds"],
         s["grid_point_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,

@@ -6,6 +6,19 @@ and shot geometry only change data. Operators: ``forward`` (source wavefield, st
 ``factor`` steps, source illumination, receivers), ``adjoint`` (receiver wavefield run
 backwards, imaging condition) and ``demigration`` (reflectivity modelling, the transpose of
 the imaging; built only when used). Equations: :mod:`pipeline.image.operators`.
+
+Wavefield strategies (:meth:`Migrator.migrate_shot`):
+
+- ``store``: the forward run keeps every ``factor``-th source-wavefield snapshot of the whole
+  record (:func:`storage_bytes`), the adjoint run reads them back.
+- ``checkpoint``: the record is cut into segments of ``segment`` time steps (a multiple of
+  ``factor``). A first forward sweep keeps only the two time levels of the wavefield at the
+  start of every segment (the checkpoints); then, segment by segment from the last, the
+  forward run is recomputed from its checkpoint, storing that segment's snapshots only, and
+  the adjoint run goes back through the segment. Every Operator then runs on a window of
+  ``segment`` steps in local time (the sparse data are shifted into it, the wavefields' time
+  buffers moved between windows), so the arithmetic is that of the ``store`` strategy:
+  equal images, for one extra forward run (:func:`checkpoint_plan`).
 """
 
 from __future__ import annotations
@@ -13,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from devito import Operator
@@ -27,7 +41,15 @@ from pipeline.image.operators import (
 from pipeline.seismic.analytic import ricker_upper_frequency
 from pipeline.seismic.solver import GridLayout, check_discretization, half_node_buoyancy, validated_model
 
-__all__ = ["SNAPSHOT_OVERSAMPLING", "snapshot_factor", "storage_bytes", "fill_air", "Migrator"]
+__all__ = [
+    "SNAPSHOT_OVERSAMPLING",
+    "snapshot_factor",
+    "storage_bytes",
+    "checkpoint_plan",
+    "CheckpointPlan",
+    "fill_air",
+    "Migrator",
+]
 
 #: The stored source wavefield samples the product u_s v (band up to 2 f_max, f_max = 2.5 f0)
 #: this many times faster than its Nyquist rate: the zero-lag sum over stored steps equals
@@ -58,6 +80,61 @@ def snapshot_factor(dt: float, f0: float) -> int:
 def storage_bytes(shape: tuple[int, int], nt: int, factor: int) -> int:
     """Bytes of the stored source wavefield (float32, ``(nt - 1) // factor + 1`` snapshots)."""
     return int(((nt - 1) // factor + 1) * shape[0] * shape[1] * 4)
+
+
+@dataclass(frozen=True)
+class CheckpointPlan:
+    """Segments of the checkpointed strategy and the memory they take.
+
+    Attributes
+    ----------
+    segment : int
+        Time steps per segment (a multiple of the snapshot factor).
+    checkpoints : int
+        Segments (each starts from a checkpoint of two wavefield time levels).
+    snapshots : int
+        Snapshots stored per segment.
+    bytes : int
+        Checkpoints plus one segment's snapshots (float32).
+    """
+
+    segment: int
+    checkpoints: int
+    snapshots: int
+    bytes: int
+
+
+def checkpoint_plan(shape: tuple[int, int], nt: int, factor: int) -> CheckpointPlan:
+    """The segment length that needs least memory: ``m`` snapshots per segment, ``m ~ sqrt(2 N)``.
+
+    With ``N = (nt - 1) // factor + 1`` snapshots in the record, ``S = ceil(nt / (m factor))``
+    segments hold ``2 S + m`` wavefields (two time levels per checkpoint, one segment's
+    snapshots), smallest near ``m = sqrt(2 N)``; the recomputation costs one more forward
+    run whatever ``m`` is.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Full grid shape.
+    nt : int
+        Time samples (``nt`` time steps are run).
+    factor : int
+        Steps between snapshots.
+
+    Returns
+    -------
+    CheckpointPlan
+    """
+    n_snap = (nt - 1) // factor + 1
+    best = None
+    for m in range(1, n_snap + 1):  # every length: the ceiling makes the cost uneven in m
+        segment = m * factor
+        count = -(-nt // segment)
+        cost = 2 * count + m
+        if best is None or cost < best[0]:
+            best = (cost, segment, count, m)
+    cost, segment, count, m = best
+    return CheckpointPlan(segment, count, m, int(cost * shape[0] * shape[1] * 4))
 
 
 def fill_air(values: np.ndarray, air: np.ndarray) -> np.ndarray:
@@ -125,10 +202,13 @@ class Migrator:
         factor: int = 1,
         nthreads: int = 1,
         sponge_reflection: float = 1e-3,
+        segment: int | None = None,
     ) -> None:
         check_discretization(layout.dx, dt, vmax, space_order)
         if factor < 1:
             raise ValueError(f"factor must be >= 1, not {factor}")
+        if segment is not None and (segment < factor or segment % factor):
+            raise ValueError(f"segment = {segment} steps is not a positive multiple of factor = {factor}")
         self.layout = layout
         self.space_order = int(space_order)
         self.dt = float(dt)
@@ -138,13 +218,24 @@ class Migrator:
         self.factor = int(factor)
         self.nthreads = int(nthreads)
         self.sponge_reflection = float(sponge_reflection)
+        self.segment = None if segment is None or segment >= self.nt else int(segment)
         self.grid = layout.devito_grid()
-        self.fields = build_fields(self.grid, self.space_order, self.nt, self.nrec, self.factor)
+        self.fields = build_fields(self.grid, self.space_order, self.window, self.nrec, self.factor)
         self._ops: dict[str, Operator] = {}
         self.build_seconds: dict[str, float] = {}
         self.model_vmax: float | None = None
         self.buoyancy: np.ndarray | None = None
         self.steps = 0  # time steps run (all operators), for the cost
+
+    @property
+    def strategy(self) -> str:
+        """``store`` (the whole record's snapshots) or ``checkpoint`` (segments recomputed)."""
+        return "store" if self.segment is None else "checkpoint"
+
+    @property
+    def window(self) -> int:
+        """Time steps one Operator run covers: ``nt`` (store) or ``segment`` (checkpoint)."""
+        return self.nt if self.segment is None else self.segment
 
     # -- operators ------------------------------------------------------------------------
     def operator(self, name: str) -> Operator:
@@ -162,12 +253,18 @@ class Migrator:
             self.build_seconds[name] = time.perf_counter() - start
         return self._ops[name]
 
-    def _apply(self, name: str) -> None:
-        kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
+    def _apply(self, name: str, steps: int | None = None) -> None:
+        """Run Operator ``name`` over time steps ``0 .. steps - 1`` (default the window)."""
+        steps = self.window if steps is None else int(steps)
+        kwargs = {"time_m": 0, "time_M": steps - 1, "dt": np.float32(self.dt)}
         if self.nthreads > 1:
             kwargs["nthreads"] = self.nthreads
         self.operator(name).apply(**kwargs)
-        self.steps += self.nt
+        self.steps += steps
+
+    def _whole_record(self, what: str) -> None:
+        if self.segment is not None:
+            raise RuntimeError(f"{what} runs the whole record: a checkpointing Migrator migrates shots only")
 
     # -- model ----------------------------------------------------------------------------
     def set_model(self, vp: np.ndarray, rho: np.ndarray) -> None:
@@ -270,6 +367,7 @@ class Migrator:
         """
         if self.model_vmax is None:
             raise RuntimeError("set_model() first")
+        self._whole_record("forward()")
         self.fields.wavefields["u"].data_with_halo[:] = 0.0
         self._set_source(source_xz, signal)
         self._set_receivers(np.zeros((self.nrec, 2)) + np.asarray(source_xz) if receivers_xz is None else receivers_xz)
@@ -295,6 +393,7 @@ class Migrator:
         """
         if self.model_vmax is None:
             raise RuntimeError("set_model() first")
+        self._whole_record("adjoint()")
         data = np.asarray(data, dtype=float)
         if data.shape != (self.nrec, self.nt):
             raise ValueError(f"data has shape {data.shape}, expected {(self.nrec, self.nt)}")
@@ -315,11 +414,73 @@ class Migrator:
         -------
         ndarray, shape (nrec, nt)
         """
+        self._whole_record("demigrate()")
         self.fields.images["image"].data[:] = np.asarray(reflectivity, dtype=float)
         self.fields.wavefields["du"].data_with_halo[:] = 0.0
         self._set_receivers(receivers_xz)
         self._apply("demigration")
         return np.array(self.fields.sparse["rec"].data, dtype=float).T.copy()
+
+    def migrate_shot(
+        self, source_xz: Sequence[float], signal: np.ndarray, receivers_xz: np.ndarray, data: np.ndarray
+    ) -> None:
+        """Add one shot's image (and source illumination) to the stack, by the Migrator's strategy.
+
+        Parameters
+        ----------
+        source_xz : (float, float)
+            Source (x, depth) [m].
+        signal : ndarray, shape (nt,)
+            ``q[n]`` (see :meth:`point_source`).
+        receivers_xz : ndarray, shape (nrec, 2)
+            Receiver positions [m].
+        data : ndarray, shape (nrec, nt)
+            Traces injected as the adjoint source.
+        """
+        if self.segment is None:
+            self.forward(source_xz, signal)
+            self.adjoint(receivers_xz, data)
+            return
+        if self.model_vmax is None:
+            raise RuntimeError("set_model() first")
+        signal = np.asarray(signal, dtype=float)
+        data = np.asarray(data, dtype=float)
+        if signal.shape != (self.nt,) or data.shape != (self.nrec, self.nt):
+            raise ValueError(f"signal {signal.shape} / data {data.shape} do not match nt = {self.nt}, {self.nrec} rec")
+        fs = self.fields
+        u, v = fs.wavefields["u"], fs.wavefields["v"]
+        src, rec = fs.sparse["src"], fs.sparse["rec"]
+        src.coordinates.data[:] = np.asarray(source_xz, dtype=float).reshape(1, 2)
+        self._set_receivers(receivers_xz)
+        fs.sparse["srca"].coordinates.data[:] = np.asarray(self.layout.origin).reshape(1, 2)
+        segments = [(a, min(self.segment, self.nt - a)) for a in range(0, self.nt, self.segment)]
+        illum = fs.images["illum"]
+        illum_before = np.array(illum.data)  # the sweep's illumination is recounted on recomputation
+        u.data_with_halo[:] = 0.0
+        checkpoints = []
+        for a, n in segments:
+            checkpoints.append((np.array(u.data_with_halo[0]), np.array(u.data_with_halo[2])))
+            if a + n == self.nt:
+                break  # the last segment is recomputed first anyway
+            self._window_source(signal, a, n)
+            self._apply("forward", n)
+            _move_levels(u, (n % 3, (n - 1) % 3), (0, 2))
+        illum.data[:] = illum_before
+        v.data_with_halo[:] = 0.0
+        for (a, n), (now, before) in zip(reversed(segments), reversed(checkpoints), strict=True):
+            u.data_with_halo[0] = now
+            u.data_with_halo[2] = before
+            self._window_source(signal, a, n)
+            self._apply("forward", n)  # this segment's snapshots (and its illumination)
+            _move_levels(v, (0, 2), (n % 3, (n - 1) % 3))
+            rec.data[:] = 0.0
+            rec.data[:n] = data[:, a : a + n].T
+            self._apply("adjoint", n)
+
+    def _window_source(self, signal: np.ndarray, start: int, steps: int) -> None:
+        src = self.fields.sparse["src"]
+        src.data[:] = 0.0
+        src.data[:steps, 0] = signal[start : start + steps]
 
     @property
     def image(self) -> np.ndarray:
@@ -336,3 +497,15 @@ class Migrator:
         """Nodes updated per time step."""
         nx, nz = self.layout.shape
         return nx * nz
+
+
+def _move_levels(wavefield, source_slots: tuple[int, int], target_slots: tuple[int, int]) -> None:
+    """Move two time levels of a 3-level buffer (slot = local time mod 3) to other slots.
+
+    The forward run's levels ``n`` and ``n - 1`` at the end of a window become levels 0 and
+    -1 (slots 0 and 2) of the next; the adjoint run's levels 0 and -1 become ``n`` and
+    ``n - 1`` of the window before.
+    """
+    levels = [np.array(wavefield.data_with_halo[k]) for k in source_slots]
+    for k, level in zip(target_slots, levels, strict=True):
+        wavefield.data_with_halo[k] = level

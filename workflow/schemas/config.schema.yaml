@@ -244,7 +244,7 @@ properties:
       laplacian_filter: {type: boolean, default: true, description: "apply -laplacian to the stacked image (suppresses low-wavenumber backscattering noise)"}
       illumination_epsilon: {type: number, minimum: 0, maximum: 1, default: 0.01, description: "image / (illumination + epsilon * max illumination)"}
       direct_wave_mute: {type: boolean, default: true, description: "zero the data before the direct arrival has passed (distance / v_source + 1.75 / f0, then a 0.5 / f0 cosine taper)"}
-      memory_limit: {type: number, exclusiveMinimum: 0, maximum: 1000000, default: 2048.0, description: "largest stored source wavefield [MiB]; larger setups are refused with the estimate"}
+      memory_limit: {type: number, exclusiveMinimum: 0, maximum: 1000000, default: 2048.0, description: "memory budget of the source wavefield [MiB]: its snapshots over the whole record are stored if they fit, else it is checkpointed (segments recomputed from saved time levels: one more forward run, same image); a setup whose checkpoints do not fit either is refused with both sizes"}
   realizations:
     type: object
     additionalProperties: false
