@@ -68,7 +68,7 @@ def cost(size: int, steps: int, threads: int) -> dict:
         adj.append(t3 - t2)
     nx, nz = lay.shape
     updates = 2.0 * nx * nz * nt
-    plan = checkpoint_plan(lay.shape, nt, factor)
+    plan = checkpoint_plan(lay.shape, nt, factor)  # the least memory: the most segments
     ckpt = Migrator(lay, so, dt, nt, vp, nrec, factor, threads, segment=plan.segment)
     ckpt.set_model(np.full(lay.shape, vp), np.full(lay.shape, 2300.0))
     ckpt.operator("forward")

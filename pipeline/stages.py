@@ -69,6 +69,9 @@ class Stage:
         shots.nc only if ``outputs`` include ``shots``).
     folder : str
         Sub-folder of the scene's results for a per-scene stage's file (``report``).
+    requested_by : str
+        A stage made whenever the scene asks for this product, not a scene output of its own
+        (the image ensemble with ``image``).
     """
 
     name: str
@@ -82,6 +85,7 @@ class Stage:
     per_realization: bool = True
     optional_upstream: tuple[str, ...] = ()
     folder: str = ""
+    requested_by: str = ""
 
 
 #: The chain, in order. The one place that lists it.
@@ -154,6 +158,17 @@ STAGES: tuple[Stage, ...] = (
         code=("pipeline.image",),
     ),
     Stage(
+        "image_ensemble",
+        "image_ensemble",
+        "image_ensemble.nc",
+        reads=("ensemble.fault_zone_threshold",),
+        upstream=("image", "grid"),
+        module="pipeline.image.ensemble",
+        code=("pipeline.image.ensemble",),
+        per_realization=False,
+        requested_by="image",
+    ),
+    Stage(
         "vtk",
         "vtk",
         "vtk/particles.pvd",
@@ -178,11 +193,11 @@ STAGES: tuple[Stage, ...] = (
         "report",
         "index.html",
         reads=(WHOLE_SCENE,),
-        upstream=("ensemble", "fault", "grid", "rockphys", "seismic"),
+        upstream=("ensemble", "fault", "grid", "rockphys", "seismic", "image_ensemble"),
         module="pipeline.report",
         code=("pipeline.report", "pipeline.plotting"),
         per_realization=False,
-        optional_upstream=("seismic",),
+        optional_upstream=("seismic", "image_ensemble"),
         folder="report",
     ),
 )
@@ -190,7 +205,7 @@ STAGES: tuple[Stage, ...] = (
 BY_NAME: dict[str, Stage] = {s.name: s for s in STAGES}
 BY_PRODUCT: dict[str, Stage] = {s.product: s for s in STAGES}
 #: Products a scene may request, in chain order (the schema's ``outputs`` enum is checked against it).
-PRODUCTS: tuple[str, ...] = tuple(s.product for s in STAGES)
+PRODUCTS: tuple[str, ...] = tuple(s.product for s in STAGES if not s.requested_by)
 #: Stages with one job per realization, in chain order.
 PER_REALIZATION: tuple[Stage, ...] = tuple(s for s in STAGES if s.per_realization)
 
@@ -211,13 +226,22 @@ def of_product(product: str) -> Stage:
         raise KeyError(f"unknown product {product!r} (known: {', '.join(BY_PRODUCT)})") from None
 
 
+def wanted(scene: Scene, name: str) -> bool:
+    """Whether the scene asks for stage ``name``'s product, or for the product that brings it."""
+    s = stage(name)
+    return scene.wants(s.requested_by) if s.requested_by else scene.wants(s.product)
+
+
+def requested_products(scene: Scene) -> tuple[str, ...]:
+    """The products to make for the scene: its ``outputs`` and those they bring, in chain order."""
+    return tuple(s.product for s in STAGES if wanted(scene, s.name))
+
+
 def inputs_of(name: str, scene: Scene | None = None) -> tuple[str, ...]:
     """The stages whose files stage ``name`` reads (its direct upstream), less optional ones
     the scene does not ask for."""
     s = stage(name)
-    return tuple(
-        u for u in s.upstream if scene is None or u not in s.optional_upstream or scene.wants(stage(u).product)
-    )
+    return tuple(u for u in s.upstream if scene is None or u not in s.optional_upstream or wanted(scene, u))
 
 
 def upstream_of(name: str, scene: Scene | None = None) -> tuple[str, ...]:
@@ -230,7 +254,7 @@ def upstream_of(name: str, scene: Scene | None = None) -> tuple[str, ...]:
     def visit(n: str) -> None:
         s = stage(n)
         for up in s.upstream:
-            if scene is not None and up in s.optional_upstream and not scene.wants(stage(up).product):
+            if scene is not None and up in s.optional_upstream and not wanted(scene, up):
                 continue
             if up not in found:
                 found.add(up)
@@ -397,9 +421,9 @@ def resolved_scene_text(scene: Scene) -> str:
 
 def stages_in(scene: Scene, names: Iterable[str] | None = None) -> tuple[Stage, ...]:
     """Stages the scene's ``outputs`` need (their products or those of stages downstream)."""
-    wanted: set[str] = set()
-    for product in scene.outputs:
-        wanted.update(chain_to(of_product(product).name, scene))
+    needed: set[str] = set()
+    for product in requested_products(scene):
+        needed.update(chain_to(of_product(product).name, scene))
     if names is not None:
-        wanted &= set(names)
-    return tuple(s for s in STAGES if s.name in wanted)
+        needed &= set(names)
+    return tuple(s for s in STAGES if s.name in needed)

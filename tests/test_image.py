@@ -271,15 +271,18 @@ def test_checkpointed_image_equals_the_stored_one():
     dt, nt = time_setup()
     factor = snapshot_factor(dt, F0)
     full = storage_bytes(layout().shape, nt, factor)
-    plan = checkpoint_plan(layout().shape, nt, factor)
-    assert plan.bytes < full / 2 and plan.segment % factor == 0
+    least = checkpoint_plan(layout().shape, nt, factor)
+    assert least.bytes < full / 2
+    limit_bytes = (least.bytes + full) / 2
+    plan = checkpoint_plan(layout().shape, nt, factor, limit_bytes)
+    assert plan.segment % factor == 0 and plan.checkpoints >= 2
     _, d = grid_xz()
     true = np.where(d > 81.0, V1, V0)
     stored_migrator = migrator_for(layout(), SO, dt, nt, VMAX, NREC, factor)
     shots = shots_for(stored_migrator, model(true))
     mig = model(np.full(true.shape, V0))
     stored = migrate(mig, shots, layout(), vmax=VMAX, settings=SETTINGS, shot_indices=[1, 2])
-    limit = SimpleNamespace(**{**vars(SETTINGS), "memory_limit": (plan.bytes + full) / 2 / 2**20})
+    limit = SimpleNamespace(**{**vars(SETTINGS), "memory_limit": limit_bytes / 2**20})
     ckpt = migrate(mig, shots, layout(), vmax=VMAX, settings=limit, shot_indices=[1, 2])
     assert stored["settings"]["wavefield_strategy"] == "store"
     s = ckpt["settings"]
@@ -292,15 +295,21 @@ def test_checkpointed_image_equals_the_stored_one():
     assert np.allclose(ckpt["illumination"], stored["illumination"], rtol=1e-6, atol=0)
 
 
-def test_checkpoint_plan_needs_least_memory():
-    """The plan's 2 S + m wavefields are the least over every segment length (a brute-force check)."""
+def test_checkpoint_plan_fewest_segments_that_fit():
+    """Without a limit the plan's 2 S + m wavefields are the least over every segment length;
+    with one, it has the fewest segments whose memory fits (brute-force checks)."""
     from pipeline.image.solver import checkpoint_plan
 
     for nt, factor in ((620, 10), (2001, 7), (50, 1), (5, 3)):
         plan = checkpoint_plan((10, 10), nt, factor)
-        costs = [2 * -(-nt // (m * factor)) + m for m in range(1, (nt - 1) // factor + 2)]
+        options = [(-(-nt // (m * factor)), m) for m in range(1, (nt - 1) // factor + 2)]
+        costs = [2 * s + m for s, m in options]
         assert plan.bytes == min(costs) * 100 * 4
         assert plan.checkpoints == -(-nt // plan.segment) and plan.segment == plan.snapshots * factor
+        limit = 1.5 * plan.bytes
+        fit = checkpoint_plan((10, 10), nt, factor, limit)
+        assert fit.bytes <= limit
+        assert fit.checkpoints == min(s for s, m in options if (2 * s + m) * 400 <= limit)
 
 
 # -- small parts -----------------------------------------------------------------------------

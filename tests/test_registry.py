@@ -11,7 +11,7 @@ from pipeline.config import ConfigError, scene_from_dict
 
 
 def test_chain_order_and_products():
-    names = ["pack", "fault", "grid", "rockphys", "seismic", "image", "vtk", "ensemble", "report"]
+    names = ["pack", "fault", "grid", "rockphys", "seismic", "image", "image_ensemble", "vtk", "ensemble", "report"]
     assert [s.name for s in stages.STAGES] == names
     assert stages.PRODUCTS == config.PRODUCTS
     assert stages.PRODUCTS == ("packing", "dem", "strain", "model", "shots", "image", "vtk", "ensemble", "report")

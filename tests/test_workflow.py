@@ -54,6 +54,11 @@ def planned_jobs(tmp_path: Path, scene_dict: dict) -> dict[str, int]:
         (["report"], ["pack", "fault", "grid", "rockphys", "ensemble", "report"]),  # no seismic: not asked
         (["shots", "report"], ["pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"]),
         (["vtk"], ["pack", "fault", "grid", "vtk"]),  # the VTK series reads dem.nc and strain.nc
+        # `image` brings the image ensemble, which the report then shows
+        (
+            ["image", "report"],
+            ["pack", "fault", "grid", "rockphys", "seismic", "image", "image_ensemble"] + ["ensemble", "report"],
+        ),
     ],
 )
 def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):
@@ -61,7 +66,7 @@ def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):
     scene_dict["outputs"] = outputs
     expected = {"all": 1}
     for rule in rules:
-        expected[rule] = 1 if rule in ("ensemble", "report") else n
+        expected[rule] = 1 if rule in ("ensemble", "report", "image_ensemble") else n
     assert planned_jobs(tmp_path, scene_dict) == expected
 
 

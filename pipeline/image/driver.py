@@ -11,8 +11,8 @@ the region of interest with depth below the initial free surface as ``z``.
 
 Wavefield strategy, chosen by memory before any work: the source wavefield's snapshots of
 the whole record are stored when they fit ``image.memory_limit``; otherwise the record is
-migrated in checkpointed segments (:func:`pipeline.image.solver.checkpoint_plan`: one more
-forward run, the same image); a setup whose checkpoints do not fit either is refused with
+migrated in checkpointed segments (:func:`pipeline.image.solver.checkpoint_plan`: the fewest
+segments that fit, one more forward run, the same image); a setup whose checkpoints do not fit either is refused with
 both sizes. The choice and its parameters are attributes of ``image.nc``.
 """
 
@@ -230,8 +230,8 @@ def migrate(
     so = int(shots.attrs["space_order"])
     factor = snapshot_factor(dt, f0)
     need = storage_bytes(layout.shape, nt, factor)
-    plan = checkpoint_plan(layout.shape, nt, factor)
     limit = float(settings.memory_limit) * 2**20
+    plan = checkpoint_plan(layout.shape, nt, factor, limit)
     if need <= limit:
         segment, held = None, need
     elif plan.bytes <= limit:

@@ -1,9 +1,11 @@
 """Ensemble of images: per-cell statistics and image-domain fault metrics over realizations.
 
 ``python -m pipeline.image.ensemble --scene S --images r0/image.nc r1/image.nc ...
---strains r0/strain.nc r1/strain.nc ... --out image_ensemble.nc [--figures DIR]``
+--strains r0/strain.nc r1/strain.nc ... --out image_ensemble.nc``
 
-Metrics (per realization, at the images' throw):
+Holds every realization's image (the report's one panel per realization,
+:mod:`pipeline.report.images`), their per-cell mean and standard deviation, and these metrics
+per realization, at the images' throw:
 
 - DEM fault: in every row of the strain grid, the x of the largest max shear strain among
   the rock cells above ``ensemble.fault_zone_threshold.max_shear_strain``; a straight line
@@ -26,7 +28,6 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -168,7 +169,7 @@ def build_image_ensemble(scene, images: Sequence[xr.Dataset], strains: Sequence[
     height = scene.domain.height
     threshold = scene.ensemble.threshold_max_shear_strain
     interfaces = marker_interfaces(scene)
-    metrics = {k: [] for k in ("x_dem", "dip_dem", "x_image", "dip_image", "rows")}
+    metrics = {k: [] for k in ("x_dem", "dip_dem", "x_image", "dip_image", "rows", "slope_dem", "slope_image", "zm")}
     dims_list = []
     for ds, strain in zip(images, strains, strict=True):
         dem = dem_fault(strain, throw, height, threshold)
@@ -179,6 +180,9 @@ def build_image_ensemble(scene, images: Sequence[xr.Dataset], strains: Sequence[
         metrics["x_image"].append(app["x"])
         metrics["dip_image"].append(app["dip"])
         metrics["rows"].append(app["rows"])
+        metrics["slope_dem"].append(dem["slope"])
+        metrics["slope_image"].append(app["slope"])
+        metrics["zm"].append(float(np.mean(dem["depth"][dem["rows"]])) if dem["rows"].size else math.nan)
         dims_list.append(dimming(img, dem, (dem["depth"], dem["x_axis"], dem["zone"]), interfaces, throw, scene))
     real = np.arange(n, dtype=np.int32)
     seeds = [int(ds.attrs.get("seed", -1)) for ds in images]
@@ -189,6 +193,11 @@ def build_image_ensemble(scene, images: Sequence[xr.Dataset], strains: Sequence[
 
     out = xr.Dataset(
         {
+            "image": (
+                ("realization", *cube),
+                stack.astype(np.float32),
+                a("1", "reverse-time migrated image of each realization (image.nc)"),
+            ),
             "image_mean": (
                 cube,
                 mean.astype(np.float32),
@@ -232,6 +241,21 @@ def build_image_ensemble(scene, images: Sequence[xr.Dataset], strains: Sequence[
                 ("realization",),
                 np.array(metrics["dip_image"]) - np.array(metrics["dip_dem"]),
                 a("degree", "apparent minus DEM fault dip"),
+            ),
+            "fault_depth": (
+                ("realization",),
+                np.array(metrics["zm"]),
+                a("m", "mid-depth of the DEM fault zone, where the fault x are taken", positive="down"),
+            ),
+            "fault_slope_dem": (
+                ("realization",),
+                np.array(metrics["slope_dem"]),
+                a("1", "dx / d(depth) of the DEM fault line"),
+            ),
+            "fault_slope_image": (
+                ("realization",),
+                np.array(metrics["slope_image"]),
+                a("1", "dx / d(depth) of the apparent fault line in the image"),
             ),
             "fault_rows_picked": (
                 ("realization",),
@@ -289,13 +313,6 @@ def _run(args: argparse.Namespace) -> None:
     except ValueError as exc:
         raise InputError(f"{args.images[0]}: {exc}") from None
     write_dataset(ds, args.out, stage="image_ensemble", scene=scene, inputs=[*args.images, *args.strains])
-    if args.figures:
-        from pipeline.image.plot import fig_image_mean_std, fig_image_realizations
-
-        fig_dir = Path(args.figures)
-        fig_dir.mkdir(parents=True, exist_ok=True)
-        fig_image_realizations(images, fig_dir / "image_realizations.png")
-        fig_image_mean_std(ds, fig_dir / "image_mean_std.png")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -307,7 +324,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--images", nargs="+", required=True, help="image.nc of every realization")
     parser.add_argument("--strains", nargs="+", required=True, help="strain.nc of every realization, same order")
     parser.add_argument("--out", required=True, help="image_ensemble.nc")
-    parser.add_argument("--figures", help="folder for the report panels (PNG)")
     return stage_entry(_run, parser, argv)
 
 

@@ -104,13 +104,15 @@ class CheckpointPlan:
     bytes: int
 
 
-def checkpoint_plan(shape: tuple[int, int], nt: int, factor: int) -> CheckpointPlan:
-    """The segment length that needs least memory: ``m`` snapshots per segment, ``m ~ sqrt(2 N)``.
+def checkpoint_plan(shape: tuple[int, int], nt: int, factor: int, limit_bytes: float | None = None) -> CheckpointPlan:
+    """Segments of the checkpointed strategy: the fewest that fit ``limit_bytes``.
 
-    With ``N = (nt - 1) // factor + 1`` snapshots in the record, ``S = ceil(nt / (m factor))``
-    segments hold ``2 S + m`` wavefields (two time levels per checkpoint, one segment's
-    snapshots), smallest near ``m = sqrt(2 N)``; the recomputation costs one more forward
-    run whatever ``m`` is.
+    With ``N = (nt - 1) // factor + 1`` snapshots in the record and ``m`` snapshots per
+    segment, ``S = ceil(nt / (m factor))`` segments hold ``2 S + m`` wavefields (two time
+    levels per checkpoint, one segment's snapshots): least near ``m = sqrt(2 N)``. The
+    recomputation costs one more forward run whatever ``m`` is, but every segment costs
+    Operator calls and buffer copies, so among the segmentations that fit the limit the one
+    with the fewest segments is taken.
 
     Parameters
     ----------
@@ -120,21 +122,24 @@ def checkpoint_plan(shape: tuple[int, int], nt: int, factor: int) -> CheckpointP
         Time samples (``nt`` time steps are run).
     factor : int
         Steps between snapshots.
+    limit_bytes : float, optional
+        Memory budget; None (or none fitting): the plan of least memory.
 
     Returns
     -------
     CheckpointPlan
     """
     n_snap = (nt - 1) // factor + 1
-    best = None
+    node_bytes = shape[0] * shape[1] * 4
+    plans = []
     for m in range(1, n_snap + 1):  # every length: the ceiling makes the cost uneven in m
         segment = m * factor
         count = -(-nt // segment)
-        cost = 2 * count + m
-        if best is None or cost < best[0]:
-            best = (cost, segment, count, m)
-    cost, segment, count, m = best
-    return CheckpointPlan(segment, count, m, int(cost * shape[0] * shape[1] * 4))
+        plans.append(CheckpointPlan(segment, count, m, int((2 * count + m) * node_bytes)))
+    fitting = [p for p in plans if limit_bytes is not None and p.bytes <= limit_bytes]
+    if fitting:
+        return min(fitting, key=lambda p: (p.checkpoints, p.bytes))
+    return min(plans, key=lambda p: (p.bytes, p.checkpoints))
 
 
 def fill_air(values: np.ndarray, air: np.ndarray) -> np.ndarray:

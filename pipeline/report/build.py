@@ -23,6 +23,7 @@ from pipeline.config import Scene, load_scene
 from pipeline.ensemble import Realization, collect_inputs
 from pipeline.io import InputError, read_dataset, sha256_of
 from pipeline.report.figures import FIGURES, ReportData
+from pipeline.report.images import image_sections
 from pipeline.report.page import fmt, metrics_tables, page, section, table
 
 LOG = logging.getLogger("pipeline.report")
@@ -130,6 +131,7 @@ def build_report(
     compare: Sequence[Path] = (),
     studies: Sequence[Path] = (),
     regime_maps: Sequence[Path] = (),
+    image_ensemble: Path | None = None,
 ) -> Path:
     """Write ``index.html`` and its figures into ``out_dir`` (which must exist, empty).
 
@@ -149,6 +151,8 @@ def build_report(
         study.nc files (:mod:`pipeline.study`): their tables and Pareto figures.
     regime_maps : sequence of Path
         Regime-map tables (:mod:`pipeline.regime`): their table and figure.
+    image_ensemble : Path, optional
+        image_ensemble.nc: the seismic-image section (:mod:`pipeline.report.images`).
 
     Returns
     -------
@@ -188,6 +192,7 @@ def build_report(
             written[name] = path
             LOG.info("figure %s", path.name)
 
+    image_html, image_toc = image_sections(image_ensemble, out_dir) if image_ensemble else ("", [])
     n = ens.sizes["realization"]
     t_last = float(ens["throw"][-1])
     dip = ens["fault_dip_mean"].values[-1]
@@ -216,8 +221,10 @@ def build_report(
         '<p class="note">' + html.escape(str(ens.attrs.get("masking", ""))) + ".</p>",
         "<ul>"
         + "".join(f'<li><a href="#{s}">{html.escape(FIGURES[s].title)}</a></li>' for s in FIGURES)
+        + "".join(f'<li><a href="#{s}">{html.escape(t)}</a></li>' for s, t in image_toc)
         + '<li><a href="#metrics">Metric tables</a></li><li><a href="#provenance">Provenance</a></li></ul>',
         *sections,
+        image_html,
         study_sections(studies, out_dir),
         regime_sections(regime_maps, out_dir),
         '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
@@ -255,6 +262,7 @@ def _run(args: argparse.Namespace) -> None:
             [Path(p) for p in args.compare],
             [Path(p) for p in args.study],
             [Path(p) for p in args.regime_map],
+            Path(args.image_ensemble) if args.image_ensemble else None,
         )
         os.chmod(tmp, 0o755)
         if out.exists():
@@ -298,6 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="STUDY",
         help="study.nc of pipeline.study: its table and Pareto figures (repeatable)",
     )
+    parser.add_argument("--image-ensemble", metavar="NC", help="image_ensemble.nc: the seismic-image section")
     parser.add_argument(
         "files", nargs="*", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc, dem.nc files"
     )

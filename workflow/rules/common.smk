@@ -68,7 +68,7 @@ def register(stage_name, out_dir, scene_file, trigger, realization=None, inputs=
 
 def can_run(scene, stage_name):
     """Whether the scene has what the stage needs (seismic and image need `acquisition`)."""
-    return scene.acquisition is not None or "seismic" not in stages.chain_to(stage_name)
+    return scene.acquisition is not None or "seismic" not in stages.chain_to(stage_name, scene)
 
 
 def register_scene(scene, root):
@@ -84,8 +84,8 @@ def register_scene(scene, root):
             stages.write_if_changed(trigger, stages.slice_text(scene, st.name, k))
             inputs = {stages.stage(u).product: f"{root}/r{k}/{stages.stage(u).filename}" for u in st.upstream}
             files.setdefault(st.product, []).append(register(st.name, f"{root}/r{k}", scene_file, trigger, k, inputs))
-    for st in stages.STAGES:  # per-scene stages (ensemble, report): one job each
-        if st.per_realization:
+    for st in stages.STAGES:  # per-scene stages (image ensemble, ensemble, report): one job each
+        if st.per_realization or not can_run(scene, st.name):
             continue
         trigger = f"{root}/scene/{st.name}.yaml"
         stages.write_if_changed(trigger, stages.slice_text(scene, st.name))
@@ -139,9 +139,10 @@ def runs_of(stage_name, exclude=()):
 
 
 def final_targets():
-    """What the scene's `outputs` ask for, and nothing else."""
+    """What the scene's `outputs` ask for (and the stages they bring: the image ensemble with
+    `image`), and nothing else."""
     targets = []
-    for product in SCENE.outputs:
+    for product in stages.requested_products(SCENE):
         value = SCENE_FILES[product]
         targets += value if isinstance(value, list) else [value]
     return targets

@@ -22,10 +22,13 @@ rule report:
         scene=job_param("report", "scene_file"),
         folder=lambda wildcards, output: os.path.dirname(output.index),
         files=lambda wildcards: [f for f in upstream_files("report")(wildcards) if not f.endswith("ensemble.nc")],
+        images=lambda wildcards: " ".join(
+            f"--image-ensemble {f}" for f in [job_of("report", wildcards).inputs.get("image_ensemble")] if f
+        ),
     wildcard_constraints:
         run=runs_of("report"),
     log:
         "logs/{run}/report.log",
     shell:
         "python -m pipeline.report --scene {params.scene} --input {input.ensemble} --out {params.folder} "
-        "{params.files} > {log} 2>&1"
+        "{params.images} {params.files} > {log} 2>&1"
