@@ -120,6 +120,8 @@ def study(threads: int) -> dict:
         illumination_epsilon=0.01,
         direct_wave_mute=True,
         memory_limit=1024.0,
+        dx=0.0,
+        shots=0,
     )
     rows = []
     images = {}

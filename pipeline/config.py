@@ -199,6 +199,8 @@ class Image:
     illumination_epsilon: float
     direct_wave_mute: bool
     memory_limit: float
+    dx: float
+    shots: int
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,10 @@ registers those jobs and ``python -m pipeline.study`` reads their files back.
 Cost: wall time and peak resident memory of the stage jobs (their Snakemake benchmark files),
 particle-steps, grid-point updates. Error, against the reference's ensemble mean on the
 reference grid: normalised L2 misfit of the ensemble-mean volumetric strain, maximum shear
-strain and Vp fields; fault dip and zone-width error; trace misfit. DEM is chaotic, so
+strain and Vp fields; fault dip and zone-width error; trace misfit; with ``upto: image``,
+the image misfit (:func:`image_misfit`) and the migration's own wall time and grid-point
+updates, so that the imaging knobs (``image.dx``, ``image.shots``) are read as imaging
+cost against image error. DEM is chaotic, so
 particle paths are never compared; each error comes with the misfit that seed noise alone
 would give (``*_noise``), so a reader can tell error from noise.
 """
@@ -214,6 +217,7 @@ class RunCost:
     peak_memory: float = 0.0
     particle_steps: float = 0.0
     grid_point_updates: float = 0.0
+    image_grid_point_updates: float = 0.0
     stage_wall: dict[str, float] = field(default_factory=dict)
 
 
@@ -254,6 +258,9 @@ def chain_cost(chain: dict[str, StudyJob]) -> RunCost:
     if "seismic" in chain:
         with xr.open_dataset(chain["seismic"].output) as shots:
             cost.grid_point_updates = float(shots.attrs.get("grid_point_updates", 0))
+    if "image" in chain:
+        with xr.open_dataset(chain["image"].output) as image:
+            cost.image_grid_point_updates = float(image.attrs.get("grid_point_updates", 0))
     return cost
 
 
@@ -357,6 +364,40 @@ def trace_misfit(traces: list[tuple[np.ndarray, np.ndarray]], reference: list[tu
     return float(np.linalg.norm((mean - ref_mean)[valid]) / np.linalg.norm(ref_mean[valid]))
 
 
+def _images(files: list[dict[str, Path]]) -> list[xr.DataArray]:
+    """The ``(z, x)`` image of every realization that has one."""
+    out = []
+    for chain in files:
+        if "image" in chain:
+            with xr.open_dataset(chain["image"]) as ds:
+                out.append(ds["image"].isel(throw=0).load())
+    return out
+
+
+def _unit_rms(image: xr.DataArray) -> xr.DataArray:
+    """The image divided by its RMS (NaN-aware); an all-zero image stays zero."""
+    rms = float(np.sqrt(np.nanmean(np.square(image.values)))) if image.size else 0.0
+    return image / rms if rms > 0 else image
+
+
+def image_misfit(images: list[xr.DataArray], reference: list[xr.DataArray]) -> float:
+    """Normalised L2 misfit of the ensemble-mean image against the reference's, on its grid.
+
+    Each ensemble mean is divided by its RMS first (an image carries relative amplitude:
+    the scale of the illumination-compensated stack depends on the grid spacing and on the
+    number of shots), then :func:`relative_misfit` (linear interpolation onto the reference
+    grid where the grids differ, over the common region).
+    """
+    if not images or not reference:
+        return float("nan")
+    return relative_misfit(_unit_rms(_mean(images)), _unit_rms(_mean(reference)))
+
+
+def image_noise(reference: list[xr.DataArray], n_setting: int) -> float:
+    """:func:`noise_floor` of the reference's RMS-normalised images."""
+    return noise_floor([_unit_rms(r) for r in reference], n_setting) if reference else float("nan")
+
+
 def _final_metric(ens: xr.Dataset, name: str) -> np.ndarray:
     """Per-realization values of metric ``name`` at the final throw (NaN where not fitted)."""
     if name not in ens:
@@ -383,6 +424,7 @@ def evaluate_study(plan: StudyPlan) -> xr.Dataset:
     ref_fields = ensemble_fields(ref_files, FIELDS)
     ref_means = {k: _mean(v) for k, v in ref_fields.items()}
     ref_traces = _traces(ref_files)
+    ref_images = _images(ref_files)
     ref_ens = read_dataset(ref.ensemble.output)
     ref_dip, _ = _nan_stats(_final_metric(ref_ens, "fault_dip"))
     ref_width, _ = _nan_stats(_final_metric(ref_ens, "fault_zone_width"))
@@ -414,6 +456,11 @@ def evaluate_study(plan: StudyPlan) -> xr.Dataset:
             "width_spread": width_spread,
             "trace_misfit": trace_misfit(_traces(files), ref_traces),
         }
+        if ref_images:
+            row["image_wall_time"] = float(np.mean([c.stage_wall.get("image", 0.0) for c in costs]))
+            row["image_grid_point_updates"] = float(np.mean([c.image_grid_point_updates for c in costs]))
+            row["image_misfit"] = image_misfit(_images(files), ref_images)
+            row["image_noise"] = image_noise(ref_images, len(study.seeds))
         for var, ref_mean in ref_means.items():
             row[f"{var}_misfit"] = relative_misfit(_mean(fields[var]), ref_mean) if var in fields else float("nan")
             row[f"{var}_noise"] = noise_floor(ref_fields[var], len(study.seeds))
@@ -435,6 +482,10 @@ UNITS = {
     "width_error": ("m", "|ensemble-mean fault-zone width - reference|"),
     "width_spread": ("m", "seed-to-seed standard deviation of the fault-zone width"),
     "trace_misfit": ("1", "normalised L2 misfit of ensemble-mean traces against the reference"),
+    "image_wall_time": ("s", "mean wall time of the image stage"),
+    "image_grid_point_updates": ("1", "migration grid points times time steps per realization (all runs)"),
+    "image_misfit": ("1", "normalised L2 misfit of the RMS-normalised ensemble-mean image against the reference"),
+    "image_noise": ("1", "image misfit expected from seed noise alone"),
 }
 
 
@@ -454,9 +505,9 @@ def _to_dataset(study: Study, rows: list[dict[str, Any]]) -> xr.Dataset:
         if name in ("knob", "setting"):
             continue
         units, long_name = UNITS.get(name, ("1", ""))
-        if name.endswith("_misfit") and name != "trace_misfit":
+        if name.endswith("_misfit") and name not in UNITS:
             long_name = f"normalised L2 misfit of the ensemble-mean {name[:-7]} against the reference"
-        if name.endswith("_noise"):
+        if name.endswith("_noise") and name not in UNITS:
             long_name = f"misfit of the ensemble-mean {name[:-6]} expected from seed noise alone"
         ds[name] = ("setting", np.array([r[name] for r in rows], dtype=float), {"units": units, "long_name": long_name})
     ds.attrs.update(
@@ -473,16 +524,25 @@ def _axes_for(sub: xr.Dataset, error: str) -> tuple[str, str, str | None]:
     """(cost, error, noise) variables for one knob's settings.
 
     A knob that leaves the strain field untouched (all its ``error`` values 0) but changes
-    the traces is a seismic knob: it is shown as seismic cost against trace misfit.
+    the traces is a seismic knob: it is shown as seismic cost against trace misfit; one that
+    leaves the traces untouched too but changes the image is an imaging knob: migration
+    grid-point updates against image misfit.
     """
     field_untouched = error in sub and np.allclose(np.nan_to_num(sub[error].values), 0.0)
+    traces_untouched = "trace_misfit" not in sub or np.allclose(np.nan_to_num(sub["trace_misfit"].values), 0.0)
+    if field_untouched and traces_untouched and "image_misfit" in sub and np.isfinite(sub["image_misfit"].values).any():
+        return "image_grid_point_updates", "image_misfit", "image_noise"
     if field_untouched and "trace_misfit" in sub and np.isfinite(sub["trace_misfit"].values).any():
         cost = "grid_point_updates" if "grid_point_updates" in sub else "wall_time"
         return cost, "trace_misfit", None
     return "wall_time", error, error.replace("_misfit", "_noise")
 
 
-COST_LABELS = {"wall_time": "wall time per realization [s]", "grid_point_updates": "seismic grid-point updates"}
+COST_LABELS = {
+    "wall_time": "wall time per realization [s]",
+    "grid_point_updates": "seismic grid-point updates",
+    "image_grid_point_updates": "migration grid-point updates",
+}
 
 
 def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_misfit", prefix: str = "") -> list[Path]:
@@ -511,7 +571,7 @@ def plot_pareto(ds: xr.Dataset, out_dir: Path, error: str = "volumetric_strain_m
         if noise is not None and noise in sub:
             ax.axhspan(0, float(np.nanmax(sub[noise].values)), color="0.85", label="seed noise")
             ax.legend(fontsize=7)
-        if cost == "grid_point_updates":
+        if cost in ("grid_point_updates", "image_grid_point_updates"):
             ax.set_xscale("log")
         ax.set_xlabel(COST_LABELS[cost])
         ax.set_ylabel(err.replace("_", " "))
@@ -539,6 +599,10 @@ TABLE_COLUMNS = (
     ("dip_spread", "dip spread [deg]", "{:.1f}"),
     ("fault_found", "fault fitted", "{:.2f}"),
     ("trace_misfit", "trace misfit", "{:.3g}"),
+    ("image_wall_time", "image [s]", "{:.3g}"),
+    ("image_grid_point_updates", "migration updates", "{:.3g}"),
+    ("image_misfit", "image misfit", "{:.3g}"),
+    ("image_noise", "image noise", "{:.3g}"),
 )
 
 

@@ -39,6 +39,8 @@ SETTINGS = SimpleNamespace(
     illumination_epsilon=0.01,
     direct_wave_mute=True,
     memory_limit=256.0,
+    dx=0.0,
+    shots=0,
 )
 
 
@@ -320,6 +322,21 @@ def test_mute_zeroes_until_the_direct_wave_has_passed():
     end0 = 1.75 / 25.0
     assert np.all(out[0, t <= end0] == 0.0) and np.all(out[0, t >= end0 + 0.5 / 25.0] == 1.0)
     assert np.all(out[1, t <= end0 + 0.05] == 0.0)
+
+
+def test_shot_selection_and_time_decimation():
+    from pipeline.image.driver import select_shots, time_decimation
+
+    assert select_shots(4, 0) == [0, 1, 2, 3] and select_shots(4, 2) == [1, 3] and select_shots(5, 1) == [2]
+    assert select_shots(7, 7) == list(range(7))
+    with pytest.raises(ValueError, match="image.shots = 5"):
+        select_shots(4, 5)
+    # on the data's own grid the data's step; on a 4x coarser grid ~4x larger, within the band's limit
+    dt = choose_dt(1.0, 3000.0, 4)
+    assert time_decimation(dt, 1.0, 3000.0, 4, 40.0) == 1
+    k = time_decimation(dt, 4.0, 3000.0, 4, 40.0)
+    assert k in (3, 4) and k * dt <= choose_dt(4.0, 3000.0, 4) and k * dt <= 1.0 / (4 * 100.0)
+    assert time_decimation(dt, 4.0, 3000.0, 4, 400.0) == 1  # a 1000 Hz band: every sample
 
 
 def test_storage_estimate():

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -29,9 +30,10 @@ import numpy as np
 import xarray as xr
 
 from pipeline.image.solver import Migrator, checkpoint_plan, snapshot_factor, storage_bytes
+from pipeline.seismic.analytic import ricker_upper_frequency
 from pipeline.seismic.driver import scene_vmax, select_model
 from pipeline.seismic.model import FDModel, resample_selection
-from pipeline.seismic.solver import GridLayout
+from pipeline.seismic.solver import GridLayout, choose_dt
 
 log = logging.getLogger("pipeline.image")
 
@@ -41,6 +43,8 @@ __all__ = [
     "mute_direct_wave",
     "laplacian_filter",
     "migrate",
+    "time_decimation",
+    "select_shots",
     "phase_filter",
     "migrator_for",
     "read_shots",
@@ -179,6 +183,33 @@ def laplacian_filter(image: np.ndarray, dx: float) -> np.ndarray:
     return -lap / dx**2
 
 
+def time_decimation(dt: float, dx: float, vmax: float, space_order: int, f0: float) -> int:
+    """Every how many data samples the migration steps on a grid of spacing ``dx``.
+
+    The largest ``k`` with ``k dt`` within the time step the seismic stage would choose on
+    that grid (:func:`pipeline.seismic.solver.choose_dt`) and within ``1 / (4 f_max)`` (twice
+    the Nyquist rate of the Ricker band, ``f_max = 2.5 f0``), so that taking every ``k``-th
+    sample keeps the band; 1 on the data's own grid.
+    """
+    limit = min(choose_dt(dx, vmax, space_order), 1.0 / (4.0 * ricker_upper_frequency(f0)))
+    return max(1, int(math.floor(limit / dt + 1e-9)))
+
+
+def select_shots(available: int, wanted: int) -> list[int]:
+    """``wanted`` shots evenly spread over ``available`` (0: all): ``floor((i + 1/2) n / wanted)``.
+
+    Raises
+    ------
+    ValueError
+        More shots wanted than there are.
+    """
+    if wanted == 0:
+        return list(range(available))
+    if wanted > available:
+        raise ValueError(f"image.shots = {wanted} exceeds the {available} shots of the data")
+    return [int(math.floor((i + 0.5) * available / wanted)) for i in range(wanted)]
+
+
 def migrate(
     mig: FDModel,
     shots: xr.Dataset,
@@ -206,7 +237,7 @@ def migrate(
     nthreads : int
         OpenMP threads.
     shot_indices : sequence of int, optional
-        Shots to migrate (default all).
+        Shots to migrate (default :func:`select_shots` of ``settings.shots``).
 
     Returns
     -------
@@ -222,12 +253,14 @@ def migrate(
     comps = [str(c) for c in shots["component"].values]
     if "pressure" not in comps:
         raise ValueError(f"component 'pressure' is missing (have {comps})")
-    traces = np.asarray(shots["traces"].values[:, comps.index("pressure")], dtype=float)
-    t_axis = np.asarray(shots["time"].values, dtype=float)
-    nt = t_axis.size
-    dt = float(shots.attrs["dt"])
+    data_dt = float(shots.attrs["dt"])
     f0 = float(shots.attrs["peak_frequency"])
     so = int(shots.attrs["space_order"])
+    step = time_decimation(data_dt, layout.dx, vmax, so, f0)
+    traces = np.asarray(shots["traces"].values[:, comps.index("pressure"), :, ::step], dtype=float)
+    t_axis = np.asarray(shots["time"].values, dtype=float)[::step]
+    nt = t_axis.size
+    dt = data_dt * step
     factor = snapshot_factor(dt, f0)
     need = storage_bytes(layout.shape, nt, factor)
     limit = float(settings.memory_limit) * 2**20
@@ -247,12 +280,12 @@ def migrate(
     sx = np.asarray(shots["source_x"].values, dtype=float)
     sd = np.asarray(shots["source_depth"].values, dtype=float)
     rec_xz = np.column_stack([shots["receiver_x"].values, shots["receiver_depth"].values]).astype(float)
-    wavelet = np.asarray(shots["wavelet"].values, dtype=float)
+    wavelet = np.asarray(shots["wavelet"].values, dtype=float)[::step]
     migrator = migrator_for(layout, so, dt, nt, vmax, rec_xz.shape[0], factor, nthreads, segment)
     migrator.set_model(layout.pad(mig.vp), layout.pad(mig.rho))
     migrator.reset_images()
     steps0 = migrator.steps
-    indices = range(sx.size) if shot_indices is None else list(shot_indices)
+    indices = select_shots(sx.size, int(settings.shots)) if shot_indices is None else list(shot_indices)
     lay = layout
     migrator.operator("forward")  # built (or loaded from Devito's cache) before the clock starts
     migrator.operator("adjoint")
@@ -296,6 +329,12 @@ def migrate(
         "mute_rule": f"0 before distance / v_source + {MUTE_PERIODS:g} / f0, cosine taper over "
         f"{MUTE_TAPER_PERIODS:g} / f0",
         "shots_migrated": len(list(indices)),
+        "shots_available": int(sx.size),
+        "shot_indices": " ".join(str(k) for k in indices),
+        "image_dx": lay.dx,
+        "data_dx": float(shots.attrs.get("dx", lay.dx)),
+        "data_dt": data_dt,
+        "time_decimation": step,
         "shots_muted": muted,
         "wavefield_strategy": migrator.strategy,
         "wavefield_strategy_note": (
@@ -472,12 +511,16 @@ def run(args: argparse.Namespace) -> Path:
     shots = read_shots(args.input)
     throw = float(shots.attrs["throw"]) if "throw" in shots.attrs else None
     sel, throw = select_model(args.model, throw)
-    dx = float(shots.attrs["dx"])
+    settings = scene.image
+    dx = float(settings.dx) if settings.dx > 0 else float(shots.attrs["dx"])
+    if settings.shots > shots.sizes["shot"]:
+        raise ConfigError(
+            f"{args.scene}: image.shots: {settings.shots} > the {shots.sizes['shot']} shots of {args.input}"
+        )
     try:
         fdm = resample_selection(sel, scene.domain.height, dx)
     except ValueError as exc:
         raise InputError(f"{args.model}: {exc}") from None
-    settings = scene.image
     if settings.migration_velocity == "undeformed":
         mig = undeformed_model(scene, fdm)
     else:

@@ -244,6 +244,8 @@ properties:
       laplacian_filter: {type: boolean, default: true, description: "apply -laplacian to the stacked image (suppresses low-wavenumber backscattering noise)"}
       illumination_epsilon: {type: number, minimum: 0, maximum: 1, default: 0.01, description: "image / (illumination + epsilon * max illumination)"}
       direct_wave_mute: {type: boolean, default: true, description: "zero the data before the direct arrival has passed (distance / v_source + 1.75 / f0, then a 0.5 / f0 cosine taper)"}
+      dx: {type: number, minimum: 0, maximum: 1000, default: 0.0, description: "grid spacing of the migration [m] (the data are taken every k-th sample, k as large as that grid's time step allows); 0: the shots' grid (acquisition.dx)"}
+      shots: {type: integer, minimum: 0, maximum: 100000, default: 0, description: "shots migrated, evenly spread over the acquisition's; 0: all"}
       memory_limit: {type: number, exclusiveMinimum: 0, maximum: 1000000, default: 2048.0, description: "memory budget of the source wavefield [MiB]: its snapshots over the whole record are stored if they fit, else it is checkpointed (segments recomputed from saved time levels: one more forward run, same image); a setup whose checkpoints do not fit either is refused with both sizes"}
   realizations:
     type: object

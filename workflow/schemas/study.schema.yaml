@@ -17,7 +17,7 @@ properties:
     uniqueItems: true
     items: {type: integer, minimum: 0}
   upto:
-    enum: [strain, model, shots]
+    enum: [strain, model, shots, image]
     default: model
     description: last stage of the chain each setting runs
   reference:
