@@ -155,7 +155,7 @@ STAGES: tuple[Stage, ...] = (
         reads=("image",),
         upstream=("seismic", "rockphys"),
         module="pipeline.image",
-        code=("pipeline.image",),
+        code=("pipeline.image.driver", "pipeline.image.solver", "pipeline.image.operators"),
     ),
     Stage(
         "image_ensemble",
