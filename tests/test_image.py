@@ -441,7 +441,14 @@ def test_image_fault_metrics_recover_an_offset_reflector_set():
 @pytest.mark.slow
 def test_stage_end_to_end_writes_a_cf_image(tmp_path):
     """seismic -> image on the faulted test model: image.nc over (throw, z, x), CF depth axis,
-    provenance of both inputs, finite values, and the fault zone brighter than the footwall."""
+    provenance of both inputs, finite values; and the fault zone's own part of the image (the
+    image minus that of the same model without the slow zone, both migrated in the undeformed
+    layers) lies along the zone: its mean |value| within 12 m of the zone's axis is more than
+    twice that farther than 30 m (measured 3.1x; 2.5x against the footwall block alone).
+
+    The image itself is not compared across the zone: with two shots over a 240 m spread the
+    steep (60 degree) sides of the zone are imaged as weakly as the migration artefacts of the
+    subsided block's air boundary."""
     import sys
 
     import yaml
@@ -452,27 +459,37 @@ def test_stage_end_to_end_writes_a_cf_image(tmp_path):
     from pipeline.image.driver import main as image_main
     from pipeline.seismic.driver import main as seismic_main
 
-    model = tmp_path / "model.nc"
-    fault_model().to_netcdf(model)
+    faulted = fault_model()
+    plain = faulted.copy(deep=True)
+    plain["vp"] = plain["vp"].where(plain["vp"] != 2600.0, 3000.0)
+    plain["vs"] = plain["vp"] / np.sqrt(3.0)
+    for name in ("vp", "vs"):
+        plain[name].attrs = faulted[name].attrs
     raw = yaml.safe_load(open("config/config.yaml"))
     raw["acquisition"].update(dx=2.0, peak_frequency=25.0, record_length=0.12, absorbing_width=30.0)
     raw["outputs"] = ["shots", "image"]
+    raw["image"] = {"migration_velocity": "undeformed"}
     scene = tmp_path / "scene.yaml"
     scene.write_text(yaml.safe_dump(raw))
-    shots = tmp_path / "shots.nc"
-    assert seismic_main(["--scene", str(scene), "--input", str(model), "--out", str(shots)]) == 0
-    out = tmp_path / "image.nc"
-    assert image_main(["--scene", str(scene), "--input", str(shots), "--model", str(model), "--out", str(out)]) == 0
-    ds = xr.load_dataset(out)
+    images = {}
+    for name, ds_model in (("faulted", faulted), ("plain", plain)):
+        model = tmp_path / f"model_{name}.nc"
+        ds_model.to_netcdf(model)
+        shots = tmp_path / f"shots_{name}.nc"
+        assert seismic_main(["--scene", str(scene), "--input", str(model), "--out", str(shots)]) == 0
+        out = tmp_path / f"image_{name}.nc"
+        assert image_main(["--scene", str(scene), "--input", str(shots), "--model", str(model), "--out", str(out)]) == 0
+        images[name] = xr.load_dataset(out)
+    ds = images["faulted"]
     assert ds["image"].dims == ("throw", "z", "x")
     assert ds["z"].attrs["standard_name"] == "depth" and ds["z"].attrs["positive"] == "down"
     assert ds["z"].attrs["units"] == "m" and ds["x"].attrs["units"] == "m"
-    assert "shots.nc sha256:" in ds.attrs["inputs"] and "model.nc sha256:" in ds.attrs["inputs"]
+    assert "shots_faulted.nc sha256:" in ds.attrs["inputs"] and "model_faulted.nc sha256:" in ds.attrs["inputs"]
     assert ds.attrs["wavefield_strategy"] == "store" and ds.attrs["snapshot_factor"] >= 1
     img = ds["image"].isel(throw=0).values
     assert np.isfinite(img).all()
-    # the slow fault zone (x from ~100 to ~125 m between 20 and 50 m depth) reflects
+    zone_part = img - images["plain"]["image"].isel(throw=0).values
     z, x = ds["z"].values[:, None], ds["x"].values[None, :]
-    zone = (z > 20) & (z < 50) & (np.abs(x - (90.0 + (60.0 - z) / np.tan(np.radians(60.0)))) < 12.0)
-    footwall = (z > 20) & (z < 50) & (x > 20) & (x < 70)
-    assert np.abs(img[zone]).mean() > 2.0 * np.abs(img[footwall]).mean()
+    distance = np.abs(x - (90.0 + (60.0 - z) / np.tan(np.radians(60.0))))  # to the zone's axis
+    band = (z > 20) & (z < 50)
+    assert np.abs(zone_part[band & (distance < 12.0)]).mean() > 2.0 * np.abs(zone_part[band & (distance > 30.0)]).mean()

@@ -254,7 +254,9 @@ class Migrator:
             }
             start = time.perf_counter()
             language = "openmp" if self.nthreads > 1 else "C"
-            self._ops[name] = Operator(builders[name](), language=language, name=f"rtm_{name}_so{self.space_order}")
+            op = Operator(builders[name](), language=language, name=f"rtm_{name}_so{self.space_order}")
+            op.cfunction  # noqa: B018 - JIT compile (or load from Devito's cache) and dlopen, outside the runs
+            self._ops[name] = op
             self.build_seconds[name] = time.perf_counter() - start
         return self._ops[name]
 
