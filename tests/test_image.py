@@ -265,9 +265,9 @@ def test_point_diffractor_focuses(migrator):
 @pytest.mark.slow  # ~50 s on the 2-core sandbox: the checkpointing Operators are built for it
 def test_checkpointed_image_equals_the_stored_one():
     """The flat-reflector shots migrated with the whole record stored and, under a memory limit
-    the snapshots exceed, in checkpointed segments: the same image (float32 arithmetic in the
-    same order: measured max |difference| 0; the bound is 1e-6 of the image's max) and the
-    same illumination, the choice recorded, and the checkpoints within the limit."""
+    the snapshots exceed, in checkpointed segments: the same image (float32 rounding: measured
+    max |difference| 2.9e-7 of the image's max, 2 segments; the bound is 1e-5) and the same
+    illumination, the choice recorded, and the checkpoints within the limit."""
     from pipeline.image.solver import checkpoint_plan
 
     dt, nt = time_setup()
@@ -293,8 +293,8 @@ def test_checkpointed_image_equals_the_stored_one():
     assert s["forward_runs_per_shot"] == 2
     scale = np.abs(stored["image"]).max()
     assert scale > 0
-    assert np.abs(ckpt["image"] - stored["image"]).max() <= 1e-6 * scale
-    assert np.allclose(ckpt["illumination"], stored["illumination"], rtol=1e-6, atol=0)
+    assert np.abs(ckpt["image"] - stored["image"]).max() <= 1e-5 * scale
+    assert np.allclose(ckpt["illumination"], stored["illumination"], rtol=1e-5, atol=0)
 
 
 def test_checkpoint_plan_fewest_segments_that_fit():

@@ -17,8 +17,8 @@ Wavefield strategies (:meth:`Migrator.migrate_shot`):
   forward run is recomputed from its checkpoint, storing that segment's snapshots only, and
   the adjoint run goes back through the segment. Every Operator then runs on a window of
   ``segment`` steps in local time (the sparse data are shifted into it, the wavefields' time
-  buffers moved between windows), so the arithmetic is that of the ``store`` strategy:
-  equal images, for one extra forward run (:func:`checkpoint_plan`).
+  buffers moved between windows), so the arithmetic is that of the ``store`` strategy
+  (equal images to float32 rounding), for one extra forward run (:func:`checkpoint_plan`).
 """
 
 from __future__ import annotations
