@@ -28,7 +28,7 @@ import numpy as np
 import warp as wp
 
 from pipeline.fault import kernels as K
-from pipeline.fault.boundaries import Boundaries
+from pipeline.fault.boundaries import Boundaries, steps_to_slip
 
 wp.config.quiet = True
 
@@ -356,6 +356,7 @@ class DEMEngine:
         arr("active", np.ones(1, np.int32), wp.int32)
         arr("tau_r", np.array([self.tau], self.np_real), real)
         arr("ds_r", np.array([self.boundaries.rate * self.tau], self.np_real), real)
+        arr("ramp_r", np.array([self.ramp_steps], self.np_real), real)  # the loading ramp in steps
         arr("flags", np.zeros(K.N_FLAGS, np.int32), wp.int32)
         arr("energy", np.zeros(n, self.np_real), real)
 
@@ -454,6 +455,7 @@ class DEMEngine:
             step_limit,
             int(moving),
             a["ds_r"],
+            a["ramp_r"],
             real(bnd.rate),
             a["wall_a0"],
             a["wall_b0"],
@@ -505,28 +507,11 @@ class DEMEngine:
             n,
         ]
         forces = [
-            a["x"],
+            *self._contact_inputs(),
             a["v"],
-            a["radius"],
-            a["material"],
-            a["weight"],
-            a["nbr"],
-            a["nbr_count"],
-            a["hist"],
-            a["bond"],
             a["broken"],
-            a["law"],
-            self.n_mat,
-            self.contact_params,
-            a["wall_mask"],
-            a["wall_p0"],
-            a["wall_p1"],
             a["wall_u"],
-            a["wall_flag"],
-            a["wall_hist"],
             a["flags"],
-            a["rid"],
-            self.n_wall,
             a["active"],
             a["tau_r"],
             a["f"],
@@ -538,6 +523,32 @@ class DEMEngine:
             ("bin", k.bin_particles, n, [a["flags"], a["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]),
             ("build", k.build_lists, n + self.n_real, build),
             ("forces", k.forces, n, forces),
+        ]
+
+    def _contact_inputs(self) -> list:
+        """The leading arguments of the contact kernels (``forces``, ``contact_state``):
+        positions, radii, materials, weights, neighbour slots with their history and bonds,
+        the contact law and the boundary segments' state."""
+        a = self._a
+        return [
+            a["x"],
+            a["radius"],
+            a["material"],
+            a["weight"],
+            a["nbr"],
+            a["nbr_count"],
+            a["hist"],
+            a["bond"],
+            a["law"],
+            self.n_mat,
+            self.contact_params,
+            a["wall_mask"],
+            a["wall_p0"],
+            a["wall_p1"],
+            a["wall_flag"],
+            a["wall_hist"],
+            a["rid"],
+            self.n_wall,
         ]
 
     def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
@@ -770,6 +781,15 @@ class DEMEngine:
         return float(self._a["slip"].numpy()[0])
 
     @property
+    def ramp_steps(self) -> float:
+        """Duration of the loading ramp in time steps, ``boundaries.ramp_time / tau`` (0: none)."""
+        return self.boundaries.ramp_time / self.tau
+
+    def steps_to_slip(self, slip: float) -> int:
+        """Fault steps after which the boundary slip first reaches ``slip`` [m] (ramp included)."""
+        return steps_to_slip(slip, self.boundaries.rate * self.tau, self.ramp_steps)
+
+    @property
     def fault_steps(self) -> int:
         """Steps taken with moving boundaries."""
         return int(self._a["clock"].numpy()[0])
@@ -878,40 +898,10 @@ class DEMEngine:
         v = self._velocities_internal()
         return float(0.5 * np.sum(self._external(self.inertial_mass * np.sum(v * v, axis=1))))
 
-    def elastic_energy(self) -> float:
-        """Energy stored in the contact springs (normal and tangential) [J/m]."""
-        a = self._a
-        wp.launch(
-            self.kern.potential_energy,
-            dim=self.n,
-            inputs=[
-                a["x"],
-                a["radius"],
-                a["material"],
-                a["nbr"],
-                a["nbr_count"],
-                a["hist"],
-                a["bond"],
-                a["law"],
-                self.n_mat,
-                self.contact_params,
-                a["wall_mask"],
-                a["wall_p0"],
-                a["wall_p1"],
-                a["wall_flag"],
-                a["wall_hist"],
-                a["rid"],
-                self.n_wall,
-                a["energy"],
-                self.cap,
-                self.n,
-            ],
-            device=self.device,
-        )
-        return float(np.sum(self._external(a["energy"].numpy().astype(np.float64))))
-
-    def force_balance(self) -> ForceBalance:
-        """Equilibrium measure of the current state (see :class:`ForceBalance`)."""
+    def _contact_state(self) -> dict[str, np.ndarray]:
+        """Per-particle contact diagnostics of the current state, in input order (the
+        ``contact_state`` kernel): ``energy``, ``unbalanced``, ``contact_sum`` (float64)
+        and ``contact_count``."""
         a = self._a
         n = self.n
         if "unbalanced" not in a:
@@ -919,27 +909,11 @@ class DEMEngine:
             a["contact_sum"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
             a["contact_count"] = wp.zeros(n, dtype=wp.int32, device=self.device)
         wp.launch(
-            self.kern.contact_stats,
+            self.kern.contact_state,
             dim=n,
             inputs=[
-                a["x"],
-                a["radius"],
-                a["material"],
-                a["weight"],
-                a["nbr"],
-                a["nbr_count"],
-                a["hist"],
-                a["bond"],
-                a["law"],
-                self.n_mat,
-                self.contact_params,
-                a["wall_mask"],
-                a["wall_p0"],
-                a["wall_p1"],
-                a["wall_flag"],
-                a["wall_hist"],
-                a["rid"],
-                self.n_wall,
+                *self._contact_inputs(),
+                a["energy"],
                 a["unbalanced"],
                 a["contact_sum"],
                 a["contact_count"],
@@ -949,11 +923,23 @@ class DEMEngine:
             device=self.device,
         )
         # host sums in input order: the same bits whatever the memory order (reorder)
-        unbalanced = self._external(a["unbalanced"].numpy().astype(np.float64))
-        count = int(np.sum(a["contact_count"].numpy(), dtype=np.int64))
-        total = float(np.sum(self._external(a["contact_sum"].numpy().astype(np.float64))))
+        out = {
+            key: self._external(a[key].numpy().astype(np.float64)) for key in ("energy", "unbalanced", "contact_sum")
+        }
+        out["contact_count"] = a["contact_count"].numpy()
+        return out
+
+    def elastic_energy(self) -> float:
+        """Energy stored in the contact springs (normal and tangential) [J/m]."""
+        return float(np.sum(self._contact_state()["energy"]))
+
+    def force_balance(self) -> ForceBalance:
+        """Equilibrium measure of the current state (see :class:`ForceBalance`)."""
+        state = self._contact_state()
+        count = int(np.sum(state["contact_count"], dtype=np.int64))
+        total = float(np.sum(state["contact_sum"]))
         mean_contact = total / count if count > 0 else 0.0
-        mean_unbalanced = float(np.mean(unbalanced))
+        mean_unbalanced = float(np.mean(state["unbalanced"]))
         ratio = mean_unbalanced / mean_contact if mean_contact > 0 else math.inf
         return ForceBalance(mean_unbalanced, mean_contact, count, ratio)
 
