@@ -39,6 +39,8 @@ SETTINGS = SimpleNamespace(
     illumination_epsilon=0.01,
     direct_wave_mute=True,
     memory_limit=256.0,
+    dx=0.0,
+    shots=0,
 )
 
 
@@ -159,6 +161,30 @@ def test_adjoint_of_demigration_is_the_imaging_condition(migrator):
     assert abs(lhs - rhs) <= 1e-5 * abs(lhs)
 
 
+def test_buoyancy_at_half_nodes_is_the_seismic_stages_inverse_mean_density(migrator):
+    """A density step 1500 -> 3000 kg/m3 between two rows: the half node between them carries
+    1 / mean(rho) = 1/2250 (the seismic stage's averaging), not the mean buoyancy 1/2000
+    (12.5 % apart); away from the step the nodes' own value, and columns (x) untouched."""
+    from pipeline.seismic.solver import half_node_buoyancy
+
+    lay = layout()
+    shape = lay.shape
+    j_step = lay.n_top + 40
+    rho = np.where(np.arange(shape[1])[None, :] < j_step, 1500.0, 3000.0) * np.ones(shape)
+    migrator.set_model(np.full(shape, V0), rho)
+    bz = np.array(migrator.fields.coeffs["bz"].data)
+    bx = np.array(migrator.fields.coeffs["bx"].data)
+    i = shape[0] // 2
+    assert bz[i, j_step - 1] == pytest.approx(1.0 / 2250.0, rel=1e-6)
+    assert abs(bz[i, j_step - 1] - 1.0 / 2000.0) > 0.1 / 2000.0
+    assert bz[i, j_step - 5] == pytest.approx(1.0 / 1500.0, rel=1e-6)
+    assert bz[i, j_step + 5] == pytest.approx(1.0 / 3000.0, rel=1e-6)
+    assert np.allclose(bx[:, lay.n_top :], 1.0 / rho[:, lay.n_top :], rtol=1e-6)
+    # one owner: the arrays are those of the seismic stage's function on the same buoyancy
+    ref_x, ref_z = half_node_buoyancy(migrator.buoyancy)
+    assert np.allclose(bx, ref_x, rtol=1e-6) and np.allclose(bz, ref_z, rtol=1e-6)
+
+
 # -- imaging ---------------------------------------------------------------------------------
 def _central(image: np.ndarray, x_lo: float = 60.0, x_hi: float = 180.0) -> np.ndarray:
     x, _ = grid_xz()
@@ -236,6 +262,58 @@ def test_point_diffractor_focuses(migrator):
     assert energy[far].max() < 0.01 * energy[i, j]
 
 
+@pytest.mark.slow  # ~50 s on the 2-core sandbox: the checkpointing Operators are built for it
+def test_checkpointed_image_equals_the_stored_one():
+    """The flat-reflector shots migrated with the whole record stored and, under a memory limit
+    the snapshots exceed, in checkpointed segments: the same image (float32 rounding: measured
+    max |difference| 2.9e-7 of the image's max, 2 segments; the bound is 1e-5) and the same
+    illumination, the choice recorded, and the checkpoints within the limit."""
+    from pipeline.image.solver import checkpoint_plan
+
+    dt, nt = time_setup()
+    factor = snapshot_factor(dt, F0)
+    full = storage_bytes(layout().shape, nt, factor)
+    least = checkpoint_plan(layout().shape, nt, factor)
+    assert least.bytes < full / 2
+    limit_bytes = (least.bytes + full) / 2
+    plan = checkpoint_plan(layout().shape, nt, factor, limit_bytes)
+    assert plan.segment % factor == 0 and plan.checkpoints >= 2
+    _, d = grid_xz()
+    true = np.where(d > 81.0, V1, V0)
+    stored_migrator = migrator_for(layout(), SO, dt, nt, VMAX, NREC, factor)
+    shots = shots_for(stored_migrator, model(true))
+    mig = model(np.full(true.shape, V0))
+    stored = migrate(mig, shots, layout(), vmax=VMAX, settings=SETTINGS, shot_indices=[1, 2])
+    limit = SimpleNamespace(**{**vars(SETTINGS), "memory_limit": limit_bytes / 2**20})
+    ckpt = migrate(mig, shots, layout(), vmax=VMAX, settings=limit, shot_indices=[1, 2])
+    assert stored["settings"]["wavefield_strategy"] == "store"
+    s = ckpt["settings"]
+    assert s["wavefield_strategy"] == "checkpoint" and s["checkpoints"] == plan.checkpoints
+    assert s["checkpoint_segment_steps"] == plan.segment and s["storage_mib"] <= s["memory_limit_mib"]
+    assert s["forward_runs_per_shot"] == 2
+    scale = np.abs(stored["image"]).max()
+    assert scale > 0
+    assert np.abs(ckpt["image"] - stored["image"]).max() <= 1e-5 * scale
+    assert np.allclose(ckpt["illumination"], stored["illumination"], rtol=1e-5, atol=0)
+
+
+def test_checkpoint_plan_fewest_segments_that_fit():
+    """Without a limit the plan's 2 S + m wavefields are the least over every segment length;
+    with one, it has the fewest segments whose memory fits (brute-force checks)."""
+    from pipeline.image.solver import checkpoint_plan
+
+    for nt, factor in ((620, 10), (2001, 7), (50, 1), (5, 3)):
+        plan = checkpoint_plan((10, 10), nt, factor)
+        options = [(-(-nt // (m * factor)), m) for m in range(1, (nt - 1) // factor + 2)]
+        costs = [2 * s + m for s, m in options]
+        assert plan.bytes == min(costs) * 100 * 4
+        assert plan.checkpoints == -(-nt // plan.segment) and plan.segment == plan.snapshots * factor
+        limit = 1.5 * plan.bytes
+        fit = checkpoint_plan((10, 10), nt, factor, limit)
+        assert fit.bytes <= limit
+        assert fit.checkpoints == min(s for s, m in options if (2 * s + m) * 400 <= limit)
+
+
 # -- small parts -----------------------------------------------------------------------------
 def test_mute_zeroes_until_the_direct_wave_has_passed():
     t = np.linspace(0.0, 0.2, 201)
@@ -244,6 +322,21 @@ def test_mute_zeroes_until_the_direct_wave_has_passed():
     end0 = 1.75 / 25.0
     assert np.all(out[0, t <= end0] == 0.0) and np.all(out[0, t >= end0 + 0.5 / 25.0] == 1.0)
     assert np.all(out[1, t <= end0 + 0.05] == 0.0)
+
+
+def test_shot_selection_and_time_decimation():
+    from pipeline.image.driver import select_shots, time_decimation
+
+    assert select_shots(4, 0) == [0, 1, 2, 3] and select_shots(4, 2) == [1, 3] and select_shots(5, 1) == [2]
+    assert select_shots(7, 7) == list(range(7))
+    with pytest.raises(ValueError, match="image.shots = 5"):
+        select_shots(4, 5)
+    # on the data's own grid the data's step; on a 4x coarser grid ~4x larger, within the band's limit
+    dt = choose_dt(1.0, 3000.0, 4)
+    assert time_decimation(dt, 1.0, 3000.0, 4, 40.0) == 1
+    k = time_decimation(dt, 4.0, 3000.0, 4, 40.0)
+    assert k in (3, 4) and k * dt <= choose_dt(4.0, 3000.0, 4) and k * dt <= 1.0 / (4 * 100.0)
+    assert time_decimation(dt, 4.0, 3000.0, 4, 400.0) == 1  # a 1000 Hz band: every sample
 
 
 def test_storage_estimate():
@@ -301,6 +394,7 @@ def test_stage_refuses_a_wavefield_above_the_memory_limit(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and not out.exists()
     assert len(err) == 1 and "image.memory_limit" in err[0] and "MiB" in err[0]
+    assert "checkpointing it" in err[0]  # the refusal comes only once checkpoints do not fit either
 
 
 def test_stage_refuses_shots_without_pressure(tmp_path, capsys):
@@ -347,7 +441,14 @@ def test_image_fault_metrics_recover_an_offset_reflector_set():
 @pytest.mark.slow
 def test_stage_end_to_end_writes_a_cf_image(tmp_path):
     """seismic -> image on the faulted test model: image.nc over (throw, z, x), CF depth axis,
-    provenance of both inputs, finite values, and the fault zone brighter than the footwall."""
+    provenance of both inputs, finite values; and the fault zone's own part of the image (the
+    image minus that of the same model without the slow zone, both migrated in the undeformed
+    layers) lies along the zone: its mean |value| within 12 m of the zone's axis is more than
+    twice that farther than 30 m (measured 3.1x; 2.5x against the footwall block alone).
+
+    The image itself is not compared across the zone: with two shots over a 240 m spread the
+    steep (60 degree) sides of the zone are imaged as weakly as the migration artefacts of the
+    subsided block's air boundary."""
     import sys
 
     import yaml
@@ -358,27 +459,37 @@ def test_stage_end_to_end_writes_a_cf_image(tmp_path):
     from pipeline.image.driver import main as image_main
     from pipeline.seismic.driver import main as seismic_main
 
-    model = tmp_path / "model.nc"
-    fault_model().to_netcdf(model)
+    faulted = fault_model()
+    plain = faulted.copy(deep=True)
+    plain["vp"] = plain["vp"].where(plain["vp"] != 2600.0, 3000.0)
+    plain["vs"] = plain["vp"] / np.sqrt(3.0)
+    for name in ("vp", "vs"):
+        plain[name].attrs = faulted[name].attrs
     raw = yaml.safe_load(open("config/config.yaml"))
     raw["acquisition"].update(dx=2.0, peak_frequency=25.0, record_length=0.12, absorbing_width=30.0)
     raw["outputs"] = ["shots", "image"]
+    raw["image"] = {"migration_velocity": "undeformed"}
     scene = tmp_path / "scene.yaml"
     scene.write_text(yaml.safe_dump(raw))
-    shots = tmp_path / "shots.nc"
-    assert seismic_main(["--scene", str(scene), "--input", str(model), "--out", str(shots)]) == 0
-    out = tmp_path / "image.nc"
-    assert image_main(["--scene", str(scene), "--input", str(shots), "--model", str(model), "--out", str(out)]) == 0
-    ds = xr.load_dataset(out)
+    images = {}
+    for name, ds_model in (("faulted", faulted), ("plain", plain)):
+        model = tmp_path / f"model_{name}.nc"
+        ds_model.to_netcdf(model)
+        shots = tmp_path / f"shots_{name}.nc"
+        assert seismic_main(["--scene", str(scene), "--input", str(model), "--out", str(shots)]) == 0
+        out = tmp_path / f"image_{name}.nc"
+        assert image_main(["--scene", str(scene), "--input", str(shots), "--model", str(model), "--out", str(out)]) == 0
+        images[name] = xr.load_dataset(out)
+    ds = images["faulted"]
     assert ds["image"].dims == ("throw", "z", "x")
     assert ds["z"].attrs["standard_name"] == "depth" and ds["z"].attrs["positive"] == "down"
     assert ds["z"].attrs["units"] == "m" and ds["x"].attrs["units"] == "m"
-    assert "shots.nc sha256:" in ds.attrs["inputs"] and "model.nc sha256:" in ds.attrs["inputs"]
+    assert "shots_faulted.nc sha256:" in ds.attrs["inputs"] and "model_faulted.nc sha256:" in ds.attrs["inputs"]
     assert ds.attrs["wavefield_strategy"] == "store" and ds.attrs["snapshot_factor"] >= 1
     img = ds["image"].isel(throw=0).values
     assert np.isfinite(img).all()
-    # the slow fault zone (x from ~100 to ~125 m between 20 and 50 m depth) reflects
+    zone_part = img - images["plain"]["image"].isel(throw=0).values
     z, x = ds["z"].values[:, None], ds["x"].values[None, :]
-    zone = (z > 20) & (z < 50) & (np.abs(x - (90.0 + (60.0 - z) / np.tan(np.radians(60.0)))) < 12.0)
-    footwall = (z > 20) & (z < 50) & (x > 20) & (x < 70)
-    assert np.abs(img[zone]).mean() > 2.0 * np.abs(img[footwall]).mean()
+    distance = np.abs(x - (90.0 + (60.0 - z) / np.tan(np.radians(60.0))))  # to the zone's axis
+    band = (z > 20) & (z < 50)
+    assert np.abs(zone_part[band & (distance < 12.0)]).mean() > 2.0 * np.abs(zone_part[band & (distance > 30.0)]).mean()

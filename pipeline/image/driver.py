@@ -9,14 +9,18 @@ to the stack (:func:`phase_filter`); divide by the
 stacked source illumination, optionally apply a Laplacian filter; write ``image.nc`` over
 the region of interest with depth below the initial free surface as ``z``.
 
-The source wavefield is stored in memory when it fits ``image.memory_limit``; a larger
-setup is refused before any work with the size it would need (no checkpointing).
+Wavefield strategy, chosen by memory before any work: the source wavefield's snapshots of
+the whole record are stored when they fit ``image.memory_limit``; otherwise the record is
+migrated in checkpointed segments (:func:`pipeline.image.solver.checkpoint_plan`: the fewest
+segments that fit, one more forward run, the same image); a setup whose checkpoints do not fit either is refused with
+both sizes. The choice and its parameters are attributes of ``image.nc``.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -25,10 +29,11 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from pipeline.image.solver import Migrator, snapshot_factor, storage_bytes
+from pipeline.image.solver import Migrator, checkpoint_plan, snapshot_factor, storage_bytes
+from pipeline.seismic.analytic import ricker_upper_frequency
 from pipeline.seismic.driver import scene_vmax, select_model
-from pipeline.seismic.model import FDModel, resample_model
-from pipeline.seismic.solver import GridLayout
+from pipeline.seismic.model import FDModel, resample_selection
+from pipeline.seismic.solver import GridLayout, choose_dt
 
 log = logging.getLogger("pipeline.image")
 
@@ -38,6 +43,8 @@ __all__ = [
     "mute_direct_wave",
     "laplacian_filter",
     "migrate",
+    "time_decimation",
+    "select_shots",
     "phase_filter",
     "migrator_for",
     "read_shots",
@@ -176,6 +183,33 @@ def laplacian_filter(image: np.ndarray, dx: float) -> np.ndarray:
     return -lap / dx**2
 
 
+def time_decimation(dt: float, dx: float, vmax: float, space_order: int, f0: float) -> int:
+    """Every how many data samples the migration steps on a grid of spacing ``dx``.
+
+    The largest ``k`` with ``k dt`` within the time step the seismic stage would choose on
+    that grid (:func:`pipeline.seismic.solver.choose_dt`) and within ``1 / (4 f_max)`` (twice
+    the Nyquist rate of the Ricker band, ``f_max = 2.5 f0``), so that taking every ``k``-th
+    sample keeps the band; 1 on the data's own grid.
+    """
+    limit = min(choose_dt(dx, vmax, space_order), 1.0 / (4.0 * ricker_upper_frequency(f0)))
+    return max(1, int(math.floor(limit / dt + 1e-9)))
+
+
+def select_shots(available: int, wanted: int) -> list[int]:
+    """``wanted`` shots evenly spread over ``available`` (0: all): ``floor((i + 1/2) n / wanted)``.
+
+    Raises
+    ------
+    ValueError
+        More shots wanted than there are.
+    """
+    if wanted == 0:
+        return list(range(available))
+    if wanted > available:
+        raise ValueError(f"image.shots = {wanted} exceeds the {available} shots of the data")
+    return [int(math.floor((i + 0.5) * available / wanted)) for i in range(wanted)]
+
+
 def migrate(
     mig: FDModel,
     shots: xr.Dataset,
@@ -203,7 +237,7 @@ def migrate(
     nthreads : int
         OpenMP threads.
     shot_indices : sequence of int, optional
-        Shots to migrate (default all).
+        Shots to migrate (default :func:`select_shots` of ``settings.shots``).
 
     Returns
     -------
@@ -219,31 +253,39 @@ def migrate(
     comps = [str(c) for c in shots["component"].values]
     if "pressure" not in comps:
         raise ValueError(f"component 'pressure' is missing (have {comps})")
-    traces = np.asarray(shots["traces"].values[:, comps.index("pressure")], dtype=float)
-    t_axis = np.asarray(shots["time"].values, dtype=float)
-    nt = t_axis.size
-    dt = float(shots.attrs["dt"])
+    data_dt = float(shots.attrs["dt"])
     f0 = float(shots.attrs["peak_frequency"])
     so = int(shots.attrs["space_order"])
+    step = time_decimation(data_dt, layout.dx, vmax, so, f0)
+    traces = np.asarray(shots["traces"].values[:, comps.index("pressure"), :, ::step], dtype=float)
+    t_axis = np.asarray(shots["time"].values, dtype=float)[::step]
+    nt = t_axis.size
+    dt = data_dt * step
     factor = snapshot_factor(dt, f0)
     need = storage_bytes(layout.shape, nt, factor)
     limit = float(settings.memory_limit) * 2**20
-    if need > limit:
+    plan = checkpoint_plan(layout.shape, nt, factor, limit)
+    if need <= limit:
+        segment, held = None, need
+    elif plan.bytes <= limit:
+        segment, held = plan.segment, plan.bytes
+    else:
         raise StorageLimitError(
             f"storing the source wavefield needs {need / 2**20:.1f} MiB "
-            f"({(nt - 1) // factor + 1} snapshots of {layout.shape[0]} x {layout.shape[1]} nodes) "
-            f"> image.memory_limit = {settings.memory_limit:g} MiB; raise the limit, coarsen "
-            f"acquisition.dx or shorten record_length"
+            f"({(nt - 1) // factor + 1} snapshots of {layout.shape[0]} x {layout.shape[1]} nodes) and "
+            f"checkpointing it {plan.bytes / 2**20:.1f} MiB ({plan.checkpoints} checkpoints, "
+            f"{plan.snapshots} snapshots per segment) > image.memory_limit = {settings.memory_limit:g} MiB; "
+            f"raise the limit, coarsen acquisition.dx or shorten record_length"
         )
     sx = np.asarray(shots["source_x"].values, dtype=float)
     sd = np.asarray(shots["source_depth"].values, dtype=float)
     rec_xz = np.column_stack([shots["receiver_x"].values, shots["receiver_depth"].values]).astype(float)
-    wavelet = np.asarray(shots["wavelet"].values, dtype=float)
-    migrator = migrator_for(layout, so, dt, nt, vmax, rec_xz.shape[0], factor, nthreads)
+    wavelet = np.asarray(shots["wavelet"].values, dtype=float)[::step]
+    migrator = migrator_for(layout, so, dt, nt, vmax, rec_xz.shape[0], factor, nthreads, segment)
     migrator.set_model(layout.pad(mig.vp), layout.pad(mig.rho))
     migrator.reset_images()
     steps0 = migrator.steps
-    indices = range(sx.size) if shot_indices is None else list(shot_indices)
+    indices = select_shots(sx.size, int(settings.shots)) if shot_indices is None else list(shot_indices)
     lay = layout
     migrator.operator("forward")  # built (or loaded from Devito's cache) before the clock starts
     migrator.operator("adjoint")
@@ -260,8 +302,7 @@ def migrate(
             data = mute_direct_wave(data, t_axis, dist, v_src, f0)
             muted += 1
         src = (sx[k], sd[k])
-        migrator.forward(src, migrator.point_source(src, wavelet))
-        migrator.adjoint(rec_xz, data)
+        migrator.migrate_shot(src, migrator.point_source(src, wavelet), rec_xz, data)
         log.info("shot %d/%d at x = %.1f m migrated: %.2f s", k + 1, sx.size, sx[k], time.perf_counter() - t0)
     wall = time.perf_counter() - t_start
     raw = migrator.image
@@ -288,13 +329,28 @@ def migrate(
         "mute_rule": f"0 before distance / v_source + {MUTE_PERIODS:g} / f0, cosine taper over "
         f"{MUTE_TAPER_PERIODS:g} / f0",
         "shots_migrated": len(list(indices)),
+        "shots_available": int(sx.size),
+        "shot_indices": " ".join(str(k) for k in indices),
+        "image_dx": lay.dx,
+        "data_dx": float(shots.attrs.get("dx", lay.dx)),
+        "data_dt": data_dt,
+        "time_decimation": step,
         "shots_muted": muted,
-        "wavefield_strategy": "store",
-        "wavefield_strategy_note": "source wavefield stored in memory every snapshot_factor steps "
-        "(chosen because it fits memory_limit; larger setups are refused, no checkpointing)",
+        "wavefield_strategy": migrator.strategy,
+        "wavefield_strategy_note": (
+            "source wavefield snapshots of the whole record stored in memory (they fit memory_limit)"
+            if segment is None
+            else "checkpointed: the whole record's snapshots exceed memory_limit; the record is cut into "
+            "segments, the forward run recomputed segment by segment from checkpoints of two time levels"
+        ),
         "snapshot_factor": factor,
         "snapshots": (nt - 1) // factor + 1,
-        "storage_mib": need / 2**20,
+        "storage_mib": held / 2**20,
+        "full_storage_mib": need / 2**20,
+        "checkpoint_storage_mib": plan.bytes / 2**20,
+        "checkpoint_segment_steps": plan.segment if segment is not None else 0,
+        "checkpoints": plan.checkpoints if segment is not None else 0,
+        "forward_runs_per_shot": 1 if segment is None else 2,
         "memory_limit_mib": float(settings.memory_limit),
         "absorbing": "sponge d0 (s/L)^2, d0 = 3 v_max ln(1/R) / (2 L)",
         "sponge_reflection": migrator.sponge_reflection,
@@ -333,12 +389,20 @@ _MIGRATORS: dict[tuple, Migrator] = {}
 
 
 def migrator_for(
-    layout: GridLayout, space_order: int, dt: float, nt: int, vmax: float, nrec: int, factor: int, nthreads: int = 1
+    layout: GridLayout,
+    space_order: int,
+    dt: float,
+    nt: int,
+    vmax: float,
+    nrec: int,
+    factor: int,
+    nthreads: int = 1,
+    segment: int | None = None,
 ) -> Migrator:
     """The process's :class:`Migrator` of one configuration (its Operators compile once)."""
-    key = (layout, space_order, dt, nt, vmax, nrec, factor, nthreads)
+    key = (layout, space_order, dt, nt, vmax, nrec, factor, nthreads, segment)
     if key not in _MIGRATORS:
-        _MIGRATORS[key] = Migrator(layout, space_order, dt, nt, vmax, nrec, factor, nthreads)
+        _MIGRATORS[key] = Migrator(layout, space_order, dt, nt, vmax, nrec, factor, nthreads, segment=segment)
     return _MIGRATORS[key]
 
 
@@ -447,20 +511,16 @@ def run(args: argparse.Namespace) -> Path:
     shots = read_shots(args.input)
     throw = float(shots.attrs["throw"]) if "throw" in shots.attrs else None
     sel, throw = select_model(args.model, throw)
-    dx = float(shots.attrs["dx"])
-    try:
-        fdm = resample_model(
-            sel["vp"].values,
-            sel["vs"].values,
-            sel["rho"].values,
-            sel["x"].values,
-            sel["z"].values,
-            scene.domain.height,
-            dx,
+    settings = scene.image
+    dx = float(settings.dx) if settings.dx > 0 else float(shots.attrs["dx"])
+    if settings.shots > shots.sizes["shot"]:
+        raise ConfigError(
+            f"{args.scene}: image.shots: {settings.shots} > the {shots.sizes['shot']} shots of {args.input}"
         )
+    try:
+        fdm = resample_selection(sel, scene.domain.height, dx)
     except ValueError as exc:
         raise InputError(f"{args.model}: {exc}") from None
-    settings = scene.image
     if settings.migration_velocity == "undeformed":
         mig = undeformed_model(scene, fdm)
     else:
@@ -492,10 +552,11 @@ def run(args: argparse.Namespace) -> Path:
     )
     s = result["settings"]
     log.info(
-        "%d shots, %s migration model, factor %d (%.1f MiB stored), %.1f s, %.3g Mpt/s -> %s",
+        "%d shots, %s migration model, factor %d, %s (%.1f MiB held), %.1f s, %.3g Mpt/s -> %s",
         s["shots_migrated"],
         s["migration_velocity"],
         s["snapshot_factor"],
+        s["wavefield_strategy"],
         s["storage_mib"],
         s["wall_seconds"],
         s["grid_point_updates"] / max(s["wall_seconds"], 1e-9) / 1e6,
