@@ -34,6 +34,7 @@ include: "workflow/rules/fault_batch.smk"  # before fault.smk: it names the file
 include: "workflow/rules/fault.smk"
 include: "workflow/rules/grid.smk"
 include: "workflow/rules/rockphys.smk"
+include: "workflow/rules/seismic_batch.smk"  # before seismic.smk: it names the files it writes
 include: "workflow/rules/seismic.smk"
 include: "workflow/rules/image.smk"
 include: "workflow/rules/vtk.smk"

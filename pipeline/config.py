@@ -187,6 +187,7 @@ class Acquisition:
     min_points_per_wavelength: float
     absorbing_width: float
     top: str
+    realizations_per_process: int  # workflow job grouping only (no result depends on it)
 
 
 @dataclass(frozen=True)
@@ -845,6 +846,7 @@ def _build(raw: dict[str, Any]) -> Scene:
             min_points_per_wavelength=a["min_points_per_wavelength"],
             absorbing_width=a["absorbing_width"],
             top=a["top"],
+            realizations_per_process=a["realizations_per_process"],
         )
     rp = raw["rockphys"]
     ens = raw["ensemble"]

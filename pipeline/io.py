@@ -529,9 +529,10 @@ def section_sha256(scene: Scene, section: str) -> str:
 
     A section the scene lacks hashes as JSON ``null``.
     """
-    from pipeline.stages import lookup
+    from pipeline.stages import depended_value
 
-    node = lookup(scene.raw, section)  # dotted path; "*" components and "*" (the whole scene) allowed
+    # dotted path; "*" components and "*" (the whole scene) allowed; job-grouping keys left out
+    node = depended_value(scene.raw, section)
     text = json.dumps(_canonical(node), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -622,8 +623,9 @@ def check_scene_sections(path: str | Path, ds: xr.Dataset, scene: Scene) -> None
 
 
 # ------------------------------------------------------------------ data digest
-#: Global attributes that change between identical runs (times, wall clocks): not hashed.
-VOLATILE_ATTRIBUTES = ("history", "created")
+#: Global attributes that change between identical runs (times, wall clocks, how the seismic
+#: stage got its Operator and how many realizations its process ran): not hashed.
+VOLATILE_ATTRIBUTES = ("history", "created", "operator_source", "seismic_batch_size")
 
 
 def is_volatile_attribute(name: str) -> bool:

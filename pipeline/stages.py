@@ -18,6 +18,7 @@ Adding a stage: one :class:`Stage` entry in :data:`STAGES` (in chain order) and 
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib
 import importlib.util
@@ -35,6 +36,10 @@ if TYPE_CHECKING:
 
 #: Key path that stands for "the whole scene" in :attr:`Stage.reads`.
 WHOLE_SCENE = "*"
+#: Key paths that only group a stage's jobs and never change a result: left out of every
+#: slice (:func:`slice_of`) and section digest (:func:`pipeline.io.section_sha256`), so that
+#: regrouping re-runs nothing and refuses no file.
+JOB_GROUPING_KEYS: tuple[str, ...] = ("acquisition.realizations_per_process",)
 
 
 @dataclass(frozen=True)
@@ -314,6 +319,25 @@ def lookup(raw: Any, path: str) -> Any:
     return lookup(raw[key], rest) if rest else raw[key]
 
 
+def depended_value(raw: Any, path: str) -> Any:
+    """:func:`lookup` less the :data:`JOB_GROUPING_KEYS` inside ``path`` (what a result can depend on)."""
+    node = lookup(raw, path)
+    inner = [k for k in JOB_GROUPING_KEYS if path == WHOLE_SCENE or k.startswith(f"{path}.")]
+    if path in JOB_GROUPING_KEYS:
+        return None
+    if not inner or not isinstance(node, Mapping):
+        return node
+    node = copy.deepcopy(dict(node))
+    for key in inner:
+        parts = key.split(".") if path == WHOLE_SCENE else key[len(path) + 1 :].split(".")
+        parent = node
+        for part in parts[:-1]:
+            parent = parent.get(part) if isinstance(parent, Mapping) else None
+        if isinstance(parent, dict):
+            parent.pop(parts[-1], None)
+    return node
+
+
 def _module_files(module: str) -> list[Path]:
     spec = importlib.util.find_spec(module)
     if spec is None or spec.origin is None:
@@ -350,7 +374,7 @@ def slice_of(scene: Scene, name: str, realization: int | None = None) -> dict[st
             raise ValueError(f"stage {name!r} runs per realization: give the realization")
         out["realization"] = int(realization)
         out["seed"] = int(scene.seed_of(realization))
-    out["sections"] = {p: lookup(scene.raw, p) for p in sections_read(name, True, scene)}
+    out["sections"] = {p: depended_value(scene.raw, p) for p in sections_read(name, True, scene)}
     out["code"] = {n: code_version(n) for n in chain_to(name, scene)}
     return out
 

@@ -24,6 +24,7 @@ import logging
 import os
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,18 @@ from pipeline.seismic.solver import (
 
 log = logging.getLogger("pipeline.seismic")
 
-__all__ = ["check_model_values", "main", "run", "select_model", "scene_vmax", "simulate", "shots_dataset"]
+__all__ = [
+    "ModelInput",
+    "check_model_values",
+    "main",
+    "read_model",
+    "run",
+    "run_batch",
+    "scene_vmax",
+    "select_model",
+    "shots_dataset",
+    "simulate",
+]
 
 _SOLVERS: dict[tuple, Solver] = {}
 
@@ -362,21 +374,33 @@ def shots_dataset(result: dict, throw: float | None = None) -> xr.Dataset:
     return ds
 
 
-def run(args: argparse.Namespace) -> Path:
-    """Do the stage's work for parsed arguments (see :func:`main`)."""
-    stage_start = time.perf_counter()
-    from devito import configuration
+@dataclass(frozen=True)
+class ModelInput:
+    """One realization's model, read and checked: the FD model and its provenance."""
 
-    from pipeline.config import ConfigError, load_scene
-    from pipeline.io import InputError, write_dataset
+    path: Path
+    fdm: FDModel
+    throw: float
+    realization: int | None
+    seed: int | None
 
-    configuration["log-level"] = "WARNING"
-    scene = load_scene(args.scene)
+
+def read_model(path: str | Path, scene, throw: float | None = None, realization: int | None = None) -> ModelInput:
+    """Read, check and resample one ``model.nc`` for the scene's acquisition.
+
+    The provenance (realization, seed) comes from the file's attributes; ``realization``
+    overrides the file's index (its seed is then kept only if the file is that realization's).
+
+    Raises
+    ------
+    InputError
+        Bad variables or values, naming the file.
+    """
+    from pipeline.io import InputError
+
+    sel, throw = select_model(path, throw)
+    check_model_values(path, sel, scene)
     acq = scene.acquisition
-    if acq is None:
-        raise ConfigError(f"{args.scene}: acquisition: required by the seismic stage")
-    sel, throw = select_model(args.input, args.throw)
-    check_model_values(args.input, sel, scene)
     try:
         fdm = resample_model(
             sel["vp"].values,
@@ -388,38 +412,66 @@ def run(args: argparse.Namespace) -> Path:
             acq.dx,
         )
     except ValueError as exc:
-        raise InputError(f"{args.input}: {exc}") from None
-    nthreads = args.threads or int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
+        raise InputError(f"{path}: {exc}") from None
+    attrs, seed = sel.attrs, None
+    if realization is None and "realization" in attrs:
+        realization = int(attrs["realization"])
+    if "seed" in attrs and realization == attrs.get("realization"):
+        seed = int(attrs["seed"])
+    return ModelInput(Path(path), fdm, throw, realization, seed)
+
+
+def scene_for_seismic(scene_path: str | Path):
+    """The scene of ``--scene``, refused in one line when it has no ``acquisition``."""
+    from pipeline.config import ConfigError, load_scene
+
+    scene = load_scene(scene_path)
+    if scene.acquisition is None:
+        raise ConfigError(f"{scene_path}: acquisition: required by the seismic stage")
+    return scene
+
+
+def model_shots(
+    model: ModelInput, scene, *, nthreads: int, allow_coarse: bool, cache: OperatorCache | None, started: float
+) -> xr.Dataset:
+    """Every shot of the scene's acquisition on one model, as the ``shots.nc`` dataset.
+
+    ``started`` (a :func:`time.perf_counter` value) starts the ``stage_seconds`` it records.
+    """
+    from pipeline.config import ConfigError
+
     try:
         result = simulate(
-            fdm,
-            acq,
+            model.fdm,
+            scene.acquisition,
             nthreads=nthreads,
-            allow_coarse=args.allow_coarse,
+            allow_coarse=allow_coarse,
             vmax=scene_vmax(scene),
-            cache=OperatorCache.default(),
+            cache=cache,
         )
     except DispersionError as exc:
         raise ConfigError(f"acquisition.dx: {exc}") from None
     except ValueError as exc:
         raise ConfigError(f"acquisition: {exc}") from None
     # everything of this stage but writing the file (import of the stage's modules included)
-    result["settings"]["stage_seconds"] = time.perf_counter() - stage_start
-    ds = shots_dataset(result, throw)
-    realization, seed = getattr(args, "realization", None), None
-    with xr.open_dataset(args.input) as model_attrs:  # provenance carried down the chain
-        if realization is None and "realization" in model_attrs.attrs:
-            realization = int(model_attrs.attrs["realization"])
-        if "seed" in model_attrs.attrs and realization == model_attrs.attrs.get("realization"):
-            seed = int(model_attrs.attrs["seed"])
-    out = write_dataset(
-        ds, args.out, stage="seismic", scene=scene, realization=realization, seed=seed, inputs=[args.input]
-    )
-    if args.segy:
-        from pipeline.seismic.segy import write_segy
+    result["settings"]["stage_seconds"] = time.perf_counter() - started
+    return shots_dataset(result, model.throw)
 
-        write_segy(ds, args.segy)
-    s = result["settings"]
+
+def write_shots(ds: xr.Dataset, model: ModelInput, scene, out: str | Path) -> Path:
+    """Write one realization's ``shots.nc`` with its provenance and log its figures."""
+    from pipeline.io import write_dataset
+
+    out = write_dataset(
+        ds,
+        out,
+        stage="seismic",
+        scene=scene,
+        realization=model.realization,
+        seed=model.seed,
+        inputs=[model.path],
+    )
+    s = ds.attrs
     log.info(
         "%s so%d dx=%g m dt=%.3g s nt=%d, %d shots: operator %.2f s (%.3g Mpt/s, %d thread(s)), "
         "operator %s (build %.2f s, compile %.2f s, cache load %.2f s), stage %.2f s -> %s",
@@ -428,7 +480,7 @@ def run(args: argparse.Namespace) -> Path:
         s["dx"],
         s["dt"],
         s["nt"],
-        len(result["source_x"]),
+        ds.sizes["shot"],
         s["operator_seconds"],
         s["grid_point_updates"] / max(s["operator_seconds"], 1e-9) / 1e6,
         s["nthreads"],
@@ -442,6 +494,105 @@ def run(args: argparse.Namespace) -> Path:
     return out
 
 
+def _quiet_devito() -> None:
+    from devito import configuration
+
+    configuration["log-level"] = "WARNING"
+
+
+def thread_count(threads: int) -> int:
+    """OpenMP threads of the Operator: ``--threads``, else ``OMP_NUM_THREADS``, else 1."""
+    return threads or int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
+
+
+def run(args: argparse.Namespace) -> Path:
+    """Do the stage's work for parsed arguments (see :func:`main`)."""
+    stage_start = time.perf_counter()
+    _quiet_devito()
+    scene = scene_for_seismic(args.scene)
+    model = read_model(args.input, scene, args.throw, getattr(args, "realization", None))
+    ds = model_shots(
+        model,
+        scene,
+        nthreads=thread_count(args.threads),
+        allow_coarse=args.allow_coarse,
+        cache=OperatorCache.default(),
+        started=stage_start,
+    )
+    out = write_shots(ds, model, scene, args.out)
+    if args.segy:
+        from pipeline.seismic.segy import write_segy
+
+        write_segy(ds, args.segy)
+    return out
+
+
+def run_batch(
+    scene_path: str | Path,
+    input_paths: Sequence[str | Path],
+    out_paths: Sequence[str | Path],
+    *,
+    realizations: Sequence[int] | None = None,
+    throw: float | None = None,
+    threads: int = 0,
+    allow_coarse: bool = False,
+) -> list[Path]:
+    """The seismic stage for several realizations of one scene in one process.
+
+    The scene is read, and the solver built (or loaded from the operator cache), once; each
+    realization's ``shots.nc`` holds the same data, bit for bit, as its run alone
+    (:func:`run`). Every model is read and checked before the first shot, so bad input
+    fails before any work; the files are written one by one, each complete when it appears.
+
+    Each file's ``stage_seconds`` is the batch's time since the previous file was written
+    (the first: since the batch started), so the files' values sum to the batch's stage
+    time; ``seismic_batch_size`` records the number of realizations of the batch.
+
+    Parameters
+    ----------
+    scene_path : path
+        Scene YAML (the same for every realization).
+    input_paths, out_paths : sequence of path
+        One ``model.nc`` and one ``shots.nc`` per realization, in the same order.
+    realizations : sequence of int, optional
+        Realization indices (provenance); default the files' own.
+    throw, threads, allow_coarse
+        As the single run's ``--throw``, ``--threads``, ``--allow-coarse``.
+
+    Returns
+    -------
+    list of Path
+        The written files.
+    """
+    from pipeline.config import ConfigError
+    from pipeline.io import InputError, OutputError, check_output_path
+
+    started = time.perf_counter()
+    _quiet_devito()
+    if len(input_paths) != len(out_paths) or not input_paths:
+        raise ConfigError(f"--input names {len(input_paths)} model files but --out {len(out_paths)} outputs")
+    if realizations is not None and len(realizations) != len(input_paths):
+        raise ConfigError(f"--realization names {len(realizations)} indices but --input {len(input_paths)} files")
+    if len({Path(p).resolve() for p in out_paths}) != len(out_paths):
+        raise ConfigError("--out: the same output file is named twice")
+    for out in out_paths:
+        try:
+            check_output_path(out)
+        except OutputError as exc:
+            raise InputError(f"--out {exc}") from None
+    scene = scene_for_seismic(scene_path)
+    indices = list(realizations) if realizations is not None else [None] * len(input_paths)
+    models = [read_model(p, scene, throw, k) for p, k in zip(input_paths, indices, strict=True)]
+    nthreads, cache = thread_count(threads), OperatorCache.default()
+    written = []
+    for model, out in zip(models, out_paths, strict=True):
+        ds = model_shots(model, scene, nthreads=nthreads, allow_coarse=allow_coarse, cache=cache, started=started)
+        ds.attrs["seismic_batch_size"] = len(models)
+        written.append(write_shots(ds, model, scene, out))
+        started = time.perf_counter()
+    return written
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The stage's argument parser."""
     from pipeline.cli import stage_parser
@@ -449,18 +600,57 @@ def build_parser() -> argparse.ArgumentParser:
     parser = stage_parser("seismic", "Forward seismic modelling (Devito) of a model.nc: shots.nc, SEG-Y.")
     parser.add_argument("--input", required=True, help="model.nc of the rockphys stage")
     parser.add_argument("--segy", metavar="DIR", help="also write one SEG-Y file per shot and component")
-    parser.add_argument("--throw", type=float, help="throw to model [m] (default: the largest)")
-    parser.add_argument("--allow-coarse", action="store_true", help="run below min_points_per_wavelength")
-    parser.add_argument("--threads", type=int, default=0, help="OpenMP threads (default OMP_NUM_THREADS or 1)")
+    _common_options(parser)
     parser.add_argument("--realization", type=int, help="realization index (provenance)")
     return parser
 
 
+def _common_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--throw", type=float, help="throw to model [m] (default: the largest)")
+    parser.add_argument("--allow-coarse", action="store_true", help="run below min_points_per_wavelength")
+    parser.add_argument("--threads", type=int, default=0, help="OpenMP threads (default OMP_NUM_THREADS or 1)")
+
+
+def build_batch_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m pipeline.seismic --batch``."""
+    parser = argparse.ArgumentParser(
+        prog="pipeline.seismic --batch",
+        description="Forward seismic modelling of several model.nc files of one scene in one process.",
+    )
+    parser.add_argument("--scene", required=True, help="scene YAML file")
+    parser.add_argument("--input", required=True, nargs="+", help="model.nc files (one per realization)")
+    parser.add_argument("--out", required=True, nargs="+", help="shots.nc files, in the order of --input")
+    parser.add_argument("--realization", type=int, nargs="+", help="realization indices (provenance)")
+    _common_options(parser)
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m pipeline.seismic --scene S --input model.nc --out shots.nc``."""
+    """Entry point: ``python -m pipeline.seismic --scene S --input model.nc --out shots.nc``.
+
+    With ``--batch`` (anywhere), several ``--input`` and ``--out`` files are run in one
+    process (:func:`run_batch`).
+    """
+    import sys
+
     from pipeline.cli import stage_entry
 
-    return stage_entry(run, build_parser(), argv)
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if "--batch" in args_list:
+
+        def batch(args: argparse.Namespace) -> list[Path]:
+            return run_batch(
+                args.scene,
+                args.input,
+                args.out,
+                realizations=args.realization,
+                throw=args.throw,
+                threads=args.threads,
+                allow_coarse=args.allow_coarse,
+            )
+
+        return stage_entry(batch, build_batch_parser(), [a for a in args_list if a != "--batch"])
+    return stage_entry(run, build_parser(), args_list)
 
 
 if __name__ == "__main__":  # pragma: no cover

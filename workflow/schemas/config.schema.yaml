@@ -233,6 +233,17 @@ properties:
       min_points_per_wavelength: {$ref: "#/$defs/positive", maximum: 1000.0, default: 6.0}
       absorbing_width: {$ref: "#/$defs/nonnegative", maximum: 1.0e+6, default: 40.0}
       top: {enum: [free_surface, absorbing], default: free_surface}
+      realizations_per_process:
+        type: integer
+        minimum: 1
+        maximum: 4096
+        default: 8
+        description: >-
+          the workflow runs the seismic stage for groups of this many consecutive realizations
+          in one process (python -m pipeline.seismic --batch), which reads the scene and loads
+          the solver once for the group; every shots.nc holds the same data, bit for bit, as
+          the realization's run alone. 1: one process per realization. It groups jobs only:
+          no result depends on it, and changing it re-runs nothing
   image:
     type: object
     additionalProperties: false

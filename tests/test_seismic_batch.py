@@ -1,0 +1,95 @@
+"""Several realizations in one seismic process: each shots.nc has the bits of its run alone.
+
+Two models of the demo fault (throws 6 m and 12 m, so the survey geometry and the air
+differ) are run once each alone (``python -m pipeline.seismic``) and once in one batch
+(``--batch``), which reads the scene and builds or loads the solver once; every variable
+and every attribute but the volatile ones (times, wall clocks, how the operator was got,
+the batch size) must be equal, which :func:`pipeline.io.data_sha256` checks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from pipeline.config import scene_from_dict
+from pipeline.io import data_sha256, is_volatile_attribute
+from pipeline.seismic import driver
+from pipeline.seismic.batching import realization_batches, realizations_per_process
+from pipeline.seismic.driver import main
+from tests.test_seismic_stage import fault_model, scene_file
+
+
+@pytest.fixture(autouse=True)
+def _operator_cache(tmp_path_factory, monkeypatch):
+    """The stage's on-disk operator cache in a directory of this test session."""
+    monkeypatch.setenv("FAULTDEM_OPERATOR_CACHE", str(tmp_path_factory.getbasetemp() / "operators"))
+
+
+@pytest.fixture()
+def models(tmp_path):
+    paths = []
+    for k, throw in enumerate((6.0, 12.0)):
+        path = tmp_path / f"model{k}.nc"
+        fault_model(throws=(throw,)).to_netcdf(path)
+        paths.append(path)
+    return paths
+
+
+def test_batch_is_bitwise_identical_to_each_realization_alone(tmp_path, scene_dict, models):
+    scene = scene_file(tmp_path, scene_dict)
+    alone = []
+    for k, model in enumerate(models):
+        out = tmp_path / f"alone{k}.nc"
+        driver._SOLVERS.clear()  # each alone in a fresh process: its solver built or loaded from the cache
+        assert main(["--scene", str(scene), "--input", str(model), "--out", str(out), "--realization", str(k)]) == 0
+        alone.append(out)
+    batched = [tmp_path / f"batch{k}.nc" for k in range(len(models))]
+    driver._SOLVERS.clear()
+    argv = ["--batch", "--scene", str(scene), "--input", *map(str, models), "--out", *map(str, batched)]
+    assert main([*argv, "--realization", "0", "1"]) == 0
+    for k, (a, b) in enumerate(zip(alone, batched, strict=True)):
+        assert data_sha256(a) == data_sha256(b)
+        with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
+            assert np.array_equal(da["traces"].values, db["traces"].values)
+            assert float(np.abs(db["traces"].values).max()) > 0  # the shots did record something
+            assert db.attrs["seismic_batch_size"] == 2 and db.attrs["realization"] == k
+            assert da.attrs["throw"] == db.attrs["throw"] == (6.0, 12.0)[k]
+            assert {n for n in da.attrs if not is_volatile_attribute(n)} == {
+                n for n in db.attrs if not is_volatile_attribute(n)
+            }
+    with xr.open_dataset(batched[0]) as d0, xr.open_dataset(batched[1]) as d1:
+        # one solver for the batch: the second realization reuses the first one's Operator
+        assert d1.attrs["operator_source"] == "in-process" and d1.attrs["operator_cache_load_seconds"] == 0.0
+        assert not np.array_equal(d0["traces"].values, d1["traces"].values)  # two different models
+
+
+def test_batch_refuses_bad_input_before_any_shot(tmp_path, scene_dict, models, capsys):
+    """Mismatched --input/--out, an output named twice, or one bad model: exit 2, one line, no file."""
+    scene = scene_file(tmp_path, scene_dict)
+    outs = [tmp_path / "a.nc", tmp_path / "b.nc"]
+    base = ["--batch", "--scene", str(scene), "--input", *map(str, models)]
+    assert main([*base, "--out", str(outs[0])]) == 2
+    assert "--input names 2 model files but --out 1" in capsys.readouterr().err
+    assert main([*base, "--out", str(outs[0]), str(outs[0])]) == 2
+    assert "named twice" in capsys.readouterr().err
+    bad = fault_model(throws=(12.0,))
+    bad["rho"][0, 0, 0] = np.nan
+    bad.to_netcdf(tmp_path / "bad.nc")
+    driver._SOLVERS.clear()
+    argv = ["--batch", "--scene", str(scene), "--input", str(models[0]), str(tmp_path / "bad.nc")]
+    assert main([*argv, "--out", *map(str, outs)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "bad.nc" in err and "NaN" in err
+    assert not any(p.exists() for p in outs)
+
+
+def test_realizations_per_process_groups_consecutive_realizations(scene_dict):
+    scene_dict["realizations"]["seeds"] = list(range(1, 6))
+    assert realizations_per_process(scene_from_dict(scene_dict)) == 8  # the schema's default
+    assert realization_batches(scene_from_dict(scene_dict)) == [[0, 1, 2, 3, 4]]
+    scene_dict["acquisition"]["realizations_per_process"] = 2
+    assert realization_batches(scene_from_dict(scene_dict)) == [[0, 1], [2, 3], [4]]
+    scene_dict["acquisition"]["realizations_per_process"] = 1
+    assert realization_batches(scene_from_dict(scene_dict)) == [[0], [1], [2], [3], [4]]
