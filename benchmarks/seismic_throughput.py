@@ -121,16 +121,63 @@ def default_chain_model(path: Path, scene) -> Path:
     return path
 
 
-def chain(model: str | None, realizations: int, threads: int, timeout: float) -> dict:
-    """The stage as the workflow runs it: one process per realization, a fresh operator cache."""
+def _stage_process(cmd: list[str], outs: list[Path], env: dict, timeout: float, label: str) -> dict:
+    """Run one stage process; its figures per shot from the shots.nc files it wrote."""
     import xarray as xr
 
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    if proc.returncode:
+        raise RuntimeError((proc.stderr.strip().splitlines() or ["failed"])[-1])
+    files = []
+    for out in outs:
+        with xr.open_dataset(out) as ds:
+            files.append({**ds.attrs, "shots": ds.sizes["shot"]})
+    shots = sum(f["shots"] for f in files)
+    op = sum(f["operator_seconds"] for f in files)
+    stage = sum(f["stage_seconds"] for f in files)  # a batch's files partition its stage time
+    first = files[0]
+    return {
+        "process": label,
+        "realizations": len(files),
+        "operator_source": first["operator_source"],
+        "shots": shots,
+        "operator_seconds_per_shot": op / shots,
+        "stage_seconds_per_shot": stage / shots,
+        "process_seconds_per_shot": wall / shots,
+        "build_seconds": first["operator_build_seconds"],
+        "compile_seconds": first["operator_compile_seconds"],
+        "cache_load_seconds": first["operator_cache_load_seconds"],
+        "grid_point_updates": sum(f["grid_point_updates"] for f in files),
+        "mgpts_per_s_operator": sum(f["grid_point_updates"] for f in files) / op / 1e6,
+    }
+
+
+def _ratios(runs: list[dict]) -> tuple[float, float]:
+    shots = sum(r["shots"] for r in runs)
+    op = sum(r["operator_seconds_per_shot"] * r["shots"] for r in runs) / shots
+    stage = sum(r["stage_seconds_per_shot"] * r["shots"] for r in runs) / shots
+    proc = sum(r["process_seconds_per_shot"] * r["shots"] for r in runs) / shots
+    return round(stage / op, 3), round(proc / op, 3)
+
+
+def chain(model: str | None, realizations: int | None, per_process: int | None, threads: int, timeout: float) -> dict:
+    """The stage as the workflow runs it, with a fresh operator cache.
+
+    A first process fills the cache (the ``cold_cache_*`` ratios); then, with the cache warm,
+    the workflow's batched jobs (``--batch`` over groups of ``per_process`` realizations, the
+    scene's ``acquisition.realizations_per_process`` by default: ``stage_to_operator_ratio``)
+    and, for comparison, one process per realization (``per_realization_*``).
+    """
     sys.path.insert(0, str(ROOT))
     from pipeline.config import load_scene
+    from pipeline.seismic.batching import realizations_per_process
 
     scene_path = ROOT / "config" / "config.yaml"
     scene = load_scene(scene_path)
-    runs = []
+    n_real = realizations or len(scene.realizations.seeds)
+    per = min(per_process or realizations_per_process(scene), n_real)
     with tempfile.TemporaryDirectory(prefix="seismic-chain-") as tmp:
         tmp = Path(tmp)
         model_path = Path(model) if model else default_chain_model(tmp / "model.nc", scene)
@@ -141,48 +188,43 @@ def chain(model: str | None, realizations: int, threads: int, timeout: float) ->
             PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
             OMP_NUM_THREADS=str(threads),
         )
-        seeds = len(scene.realizations.seeds)
-        for k in range(realizations + 1):  # a first process fills the cache
-            out = tmp / f"shots{k}.nc"
-            cmd = [sys.executable, "-m", "pipeline.seismic", "--scene", str(scene_path), "--input", str(model_path)]
-            cmd += ["--out", str(out), "--threads", str(threads), "--realization", str(max(k - 1, 0) % seeds)]
-            t0 = time.perf_counter()
-            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
-            wall = time.perf_counter() - t0
-            if proc.returncode:
-                return {"error": (proc.stderr.strip().splitlines() or ["failed"])[-1]}
-            with xr.open_dataset(out) as ds:
-                a, shots = ds.attrs, ds.sizes["shot"]
-            runs.append(
-                {
-                    "process": "fills the cache" if k == 0 else f"realization {k - 1}",
-                    "operator_source": a["operator_source"],
-                    "shots": shots,
-                    "operator_seconds_per_shot": a["operator_seconds"] / shots,
-                    "stage_seconds_per_shot": a["stage_seconds"] / shots,
-                    "process_seconds_per_shot": wall / shots,
-                    "build_seconds": a["operator_build_seconds"],
-                    "compile_seconds": a["operator_compile_seconds"],
-                    "cache_load_seconds": a["operator_cache_load_seconds"],
-                    "grid_point_updates": a["grid_point_updates"],
-                    "mgpts_per_s_operator": a["grid_point_updates"] / a["operator_seconds"] / 1e6,
-                }
-            )
-    warm = runs[1:] or runs
-    op = sum(r["operator_seconds_per_shot"] for r in warm)
+        base = [sys.executable, "-m", "pipeline.seismic", "--scene", str(scene_path), "--threads", str(threads)]
+
+        def single(k: int, label: str) -> dict:
+            out = tmp / f"alone{k}.nc"
+            cmd = [*base, "--input", str(model_path), "--out", str(out), "--realization", str(k)]
+            return _stage_process(cmd, [out], env, timeout, label)
+
+        try:
+            cold = single(0, "fills the cache")
+            alone = [single(k, f"realization {k}") for k in range(n_real)]
+            batched = []
+            for start in range(0, n_real, per):
+                ks = list(range(start, min(start + per, n_real)))
+                outs = [tmp / f"batch{k}.nc" for k in ks]
+                cmd = [*base, "--batch", "--input", *[str(model_path)] * len(ks), "--out", *map(str, outs)]
+                cmd += ["--realization", *map(str, ks)]
+                batched.append(_stage_process(cmd, outs, env, timeout, f"realizations {ks[0]}-{ks[-1]}"))
+        except (RuntimeError, subprocess.TimeoutExpired) as exc:
+            return {"error": str(exc)}
+    stage, proc = _ratios(batched)
+    alone_stage, alone_proc = _ratios(alone)
     return {
         "scene": str(scene_path.relative_to(ROOT)),
         "model": model or "synthetic: the scene's fault at its largest throw",
         "threads": threads,
-        "realizations": runs,
-        "stage_to_operator_ratio": round(sum(r["stage_seconds_per_shot"] for r in warm) / op, 3),
-        "process_to_operator_ratio": round(sum(r["process_seconds_per_shot"] for r in warm) / op, 3),
-        "cold_cache_stage_to_operator_ratio": round(
-            runs[0]["stage_seconds_per_shot"] / runs[0]["operator_seconds_per_shot"], 3
-        ),
-        "cold_cache_process_to_operator_ratio": round(
-            runs[0]["process_seconds_per_shot"] / runs[0]["operator_seconds_per_shot"], 3
-        ),
+        "realizations": n_real,
+        "realizations_per_process": per,
+        "cold_cache": cold,
+        "batched": batched,
+        "per_realization": alone,
+        "stage_to_operator_ratio": stage,
+        "process_to_operator_ratio": proc,
+        "per_realization_stage_to_operator_ratio": alone_stage,
+        "per_realization_process_to_operator_ratio": alone_proc,
+        "cold_cache_stage_to_operator_ratio": _ratios([cold])[0],
+        "cold_cache_process_to_operator_ratio": _ratios([cold])[1],
+        "load_average_after": round(os.getloadavg()[0], 2),
     }
 
 
@@ -209,7 +251,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--chain", action="store_true", help="also time the stage on the default chain")
     parser.add_argument("--no-sweep", action="store_true", help="skip the throughput sweep")
     parser.add_argument("--model", help="model.nc for --chain (default: a synthetic one of the scene)")
-    parser.add_argument("--realizations", type=int, default=2, help="warm-cache stage processes of --chain")
+    parser.add_argument("--realizations", type=int, help="realizations of --chain (default: the scene's)")
+    parser.add_argument(
+        "--per-process", type=int, help="realizations per batched process of --chain (default: the scene's)"
+    )
     parser.add_argument("--chain-threads", type=int, default=1, help="OpenMP threads of --chain")
     parser.add_argument(
         "--worker", nargs=5, metavar=("PHYSICS", "SO", "THREADS", "SIZE", "STEPS"), help=argparse.SUPPRESS
@@ -269,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.chain:
         try:
-            report["chain"] = chain(args.model, args.realizations, args.chain_threads, args.timeout)
+            report["chain"] = chain(args.model, args.realizations, args.per_process, args.chain_threads, args.timeout)
         except ImportError as exc:  # the stage's I/O libraries are not installed here
             report["chain"] = {"error": f"{type(exc).__name__}: {exc}"}
     print(json.dumps(report, indent=2))

@@ -318,6 +318,14 @@ _FLOAT_PATTERN = re.compile(
 SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
 
 
+class _SchemaLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The schema's loader: libyaml's parser where PyYAML has it (about 10x faster on the
+    schema than the pure-Python one, which dominated a stage's scene read), same floats."""
+
+
+_SchemaLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
+
+
 def coerce_yaml11_floats(data: Any) -> Any:
     """Turn strings such as ``"7.8e9"`` (read by a plain YAML 1.1 loader) into floats, in place.
 
@@ -363,7 +371,7 @@ def read_yaml(path: str | Path) -> Any:
 @functools.lru_cache(maxsize=1)
 def _load_schema() -> dict[str, Any]:
     """The scene schema, read once per process (parsing it dominates a scene's validation)."""
-    schema = read_yaml(SCHEMA_PATH)
+    schema = yaml.load(Path(SCHEMA_PATH).read_text(encoding="utf-8"), Loader=_SchemaLoader)  # noqa: S506 - safe
     schema["properties"]["outputs"]["items"] = {"enum": list(PRODUCTS)}  # the registry owns the names
     return schema
 

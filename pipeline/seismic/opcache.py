@@ -16,6 +16,7 @@ that cannot be read is logged and rebuilt.
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import logging
@@ -106,12 +107,17 @@ class OperatorCache:
         if not self._trusted() or not path.is_file():
             return None
         start = time.perf_counter()
+        collecting = gc.isenabled()
+        gc.disable()  # the load makes some 1e5 objects, none garbage: spare the collector's passes
         try:
             with open(path, "rb") as fh:
                 obj = pickle.load(fh)
         except Exception as exc:  # corrupt or written by an incompatible version: rebuild
             log.warning("operator cache entry %s unreadable (%s): rebuilding it", path.name, exc)
             return None
+        finally:
+            if collecting:
+                gc.enable()
         return obj, time.perf_counter() - start
 
     def store(self, key: str, obj: Any) -> float:
