@@ -31,7 +31,7 @@ import numpy as np
 import xarray as xr
 
 from pipeline.seismic.analytic import ricker, ricker_upper_frequency, zero_dc
-from pipeline.seismic.model import FDModel, resample_model
+from pipeline.seismic.model import FDModel, resample_dataset
 from pipeline.seismic.opcache import OperatorCache
 from pipeline.seismic.solver import (
     DispersionError,
@@ -400,17 +400,8 @@ def read_model(path: str | Path, scene, throw: float | None = None, realization:
 
     sel, throw = select_model(path, throw)
     check_model_values(path, sel, scene)
-    acq = scene.acquisition
     try:
-        fdm = resample_model(
-            sel["vp"].values,
-            sel["vs"].values,
-            sel["rho"].values,
-            sel["x"].values,
-            sel["z"].values,
-            scene.domain.height,
-            acq.dx,
-        )
+        fdm = resample_dataset(sel, scene.domain.height, scene.acquisition.dx)
     except ValueError as exc:
         raise InputError(f"{path}: {exc}") from None
     attrs, seed = sel.attrs, None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FDModel", "resample_model"]
+__all__ = ["FDModel", "resample_dataset", "resample_model"]
 
 
 @dataclass
@@ -142,3 +142,20 @@ def resample_model(
         return a[np.ix_(cj, ci)].T.copy()
 
     return FDModel(take(vp), take(vs), take(rho), float(x_lo), float(depth0), float(dx), (hx, hz))
+
+
+def resample_dataset(sel, height: float, dx: float) -> FDModel:
+    """:func:`resample_model` of a model.nc selection at one throw (``vp``, ``vs``, ``rho`` on ``(z, x)``).
+
+    Parameters
+    ----------
+    sel : xarray.Dataset
+        As :func:`pipeline.seismic.driver.select_model` returns it.
+    height : float
+        Height of the initial free surface (``domain.height``) [m].
+    dx : float
+        FD spacing [m].
+    """
+    return resample_model(
+        sel["vp"].values, sel["vs"].values, sel["rho"].values, sel["x"].values, sel["z"].values, height, dx
+    )

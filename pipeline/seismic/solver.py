@@ -481,27 +481,19 @@ class Solver:
         )
         widths = (layout.npml, layout.npml if layout.top == "absorbing" else 0) if pml_subdomains else None
         if physics == "acoustic":
-            self.fields, self._eqs = acoustic_equations(
-                self.grid,
-                space_order,
-                self.nt,
-                self.nrec,
-                self.components,
-                layout.free_surface_row,
-                widths,
-                vacuum_images=self.image_capacity,
-            )
+            build, extra = acoustic_equations, {"vacuum_images": self.image_capacity}
         else:
-            self.fields, self._eqs = elastic_equations(
-                self.grid,
-                space_order,
-                self.nt,
-                self.nrec,
-                self.components,
-                layout.free_surface_row,
-                source=source,
-                pml_widths=widths,
-            )
+            build, extra = elastic_equations, {"source": source}
+        self.fields, self._eqs = build(
+            self.grid,
+            space_order,
+            self.nt,
+            self.nrec,
+            self.components,
+            layout.free_surface_row,
+            pml_widths=widths,
+            **extra,
+        )
         self._set_pml()
 
     # -- operator -------------------------------------------------------------------------
