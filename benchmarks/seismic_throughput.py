@@ -14,18 +14,22 @@ between measurements; the throughput is the best of 3 shots. The 1-minute load a
 before each measurement is reported: other processes on the cores distort the figures,
 OpenMP ones above all.
 
-``chain`` (``--chain``): the seismic stage as the workflow runs it, one ``python -m
-pipeline.seismic`` process per realization, on the default scene (config/config.yaml) and a
-model.nc of its domain (12 m throw, air over the hanging wall; or ``--model``), with a fresh
-operator cache: a first process builds the Operator (the ``cold_cache_*`` ratios), then one
-process per realization (``--realizations``, default 2: the default scene's) loads it. Per shot:
-Devito's operator time, the stage time (shots.nc ``stage_seconds``: from the stage's entry
-to the file write, after the interpreter has imported its modules) and the process wall
-time; ``stage_to_operator_ratio`` and ``process_to_operator_ratio`` over the realizations
-with a warm cache (the workflow's steady state: the cache outlives a run).
+``chain`` (``--chain``): the seismic stage as the workflow runs it, on the default scene
+(config/config.yaml) and a model.nc of its domain (12 m throw, air over the hanging wall; or
+``--model``), with a fresh operator cache. A first process builds the Operator (the
+``cold_cache_*`` ratios); then, with the cache warm (the workflow's steady state: the cache
+outlives a run), the workflow's batched jobs: ``python -m pipeline.seismic --batch`` over
+groups of ``--per-process`` realizations (default the scene's
+``acquisition.realizations_per_process``) of ``--realizations`` (default the scene's seeds),
+and for comparison one process per realization (``per_realization_*``). Per shot: Devito's
+operator time, the stage time (shots.nc ``stage_seconds``, summed over a batch's files, which
+partition its time from the entry to the last file's write, after the interpreter has
+imported the stage's modules) and the process wall time. ``stage_to_operator_ratio`` and
+``process_to_operator_ratio``: of the batched jobs.
 
     python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2] [--chain]
     python benchmarks/seismic_throughput.py --chain --no-sweep     # the chain figures only
+    python benchmarks/seismic_throughput.py --chain --no-sweep --realizations 8   # a larger group
 """
 
 from __future__ import annotations

@@ -52,9 +52,11 @@ def planned(workdir: Path, scene: dict, *targets: str) -> set[tuple[str, int | N
         rule, body = block[1], block[2]
         if rule in ("all", "study"):
             continue
-        output = re.search(r"output: (\S+)", body)
-        match = re.search(r"/r(\d+)/", output[1]) if output else None
-        jobs.add((rule, int(match[1]) if match else None))
+        output = re.search(r"output: (.+)", body)
+        found = re.findall(r"/r(\d+)/", output[1]) if output else []
+        # a batched job (seismic_batch_<b>) stands for the jobs of its realizations
+        rule = re.sub(r"_batch_\d+$", "", rule)
+        jobs |= {(rule, int(k)) for k in dict.fromkeys(found)} if found else {(rule, None)}
     return jobs
 
 
@@ -159,8 +161,21 @@ def test_acquisition_edit_keeps_the_dem_runs(rundir):
 
 
 def test_new_seed_runs_one_chain(rundir):
+    """A new seed runs its own chain; its seismic job is its group's (acquisition.realizations_per_process)."""
     scene = edited(lambda s: s["realizations"]["seeds"].append(3))
+    group = range(N + 1)  # the default group size (8) holds all three realizations
+    expected = chain_from("pack", realizations=[N], to="rockphys") | {("seismic", k) for k in group}
+    assert planned(rundir, scene) == expected
+    scene["acquisition"]["realizations_per_process"] = 1  # one job per realization: nobody else's shots
     assert planned(rundir, scene) == chain_from("pack", realizations=[N])
+
+
+def test_realizations_per_process_is_in_no_slice(rundir):
+    """Regrouping the seismic jobs changes no slice (the files a job's re-run depends on)."""
+    before = {p: p.read_text() for p in (rundir / "results" / "demo" / "scene").rglob("*.yaml")}
+    planned(rundir, edited(_set("acquisition.realizations_per_process", 1)))
+    after = {p: p.read_text() for p in (rundir / "results" / "demo" / "scene").rglob("*.yaml")}
+    assert after == before
 
 
 def test_removed_seed_reruns_ensemble_and_report(rundir):

@@ -62,7 +62,22 @@ def test_dry_run_follows_outputs(tmp_path, scene_dict, outputs, rules):
     expected = {"all": 1}
     for rule in rules:
         expected[rule] = 1 if rule in ("ensemble", "report") else n
+    if "seismic" in expected and n > 1:  # the realizations' shots in one batched job (realizations_per_process)
+        del expected["seismic"]
+        expected["seismic_batch_0"] = 1
     assert planned_jobs(tmp_path, scene_dict) == expected
+
+
+def test_seismic_jobs_follow_realizations_per_process(tmp_path, scene_dict):
+    scene_dict["realizations"]["seeds"] = [5, 6, 7, 8, 9]
+    scene_dict["outputs"] = ["shots"]
+    scene_dict["acquisition"]["realizations_per_process"] = 2
+    counts = planned_jobs(tmp_path, scene_dict)
+    assert {k: v for k, v in counts.items() if k.startswith("seismic")} == {
+        "seismic_batch_0": 1,
+        "seismic_batch_1": 1,
+        "seismic": 1,  # the last group holds one realization: the per-realization rule
+    }
 
 
 def test_realizations_each_get_a_chain(tmp_path, scene_dict):
@@ -92,7 +107,7 @@ def test_dry_run_default_scene_plans_chain(tmp_path):
         timeout=600,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    for rule in ("pack", "fault", "grid", "rockphys", "seismic", "ensemble", "report"):
+    for rule in ("pack", "fault", "grid", "rockphys", "seismic(_batch_0)?", "ensemble", "report"):
         assert re.search(rf"^{rule}\s+\d+$", proc.stdout, re.M), rule
 
 

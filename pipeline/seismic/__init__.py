@@ -5,7 +5,8 @@ Modules: :mod:`~pipeline.seismic.operators` (Devito equations),
 guards), :mod:`~pipeline.seismic.opcache` (on-disk cache of built Operators),
 :mod:`~pipeline.seismic.model` (model.nc -> FD grid), :mod:`~pipeline.seismic.analytic`
 (wavelet, analytic solutions), :mod:`~pipeline.seismic.segy`, :mod:`~pipeline.seismic.plot`,
-:mod:`~pipeline.seismic.driver` (``main(argv)``).
+:mod:`~pipeline.seismic.driver` (``main(argv)``; ``--batch``: several realizations in one
+process), :mod:`~pipeline.seismic.batching` (the workflow's groups of realizations).
 """
 
 __all__ = ["plot_gather"]

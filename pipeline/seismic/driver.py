@@ -13,8 +13,10 @@ the initial surface.
 
 Cost: a solver is built once per configuration and process, and an on-disk operator cache
 (:mod:`pipeline.seismic.opcache`) lets a later process load the built Operator instead of
-lowering it again. ``shots.nc`` records Devito's operator time apart from the build, compile,
-cache-load and stage times; the logged throughput uses the operator time.
+lowering it again. ``--batch`` (:func:`run_batch`) runs several realizations in one process,
+so that the imports, the scene read and the solver's load are paid once for all of them.
+``shots.nc`` records Devito's operator time apart from the build, compile, cache-load and
+stage times; the logged throughput uses the operator time.
 """
 
 from __future__ import annotations
