@@ -31,6 +31,12 @@ for what in "$@"; do
         >config/regime/regime_map_rate05.yaml
       part regime_map 400 python3 -m pipeline.regime map --study config/regime/regime_map_rate05.yaml \
       --out "$OUT/regime_map.csv" --figure "$OUT/regime_map.png" --workdir /tmp/regime_map_work --device cuda --jobs 6 ;;
+    # the seismic solvers on the machine's CPU cores (1, 8 and 16 OpenMP threads), and the
+    # stage's cost per shot on the default chain (one thread); one part per device call
+    seismic_acoustic) part seismic_acoustic 540 python3 benchmarks/seismic_throughput.py --threads 1,8,16 \
+      --physics acoustic --orders 4,8 --timeout 120 --chain ;;
+    seismic_elastic) part seismic_elastic 540 python3 benchmarks/seismic_throughput.py --threads 1,8,16 \
+      --physics elastic --orders 4,8 --timeout 150 ;;
     *) echo "unknown part $what" >&2; exit 2 ;;
   esac
 done

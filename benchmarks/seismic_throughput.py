@@ -193,10 +193,11 @@ def chain(model: str | None, realizations: int | None, per_process: int | None, 
             OMP_NUM_THREADS=str(threads),
         )
         base = [sys.executable, "-m", "pipeline.seismic", "--scene", str(scene_path), "--threads", str(threads)]
+        seeds = len(scene.realizations.seeds)  # provenance index of realization k: k modulo the scene's seeds
 
         def single(k: int, label: str) -> dict:
             out = tmp / f"alone{k}.nc"
-            cmd = [*base, "--input", str(model_path), "--out", str(out), "--realization", str(k)]
+            cmd = [*base, "--input", str(model_path), "--out", str(out), "--realization", str(k % seeds)]
             return _stage_process(cmd, [out], env, timeout, label)
 
         try:
@@ -207,7 +208,7 @@ def chain(model: str | None, realizations: int | None, per_process: int | None, 
                 ks = list(range(start, min(start + per, n_real)))
                 outs = [tmp / f"batch{k}.nc" for k in ks]
                 cmd = [*base, "--batch", "--input", *[str(model_path)] * len(ks), "--out", *map(str, outs)]
-                cmd += ["--realization", *map(str, ks)]
+                cmd += ["--realization", *(str(k % seeds) for k in ks)]
                 batched.append(_stage_process(cmd, outs, env, timeout, f"realizations {ks[0]}-{ks[-1]}"))
         except (RuntimeError, subprocess.TimeoutExpired) as exc:
             return {"error": str(exc)}
