@@ -262,7 +262,7 @@ def _check_scenes(recorded: list[tuple[Path, str, dict]], scene: Scene | None) -
         reference = str(ref_path)
     for path, stage, raw in recorded:
         for key in stages.sections_read(stage):
-            if stages.lookup(raw, key) != stages.lookup(ref_raw, key):
+            if stages.depended_value(raw, key) != stages.depended_value(ref_raw, key):
                 raise InputError(f"{path}: made with another scene: '{key}' differs from {reference}")
 
 

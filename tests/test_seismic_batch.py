@@ -9,12 +9,15 @@ the batch size) must be equal, which :func:`pipeline.io.data_sha256` checks.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline.config import scene_from_dict
-from pipeline.io import data_sha256, is_volatile_attribute
+from pipeline import ensemble, stages
+from pipeline.config import ConfigError, scene_from_dict
+from pipeline.io import InputError, data_sha256, is_volatile_attribute, section_sha256
 from pipeline.seismic import driver
 from pipeline.seismic.batching import realization_batches, realizations_per_process
 from pipeline.seismic.driver import main
@@ -93,3 +96,28 @@ def test_realizations_per_process_groups_consecutive_realizations(scene_dict):
     assert realization_batches(scene_from_dict(scene_dict)) == [[0, 1], [2, 3], [4]]
     scene_dict["acquisition"]["realizations_per_process"] = 1
     assert realization_batches(scene_from_dict(scene_dict)) == [[0], [1], [2], [3], [4]]
+
+
+def test_realizations_per_process_is_validated(scene_dict):
+    for bad in (0, 2.0, "all"):
+        scene_dict["acquisition"]["realizations_per_process"] = bad
+        with pytest.raises(ConfigError, match="acquisition.realizations_per_process"):
+            scene_from_dict(scene_dict)
+
+
+def test_grouping_key_is_in_no_slice_and_no_section_digest(scene_dict):
+    """Regrouping changes no slice and no recorded digest; any other acquisition key does."""
+    scene = scene_from_dict(scene_dict)
+    regrouped = scene.replace(**{"acquisition.realizations_per_process": 3})
+    moved = scene.replace(**{"acquisition.dx": 0.8})
+    for name, k in (("seismic", 1), ("report", None)):
+        assert stages.slice_of(regrouped, name, k) == stages.slice_of(scene, name, k)
+        assert stages.slice_of(moved, name, k) != stages.slice_of(scene, name, k)
+    for section in ("acquisition", "*"):
+        assert section_sha256(regrouped, section) == section_sha256(scene, section)
+        assert section_sha256(moved, section) != section_sha256(scene, section)
+    assert scene.raw["acquisition"]["realizations_per_process"] == 8  # the scene itself keeps it
+    # the ensemble accepts shots.nc of a regrouped scene, not of another survey
+    ensemble._check_scenes([(Path("shots.nc"), "seismic", regrouped.raw)], scene)
+    with pytest.raises(InputError, match="'acquisition' differs"):
+        ensemble._check_scenes([(Path("shots.nc"), "seismic", moved.raw)], scene)
