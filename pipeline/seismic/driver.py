@@ -26,6 +26,7 @@ import logging
 import os
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -537,9 +538,11 @@ def run_batch(
     (:func:`run`). Every model is read and checked before the first shot, so bad input
     fails before any work; the files are written one by one, each complete when it appears.
 
-    Each file's ``stage_seconds`` is the batch's time since the previous file was written
-    (the first: since the batch started), so the files' values sum to the batch's stage
-    time; ``seismic_batch_size`` records the number of realizations of the batch.
+    Each file is written in a thread while the next realization's shots run. Its
+    ``stage_seconds`` is the batch's time from the end of the previous realization's shots
+    (the first: from the batch's start) to the end of its own, so the files' values sum to
+    the batch's stage time up to the last file's write (a single run's ``stage_seconds``
+    leaves its write out too); ``seismic_batch_size`` records the number of realizations.
 
     Parameters
     ----------
@@ -577,12 +580,19 @@ def run_batch(
     indices = list(realizations) if realizations is not None else [None] * len(input_paths)
     models = [read_model(p, scene, throw, k) for p, k in zip(input_paths, indices, strict=True)]
     nthreads, cache = thread_count(threads), OperatorCache.default()
-    written = []
-    for model, out in zip(models, out_paths, strict=True):
-        ds = model_shots(model, scene, nthreads=nthreads, allow_coarse=allow_coarse, cache=cache, started=started)
-        ds.attrs["seismic_batch_size"] = len(models)
-        written.append(write_shots(ds, model, scene, out))
-        started = time.perf_counter()
+    written: list[Path] = []
+    # a file is written in a thread while the next realization's shots run (Devito's C code
+    # runs without the interpreter lock); the main thread does no NetCDF I/O meanwhile
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="shots-writer") as writer:
+        pending = None
+        for model, out in zip(models, out_paths, strict=True):
+            ds = model_shots(model, scene, nthreads=nthreads, allow_coarse=allow_coarse, cache=cache, started=started)
+            ds.attrs["seismic_batch_size"] = len(models)
+            started = time.perf_counter()
+            if pending is not None:
+                written.append(pending.result())  # raises the writer's error, if any
+            pending = writer.submit(write_shots, ds, model, scene, out)
+        written.append(pending.result())
     return written
 
 
