@@ -193,6 +193,7 @@ class Acquisition:
     min_points_per_wavelength: float
     absorbing_width: float
     top: str
+    realizations_per_process: int  # workflow job grouping only (no result depends on it)
 
 
 @dataclass(frozen=True)
@@ -325,6 +326,14 @@ _FLOAT_PATTERN = re.compile(
 SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
 
 
+class _SchemaLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The schema's loader: libyaml's parser where PyYAML has it (about 10x faster on the
+    schema than the pure-Python one, which dominated a stage's scene read), same floats."""
+
+
+_SchemaLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
+
+
 def coerce_yaml11_floats(data: Any) -> Any:
     """Turn strings such as ``"7.8e9"`` (read by a plain YAML 1.1 loader) into floats, in place.
 
@@ -370,7 +379,7 @@ def read_yaml(path: str | Path) -> Any:
 @functools.lru_cache(maxsize=1)
 def _load_schema() -> dict[str, Any]:
     """The scene schema, read once per process (parsing it dominates a scene's validation)."""
-    schema = read_yaml(SCHEMA_PATH)
+    schema = yaml.load(Path(SCHEMA_PATH).read_text(encoding="utf-8"), Loader=_SchemaLoader)  # noqa: S506 - safe
     schema["properties"]["outputs"]["items"] = {"enum": list(PRODUCTS)}  # the registry owns the names
     return schema
 
@@ -863,6 +872,7 @@ def _build(raw: dict[str, Any]) -> Scene:
             min_points_per_wavelength=a["min_points_per_wavelength"],
             absorbing_width=a["absorbing_width"],
             top=a["top"],
+            realizations_per_process=a["realizations_per_process"],
         )
     rp = raw["rockphys"]
     ens = raw["ensemble"]
