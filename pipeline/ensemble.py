@@ -13,13 +13,18 @@ throws and acquisition. packing.nc files
 
 The realizations are read one at a time (``--memory-budget MIB``, ``--scratch DIR``), so that
 memory does not grow with their number ``N`` except for the per-realization metrics below
-(``O(N)`` scalars) and the ``N x N`` gather correlations: per-cell means and variances are
-Welford moments (:mod:`pipeline.streaming`; equal to numpy's two-pass ``nanmean`` /
-``nanstd`` to 1e-12 relative), the fields and unit gathers of every realization are spilled
-to an unnamed temporary file in ``DIR`` (``N`` x 8 bytes x (5 x cells + traces samples)),
-replayed in realization order for the SEM decay, and read back a chunk of columns of at most
-``MIB`` at a time for the exact quantiles (``numpy.nanquantile``, bit for bit) and the gather
-correlations.
+(``O(N)`` scalars, a few kB per realization): per-cell means and variances are Welford
+moments (:mod:`pipeline.streaming`; equal to numpy's two-pass ``nanmean`` / ``nanstd`` to
+1e-12 relative), the fields and unit gathers of every realization are spilled to an unnamed
+temporary file in ``DIR`` (``N`` x 8 bytes x (5 x cells + traces samples)), replayed in
+realization order for the SEM decay, and read back a chunk of columns of at most ``MIB`` at a
+time for the exact quantiles (``numpy.nanquantile``, bit for bit). The ``N x N`` gather
+correlation is an output of ``8 N^2`` bytes per shot and component (16 MB for 2 shots at
+``N = 1000``): it is computed a block of rows at a time from the spilled unit gathers (the
+block and the chunk of the spill read for it within ``MIB``; ``ceil(8 N^2 x shots x
+components / (MIB / 2))`` passes over the spill) and written into the file block by block
+(:class:`pipeline.io.BlockVariable`), never held whole; the file, not the memory, grows as
+``N^2``.
 
 Per-cell statistics (dims ``throw, z, x``)
 ------------------------------------------
@@ -72,9 +77,11 @@ Seismic (if shots.nc are given; dims ``shot, component, receiver, time``)
 ``traces_mean``, ``traces_std`` (trace-wise over realizations), ``rms_amplitude(realization,
 shot, component, receiver)`` (RMS over time) with ``rms_amplitude_mean`` / ``_std``,
 ``trace_correlation_mean(shot, component, receiver)`` (zero-lag Pearson correlation of a
-receiver's traces, averaged over all pairs of realizations) and
+receiver's traces, averaged over all pairs of realizations),
 ``gather_correlation(realization, realization_other, shot, component)`` (Pearson correlation
-of whole gathers between two realizations).
+of whole gathers between two realizations) and ``gather_correlation_mean(shot, component)``
+(its mean over all pairs of realizations, from the sums of the unit gathers: the summary a
+reader of a large ensemble takes without reading the ``N x N`` matrix).
 """
 
 from __future__ import annotations
@@ -85,7 +92,7 @@ import logging
 import math
 import re
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -96,7 +103,7 @@ from numpy.typing import NDArray
 from pipeline import metrics, stages
 from pipeline.cli import stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
-from pipeline.io import InputError, read_dataset, write_dataset
+from pipeline.io import BlockVariable, InputError, read_dataset, write_dataset
 from pipeline.streaming import (
     DEFAULT_BUDGET_BYTES,
     Moments,
@@ -104,6 +111,7 @@ from pipeline.streaming import (
     chunked_gram,
     chunked_nan_quantile,
     nan_quantile,
+    row_blocks,
 )
 
 LOG = logging.getLogger("pipeline.ensemble")
@@ -139,6 +147,8 @@ DEM_SPEC = stages.file_spec("fault", READS["dem"])
 SPECS = {"strain": STRAIN_SPEC, "model": MODEL_SPEC, "shots": SHOTS_SPEC, "dem": DEM_SPEC}
 
 FloatArray = NDArray[np.float64]
+#: Dimensions of the gather correlation between pairs of realizations.
+GATHER_CORRELATION_DIMS = ("realization", "realization_other", "shot", "component")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -183,15 +193,12 @@ def collect_inputs(paths: Iterable[str | Path], scene: Scene | None = None) -> l
     """
     groups: dict[int, Realization] = {}
     recorded: list[tuple[Path, str, dict]] = []
+    parsed: dict[str, dict] = {}
     for raw in paths:
         path = Path(raw)
         if not path.is_file():
             raise InputError(f"{path}: no such file")
-        try:
-            with xr.open_dataset(path, engine="netcdf4") as handle:
-                attrs = dict(handle.attrs)
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
+        attrs = _global_attributes(path)
         stage = attrs.get("stage")
         if stage in IGNORED_STAGES:
             LOG.info("%s: a %s file, not used by the ensemble", path, stage)
@@ -210,7 +217,10 @@ def collect_inputs(paths: Iterable[str | Path], scene: Scene | None = None) -> l
         if "seed" in attrs:
             entry.seed = int(attrs["seed"])
         if "scene" in attrs:
-            recorded.append((path, str(stage), _recorded_scene(path, attrs["scene"])))
+            text = str(attrs["scene"])
+            if text not in parsed:  # the realizations of a scene record one text: parsed once
+                parsed[text] = _recorded_scene(path, text)
+            recorded.append((path, str(stage), parsed[text]))
     if not groups:
         raise InputError("no input files")
     _check_scenes(recorded, scene)
@@ -234,6 +244,17 @@ def collect_inputs(paths: Iterable[str | Path], scene: Scene | None = None) -> l
                 f"(other realizations have one; e.g. beside {some})"
             )
     return realizations
+
+
+def _global_attributes(path: Path) -> dict[str, object]:
+    """A NetCDF file's global attributes, without reading (or decoding) its variables."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path) as handle:
+            return {name: handle.getncattr(name) for name in handle.ncattrs()}
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
 
 
 def _recorded_scene(path: Path, text: str) -> dict:
@@ -378,11 +399,12 @@ class TraceStatistics:
     """Statistics of shot gathers over realizations, added one realization at a time.
 
     Memory is independent of the number of realizations ``N`` but for the ``N`` RMS arrays
-    (shot, component, receiver) and the ``N x N`` gather correlations: the trace-wise mean and
-    M2 (:class:`pipeline.streaming.Moments`), the sum of the unit traces and of their squares
-    (the pair-averaged correlation without the pairs), and the unit gathers spilled to a
-    temporary file (:class:`pipeline.streaming.RowSpill`), whose Gram matrix is the gather
-    correlation, accumulated over chunks of ``budget_bytes``.
+    (shot, component, receiver): the trace-wise mean and M2 (:class:`pipeline.streaming.Moments`),
+    the sums of the unit traces and unit gathers and of their squares (pair-averaged
+    correlations without the pairs), and the unit gathers spilled to a temporary file
+    (:class:`pipeline.streaming.RowSpill`), whose Gram matrix is the ``N x N`` gather correlation:
+    :meth:`gather_correlation_blocks` yields it a block of rows at a time, each block and each
+    chunk of the spill read for it within ``budget_bytes / 2``.
 
     Parameters
     ----------
@@ -391,7 +413,7 @@ class TraceStatistics:
     scratch : str or Path, optional
         Folder of the temporary spill (default: the system's temporary folder).
     budget_bytes : int
-        Bytes for one chunk of the Gram matrix accumulation.
+        Bytes for one block of gather-correlation rows and one chunk of the spill read for it.
     """
 
     def __init__(
@@ -403,58 +425,86 @@ class TraceStatistics:
         self.rms: list[FloatArray] = []
         self.unit_sum = np.zeros(self.shape)
         self.unit_sq = np.zeros(self.shape[:-1])
+        self.gather_sum = np.zeros(self.shape)
+        self.gather_sq = np.zeros(self.shape[:2])
         self.spill = RowSpill(int(np.prod(self.shape)), scratch)
+
+    @property
+    def count(self) -> int:
+        """Realizations added."""
+        return len(self.rms)
 
     def add(self, traces: FloatArray) -> None:
         """Add the gather of one realization, shape (shot, component, receiver, time)."""
         t = np.asarray(traces, float)
         self.moments.add(t)
         self.rms.append(np.sqrt(np.mean(t**2, axis=-1)))
-        centred = t - t.mean(axis=-1, keepdims=True)
-        norm = np.sqrt(np.sum(centred**2, axis=-1, keepdims=True))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = centred / norm  # unit traces (NaN for a constant trace)
-        self.unit_sum += u
-        self.unit_sq += np.sum(u**2, axis=-1)
-        g = t - t.mean(axis=(-2, -1), keepdims=True)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            self.spill.append(g / np.sqrt(np.sum(g**2, axis=(-2, -1), keepdims=True)))
+        self.unit_sum, self.unit_sq = _add_unit(t, self.unit_sum, self.unit_sq, axes=(-1,))
+        self.gather_sum, self.gather_sq = _add_unit(t, self.gather_sum, self.gather_sq, axes=(-2, -1), spill=self.spill)
 
     def result(self) -> dict[str, FloatArray]:
-        """The statistics (see :func:`trace_statistics`); closes the spill."""
-        n = len(self.rms)
-        mean = self.moments.mean_or_nan()
-        std = self.moments.std(1)
-        if n >= 2:
-            pair_sum = 0.5 * (np.sum(self.unit_sum**2, axis=-1) - self.unit_sq)
-            corr_mean = pair_sum / (n * (n - 1) / 2)
-        else:
-            corr_mean = np.full(self.shape[:-1], np.nan)
+        """The statistics but the ``N x N`` gather correlation (see :func:`trace_statistics`)."""
+        n = self.count
+        return {
+            "mean": self.moments.mean_or_nan(),
+            "std": self.moments.std(1),
+            "rms": np.array(self.rms).reshape(n, *self.shape[:-1]),
+            "correlation_mean": _pair_mean(self.unit_sum, self.unit_sq, n, axes=(-1,)),
+            "gather_correlation_mean": _pair_mean(self.gather_sum, self.gather_sq, n, axes=(-2, -1)),
+        }
+
+    def gather_correlation_blocks(self) -> Iterator[tuple[int, FloatArray]]:
+        """Rows ``r0:r1`` of the gather correlation ``(N, N, shot, component)``, one block at a time.
+
+        Yields
+        ------
+        tuple
+            ``(r0, block)``, ``block`` of shape ``(r1 - r0, N, shot, component)``: the zero-lag
+            Pearson correlation of whole gathers (the Gram matrix of the spilled unit gathers).
+        """
+        n = self.count
         n_shot, n_comp = self.shape[:2]
         length = self.shape[2] * self.shape[3]
-        gather_corr = np.empty((n, n, n_shot, n_comp))
-        for s in range(n_shot):
-            for c in range(n_comp):
-                start = (s * n_comp + c) * length
-                gather_corr[:, :, s, c] = chunked_gram(self.spill, start, start + length, self.budget_bytes)
-        self.spill.close()
-        return {
-            "mean": mean,
-            "std": std,
-            "rms": np.array(self.rms).reshape(n, *self.shape[:-1]),
-            "correlation_mean": corr_mean,
-            "gather_correlation": gather_corr,
-        }
+        half = self.budget_bytes // 2
+        for r0, r1 in row_blocks(n, 8 * n * n_shot * n_comp, half):
+            block = np.empty((r1 - r0, n, n_shot, n_comp))
+            for s in range(n_shot):
+                for c in range(n_comp):
+                    start = (s * n_comp + c) * length
+                    block[:, :, s, c] = chunked_gram(self.spill, start, start + length, half, rows=(r0, r1))
+            yield r0, block
+
+
+def _add_unit(
+    t: FloatArray, total: FloatArray, squares: FloatArray, axes: tuple[int, ...], spill: RowSpill | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Add the unit vectors of ``t`` over ``axes`` (centred, unit norm) to running sums; spill them too."""
+    centred = t - t.mean(axis=axes, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = centred / np.sqrt(np.sum(centred**2, axis=axes, keepdims=True))  # NaN for a constant vector
+    if spill is not None:
+        spill.append(u)
+    return total + u, squares + np.sum(u**2, axis=axes)
+
+
+def _pair_mean(total: FloatArray, squares: FloatArray, n: int, axes: tuple[int, ...]) -> FloatArray:
+    """Mean over the ``n (n - 1) / 2`` pairs of the dot products of unit vectors, from their sums.
+
+    ``sum_{i<j} u_i . u_j = (|sum_i u_i|^2 - sum_i |u_i|^2) / 2``; NaN below two vectors.
+    """
+    if n < 2:
+        return np.full(squares.shape, np.nan)
+    return 0.5 * (np.sum(total**2, axis=axes) - squares) / (n * (n - 1) / 2)
 
 
 def trace_statistics(traces: FloatArray, budget_bytes: int = DEFAULT_BUDGET_BYTES) -> dict[str, FloatArray]:
-    """Statistics of shot gathers over realizations (through :class:`TraceStatistics`).
+    """Statistics of shot gathers over realizations (through :class:`TraceStatistics`), in memory.
 
     Parameters
     ----------
     traces : ndarray, shape (N, shot, component, receiver, time)
     budget_bytes : int
-        Chunk size of the gather-correlation accumulation.
+        Block size of the gather-correlation pass.
 
     Returns
     -------
@@ -463,13 +513,17 @@ def trace_statistics(traces: FloatArray, budget_bytes: int = DEFAULT_BUDGET_BYTE
         ``rms`` (N, shot, component, receiver); ``correlation_mean`` (shot, component,
         receiver): zero-lag Pearson correlation of a receiver's traces averaged over pairs of
         realizations (NaN if N < 2 or a trace is constant); ``gather_correlation`` (N, N,
-        shot, component): Pearson correlation of whole gathers.
+        shot, component): Pearson correlation of whole gathers; ``gather_correlation_mean``
+        (shot, component): its mean over pairs of realizations.
     """
     t = np.asarray(traces, float)
     acc = TraceStatistics(t.shape[1:], budget_bytes=budget_bytes)
-    for gather in t:
-        acc.add(gather)
-    return acc.result()
+    with acc.spill:
+        for gather in t:
+            acc.add(gather)
+        out = acc.result()
+        out["gather_correlation"] = np.concatenate([block for _, block in acc.gather_correlation_blocks()])
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -513,13 +567,46 @@ def build_ensemble(
     budget_bytes: int = DEFAULT_BUDGET_BYTES,
     scratch: str | Path | None = None,
 ) -> xr.Dataset:
-    """Read the realizations' files one at a time and compute the ensemble dataset.
+    """The ensemble dataset in memory, the ``N x N`` gather correlation included.
+
+    :func:`streamed_ensemble` with its block variables put into the dataset: ``O(N^2)``
+    memory for the gather correlation, for small ensembles and tests. The stage itself
+    writes through :func:`streamed_ensemble`, one block at a time.
+
+    Parameters
+    ----------
+    scene, realizations, budget_bytes, scratch
+        As for :func:`streamed_ensemble`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The contents of ``ensemble.nc`` (see the module docstring).
+    """
+    with streamed_ensemble(scene, realizations, budget_bytes, scratch) as (ds, blocks):
+        for name, var in blocks.items():
+            ds[name] = (var.dims, var.to_array(ds.sizes), dict(var.attrs))
+    return ds
+
+
+@contextlib.contextmanager
+def streamed_ensemble(
+    scene: Scene,
+    realizations: Sequence[Realization],
+    budget_bytes: int = DEFAULT_BUDGET_BYTES,
+    scratch: str | Path | None = None,
+) -> Iterator[tuple[xr.Dataset, dict[str, BlockVariable]]]:
+    """Read the realizations' files one at a time; the ensemble dataset and its block variables.
 
     Memory does not grow with the number of realizations ``N`` except for the per-realization
-    metrics (``N`` x throws scalars, the width profiles, RMS amplitudes) and the ``N x N``
-    gather correlations: per-cell fields are streamed into Welford accumulators and a
-    temporary spill (``N`` x fields x cells float64 on disk, in ``scratch``), from which the
-    SEM decay is replayed and the exact quantiles are computed in chunks of ``budget_bytes``.
+    metrics (``N`` x throws scalars, the width profiles, RMS amplitudes: a few kB per
+    realization): per-cell fields are streamed into Welford accumulators and a temporary
+    spill (``N`` x fields x cells float64 on disk, in ``scratch``), from which the SEM decay is
+    replayed and the exact quantiles are computed in chunks of ``budget_bytes``. The ``N x N``
+    gather correlation (``8 N^2`` bytes per shot and component) is not in the dataset: it is a
+    :class:`pipeline.io.BlockVariable` whose blocks of rows are computed from the spilled
+    gathers while :func:`pipeline.io.write_dataset` writes them, so only as long as this
+    context is open.
 
     Parameters
     ----------
@@ -528,14 +615,16 @@ def build_ensemble(
     realizations : sequence of Realization
         From :func:`collect_inputs`.
     budget_bytes : int
-        Bytes for one chunk of the exact quantile and gather-correlation passes.
+        Bytes for one chunk of the exact quantile passes, and for one block of gather
+        correlation rows with the chunk of the spill read for it.
     scratch : str or Path, optional
         Folder of the temporary spill files (default: the system's temporary folder).
 
-    Returns
-    -------
-    xarray.Dataset
-        The contents of ``ensemble.nc`` (see the module docstring).
+    Yields
+    ------
+    tuple
+        The contents of ``ensemble.nc`` but the gather correlation (see the module docstring),
+        and the block variables by name (``gather_correlation`` when shots are given).
 
     Raises
     ------
@@ -543,6 +632,18 @@ def build_ensemble(
         An input lacks a variable, has wrong units or dims, or its grid, throws or
         acquisition differ from the first realization's.
     """
+    with contextlib.ExitStack() as keep:
+        yield _ensemble_dataset(scene, realizations, budget_bytes, scratch, keep)
+
+
+def _ensemble_dataset(
+    scene: Scene,
+    realizations: Sequence[Realization],
+    budget_bytes: int,
+    scratch: str | Path | None,
+    keep: contextlib.ExitStack,
+) -> tuple[xr.Dataset, dict[str, BlockVariable]]:
+    """The body of :func:`streamed_ensemble`; the gathers' spill stays open until ``keep`` closes."""
     n_real = len(realizations)
     for r in realizations:
         if r.seed is None and 0 <= r.index < len(scene.realizations.seeds):
@@ -667,7 +768,7 @@ def build_ensemble(
                 if shots_ref is None:
                     shots_ref = p  # the first realization's acquisition (one file: bounded)
                     traces_acc = TraceStatistics((*p["traces"].shape[:-1], time.size), scratch, budget_bytes)
-                    cleanup.callback(traces_acc.spill.close)
+                    keep.callback(traces_acc.spill.close)
                 else:
                     for c in ("receiver_x", "source_x"):
                         _check_same(p_path, c, shots_ref[c].values.astype(float), p[c].values.astype(float))
@@ -882,11 +983,17 @@ def build_ensemble(
         centre["fault_centre_z"],
         _attrs("m", "height of the weighted centre of the fitted fault line"),
     )
+    blocks: dict[str, BlockVariable] = {}
     if trace_stats is not None and shots_ref is not None:
         _add_seismic(data, coords, trace_stats, shots_ref, time, resampled)
+        blocks["gather_correlation"] = BlockVariable(
+            GATHER_CORRELATION_DIMS,
+            _attrs("1", "zero-lag correlation of whole shot gathers between two realizations"),
+            traces_acc.gather_correlation_blocks,
+        )
     ds = xr.Dataset(data, coords=coords)
     ds.attrs.update(_global_attrs(scene, realizations, thr_s, thr_v, near, far))
-    return ds
+    return ds, blocks
 
 
 def _initial_bonds(d: xr.Dataset) -> float:
@@ -1073,10 +1180,15 @@ def _add_seismic(
             "realization: mean (over all pairs of realizations)",
         ),
     )
-    data["gather_correlation"] = (
-        ("realization", "realization_other", "shot", "component"),
-        st["gather_correlation"],
-        _attrs("1", "zero-lag correlation of whole shot gathers between two realizations"),
+    data["gather_correlation_mean"] = (
+        dims[:2],
+        st["gather_correlation_mean"],
+        _attrs(
+            "1",
+            "zero-lag correlation of whole shot gathers, mean over pairs of realizations",
+            "realization: mean (over all pairs of realizations)",
+            comment="the mean of gather_correlation off its diagonal, from the sums of the unit gathers",
+        ),
     )
 
 
@@ -1115,9 +1227,10 @@ def _run(args: argparse.Namespace) -> None:
         raise InputError(f"{realizations[0].files['strain']}: from scene '{name}', not '{scene.name}'")
     if args.memory_budget <= 0:
         raise InputError(f"--memory-budget must be positive, got {args.memory_budget} MiB")
-    ds = build_ensemble(scene, realizations, budget_bytes=int(args.memory_budget * 2**20), scratch=args.scratch)
     inputs = [p for r in realizations for p in r.files.values()]
-    write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs)
+    budget = int(args.memory_budget * 2**20)
+    with streamed_ensemble(scene, realizations, budget, args.scratch) as (ds, blocks):
+        write_dataset(ds, args.out, stage="ensemble", scene=scene, inputs=inputs, blocks=blocks)
     fin = ds["fault_dip"].isel(throw=-1).values
     LOG.debug(
         "wrote %s: %d realizations; dip at throw %.1f m: %s deg",
@@ -1138,7 +1251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=float,
         default=DEFAULT_BUDGET_BYTES / 2**20,
         metavar="MIB",
-        help="MiB for one chunk of the exact quantile and gather-correlation passes (default %(default)g)",
+        help="MiB for a chunk of the exact quantile passes and a block of gather correlations (default %(default)g)",
     )
     parser.add_argument(
         "--scratch",

@@ -19,7 +19,7 @@ import os
 import platform
 import sys
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -81,6 +81,76 @@ class VarSpec:
     dims: tuple[str, ...] | None = None
     allow_nan: bool = False
     allow_all_nan: bool = False
+
+
+@dataclass(frozen=True)
+class BlockVariable:
+    """A float64 data variable written into the file block by block along its first dimension.
+
+    For an output too large to hold in memory (the ensemble's ``N x N`` gather correlations):
+    :func:`write_dataset` creates it in the file and fills it from ``blocks``, one block in
+    memory at a time. The variable has no ``_FillValue``: NaN is stored as NaN.
+
+    Parameters
+    ----------
+    dims : tuple of str
+        Dimensions, each one of the dataset's.
+    attrs : mapping
+        Attributes; ``units`` and ``long_name`` are required as for every variable.
+    blocks : callable
+        ``blocks()`` yields ``(start, values)``: ``values`` of shape ``(rows, *rest)`` is the
+        variable at ``start:start + rows`` of its first dimension. Together the blocks must
+        cover the first dimension exactly once.
+    """
+
+    dims: tuple[str, ...]
+    attrs: Mapping[str, object]
+    blocks: Callable[[], Iterable[tuple[int, np.ndarray]]]
+
+    def to_array(self, sizes: Mapping[str, int]) -> np.ndarray:
+        """The whole variable in memory (for small outputs and tests), from the blocks."""
+        out = np.full(tuple(sizes[d] for d in self.dims), np.nan)
+        for start, values in self.blocks():
+            out[start : start + len(values)] = values
+        return out
+
+
+#: Bytes of one HDF5 chunk of a :class:`BlockVariable` (whole rows of its first dimension).
+BLOCK_CHUNK_BYTES = 2**20
+
+
+def _write_block_variables(path: str, sizes: Mapping[str, int], variables: Mapping[str, BlockVariable]) -> None:
+    """Create ``variables`` in the NetCDF-4 file ``path`` and fill each from its blocks."""
+    import netCDF4
+
+    with netCDF4.Dataset(path, "a") as nc:
+        for name, var in variables.items():
+            shape = tuple(sizes[d] for d in var.dims)
+            row_bytes = 8 * math.prod(shape[1:])
+            rows_per_chunk = min(max(shape[0], 1), max(1, BLOCK_CHUNK_BYTES // max(row_bytes, 1)))
+            out = nc.createVariable(
+                name,
+                "f8",
+                var.dims,
+                zlib=True,
+                complevel=4,
+                fill_value=False,
+                chunksizes=(rows_per_chunk, *shape[1:]) if all(shape) else None,
+            )
+            out.setncatts({k: v for k, v in var.attrs.items() if k != "_FillValue"})
+            written = np.zeros(shape[0], bool)
+            for start, values in var.blocks():
+                values = np.asarray(values, np.float64)
+                stop = start + values.shape[0]
+                if values.shape[1:] != shape[1:] or start < 0 or stop > shape[0] or written[start:stop].any():
+                    raise ValueError(
+                        f"variable '{name}': block of shape {values.shape} at {start} does not fit {shape} "
+                        "or overlaps another block"
+                    )
+                out[start:stop] = values
+                written[start:stop] = True
+            if not written.all():
+                raise ValueError(f"variable '{name}': {int((~written).sum())} of {shape[0]} rows not written")
 
 
 def _umask() -> int:
@@ -266,6 +336,7 @@ def write_dataset(
     inputs: Iterable[str | Path] = (),
     encoding: Mapping[str, Mapping] | None = None,
     scene_sections: Iterable[str] | None = None,
+    blocks: Mapping[str, BlockVariable] | None = None,
 ) -> Path:
     """Write ``ds`` to ``path`` atomically, with CF and provenance attributes.
 
@@ -286,6 +357,8 @@ def write_dataset(
         Scene sections (dotted key paths) the file depends on; their digests are recorded
         in ``scene_sections_sha256`` (see :func:`record_scene_sections`). Default:
         :func:`sections_for_stage`.
+    blocks : mapping of str to BlockVariable, optional
+        Variables written after the others, one block at a time (:class:`BlockVariable`).
 
     Returns
     -------
@@ -295,13 +368,22 @@ def write_dataset(
     Raises
     ------
     ValueError
-        A variable lacks ``units`` or ``long_name``; nothing is written.
+        A variable lacks ``units`` or ``long_name``, or a block variable's dimension is not
+        the dataset's or its blocks do not cover it; nothing is written.
     OutputError
         The file could not be written (one line naming it and the reason); no temporary
         file is left.
     """
     path = Path(path)
     _check_attributes(ds)
+    blocks = dict(blocks or {})
+    for name, var in blocks.items():
+        missing = [a for a in ("units", "long_name") if a not in var.attrs]
+        if missing:
+            raise ValueError(f"variable '{name}' lacks attribute(s) {', '.join(missing)}")
+        unknown = [d for d in var.dims if d not in ds.sizes]
+        if unknown or name in ds.variables:
+            raise ValueError(f"block variable '{name}': dimension(s) {unknown} not in the dataset, or name taken")
     inputs = list(inputs)
     out = ds.copy()
     for var in out.variables.values():
@@ -316,6 +398,8 @@ def write_dataset(
         tmp = _temporary_beside(path, ".part")
         try:
             out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=dict(encoding))
+            if blocks:
+                _write_block_variables(tmp, dict(out.sizes), blocks)
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
             publish(tmp, path)
@@ -327,7 +411,10 @@ def write_dataset(
 
 
 def read_dataset(
-    path: str | Path, required: Mapping[str, VarSpec] | None = None, scene: Scene | None = None
+    path: str | Path,
+    required: Mapping[str, VarSpec] | None = None,
+    scene: Scene | None = None,
+    drop_variables: Iterable[str] = (),
 ) -> xr.Dataset:
     """Open a NetCDF file, load it into memory and check its variables.
 
@@ -341,6 +428,8 @@ def read_dataset(
     scene : Scene, optional
         The scene the stage runs; the file must come from the same values of the scene
         sections it depends on (:func:`check_scene_sections`).
+    drop_variables : iterable of str
+        Variables not read (a large one the reader takes a part of by itself).
 
     Returns
     -------
@@ -358,7 +447,9 @@ def read_dataset(
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     try:
-        with xr.open_dataset(path, engine="netcdf4", decode_times=False) as handle:
+        with xr.open_dataset(
+            path, engine="netcdf4", decode_times=False, drop_variables=list(drop_variables) or None
+        ) as handle:
             ds = handle.load()
     except (OSError, ValueError) as exc:
         raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None

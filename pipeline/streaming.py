@@ -240,8 +240,36 @@ def chunked_nan_quantile(spill: RowSpill, q: Sequence[float], budget_bytes: int 
     return out
 
 
-def chunked_gram(spill: RowSpill, start: int, stop: int, budget_bytes: int = DEFAULT_BUDGET_BYTES) -> FloatArray:
-    """``A A^T`` of the spilled rows ``A`` restricted to columns ``start:stop``, by column chunks.
+def row_blocks(n_rows: int, row_bytes: int, budget_bytes: int) -> Iterator[tuple[int, int]]:
+    """Row ranges covering ``0:n_rows`` whose rows of ``row_bytes`` bytes each fit ``budget_bytes``.
+
+    Parameters
+    ----------
+    n_rows : int
+        Rows to cover.
+    row_bytes : int
+        Bytes of one row of a block.
+    budget_bytes : int
+        Bytes allowed for one block; at least one row per block whatever the budget.
+
+    Yields
+    ------
+    tuple of int
+        ``(r0, r1)``.
+    """
+    height = max(1, int(budget_bytes) // max(int(row_bytes), 1))
+    for r0 in range(0, n_rows, height):
+        yield r0, min(r0 + height, n_rows)
+
+
+def chunked_gram(
+    spill: RowSpill,
+    start: int,
+    stop: int,
+    budget_bytes: int = DEFAULT_BUDGET_BYTES,
+    rows: tuple[int, int] | None = None,
+) -> FloatArray:
+    """Rows of ``A A^T`` of the spilled rows ``A`` restricted to columns ``start:stop``, by column chunks.
 
     Parameters
     ----------
@@ -251,14 +279,17 @@ def chunked_gram(spill: RowSpill, start: int, stop: int, budget_bytes: int = DEF
         Column range of the dot products.
     budget_bytes : int
         Bytes for one chunk of columns of all rows.
+    rows : tuple of int, optional
+        ``(r0, r1)``: only the dot products of rows ``r0:r1`` with every row (default: all rows).
 
     Returns
     -------
-    ndarray, shape (rows, rows)
-        Dot products of every pair of rows (NaN propagates as in a plain product).
+    ndarray, shape (r1 - r0, rows)
+        Dot products of rows ``r0:r1`` with every row (NaN propagates as in a plain product).
     """
-    gram = np.zeros((spill.rows, spill.rows))
+    r0, r1 = rows if rows is not None else (0, spill.rows)
+    gram = np.zeros((r1 - r0, spill.rows))
     for c0, c1 in column_chunks(spill.rows, start, stop, budget_bytes, copies=1):
         block = spill.columns(c0, c1)
-        gram += block @ block.T
+        gram += block[r0:r1] @ block.T
     return gram

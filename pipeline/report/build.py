@@ -22,8 +22,8 @@ from pipeline.cli import stage_entry
 from pipeline.config import Scene, load_scene
 from pipeline.ensemble import Realization, collect_inputs
 from pipeline.io import InputError, read_dataset, sha256_of
-from pipeline.report.figures import FIGURES, ReportData
-from pipeline.report.page import fmt, metrics_tables, page, section, table
+from pipeline.report.figures import FIGURES, REALIZATIONS_SHOWN, ReportData
+from pipeline.report.page import fmt, metrics_tables, not_listed, page, section, table
 
 LOG = logging.getLogger("pipeline.report")
 
@@ -43,8 +43,14 @@ def _versions() -> dict[str, str]:
     }
 
 
-def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequence[Path]) -> str:
+def provenance_html(
+    scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequence[Path], given: int | None = None
+) -> str:
     """Scene YAML, versions, seeds and input checksums as HTML.
+
+    The per-realization tables list the first :data:`~pipeline.report.figures.REALIZATIONS_SHOWN`
+    realizations (seeds) and their inputs; the page says how many rows are left out and where
+    they are (ensemble.nc records them all).
 
     Parameters
     ----------
@@ -55,7 +61,10 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     ens_path : Path
         ensemble.nc (its own sha256 is listed).
     files : sequence of Path
-        Per-realization files the report read (listed with their sha256).
+        Per-realization files whose data the report read (listed with their sha256).
+    given : int, optional
+        Per-realization files given to the report, of which only ``files`` were read
+        (the others were grouped by their attributes); default ``len(files)``.
 
     Returns
     -------
@@ -66,17 +75,26 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     rows = [[k, v] for k, v in versions.items()]
     rows.append(["pipeline (ensemble.nc)", str(ens.attrs.get("pipeline_version", "?"))])
     out = "<h3>Versions</h3>" + table(["package", "version"], rows, left=2)
-    rows = [[str(k), str(s)] for k, s in zip(ens["realization"].values, ens["seed"].values, strict=True)]
-    out += "<h3>Realizations and seeds</h3>" + table(["realization", "seed"], rows)
-    rows = [[ens_path.name, sha256_of(ens_path)]]
+    n = ens.sizes["realization"]
+    shown = min(n, REALIZATIONS_SHOWN)
+    seeds = zip(ens["realization"].values[:shown], ens["seed"].values[:shown], strict=True)
+    out += "<h3>Realizations and seeds</h3>" + table(["realization", "seed"], [[str(k), str(v)] for k, v in seeds])
+    out += not_listed(n, shown, "ensemble.nc (coordinate seed)")
     recorded = [item for item in str(ens.attrs.get("inputs", "")).split("; ") if " sha256:" in item]
     paths = [p for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
     names = paths if len(paths) == len(recorded) else [item.split(" sha256:")[0] for item in recorded]
-    rows += [[name, item.split(" sha256:")[-1]] for name, item in zip(names, recorded, strict=True)]
+    per_realization = max(1, -(-len(recorded) // max(n, 1)))  # inputs recorded per realization
+    listed = min(len(recorded), shown * per_realization)
+    rows = [[ens_path.name, sha256_of(ens_path)]]
+    rows += [[name, item.split(" sha256:")[-1]] for name, item in zip(names[:listed], recorded[:listed], strict=True)]
     out += "<h3>Inputs (sha256)</h3>" + table(["file", "sha256"], rows, left=2)
+    out += not_listed(len(recorded), listed, "ensemble.nc (global attributes inputs and input_paths)")
     if files:
         rows = [[str(p), sha256_of(p)] for p in files]
-        out += "<p>Per-realization files read by the report:</p>" + table(["file", "sha256"], rows, left=2)
+        given = len(files) if given is None else given
+        others = f"; the other {given - len(files)} given were grouped by their attributes only" * (given > len(files))
+        out += f"<p>Per-realization files whose data the report read{others}:</p>"
+        out += table(["file", "sha256"], rows, left=2)
     out += (
         f"<h3>Scene '{html.escape(scene.name)}' (sha256 {html.escape(scene.sha256)})</h3>"
         f"<pre>{html.escape(str(ens.attrs.get('scene', scene.to_yaml())))}</pre>"
@@ -85,7 +103,36 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     return out
 
 
+def read_ensemble(path: Path, shown: int = REALIZATIONS_SHOWN) -> tuple[xr.Dataset, xr.DataArray | None]:
+    """ensemble.nc without its ``N x N`` variables, and the first ``shown`` realizations' gather correlations.
+
+    Parameters
+    ----------
+    path : Path
+        ensemble.nc.
+    shown : int
+        Realizations of the gather-correlation block read.
+
+    Returns
+    -------
+    tuple
+        The dataset (in memory) and ``gather_correlation`` of realizations ``0:shown`` with each
+        other (None if the ensemble has none).
+    """
+    try:
+        with xr.open_dataset(path, engine="netcdf4", decode_times=False) as handle:
+            pairs = [str(v) for v, var in handle.data_vars.items() if "realization_other" in var.dims]
+            corr = None
+            if "gather_correlation" in handle:
+                corr = handle["gather_correlation"].isel(realization=slice(shown), realization_other=slice(shown))
+                corr = corr.load()
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
+    return read_dataset(path, drop_variables=pairs), corr
+
+
 def _read_realization_files(realizations: Sequence[Realization], kind: str, limit: int) -> dict[int, xr.Dataset]:
+    """The ``kind`` files of the first ``limit`` realizations that have one, by realization index."""
     out = {}
     for r in realizations:
         if kind in r.files and len(out) < limit:
@@ -155,7 +202,7 @@ def build_report(
     Path
         ``out_dir / "index.html"``.
     """
-    ens = read_dataset(ens_path)
+    ens, gather_correlation = read_ensemble(ens_path)
     if ens.attrs.get("stage") != "ensemble":
         raise InputError(f"{ens_path}: stage is {ens.attrs.get('stage')!r}, not an ensemble.nc")
     for key in ("fault_zone_probability", "fault_dip", "volumetric_strain_mean"):
@@ -180,7 +227,14 @@ def build_report(
         models=_read_realization_files(realizations, "model", 4),
         shots=_read_realization_files(realizations, "shots", 3),
         others=others,
+        gather_correlation=gather_correlation,
     )
+    by_index = {r.index: r for r in realizations}
+    read = [
+        by_index[k].files[kind]
+        for kind, held in (("strain", data.strains), ("model", data.models), ("shots", data.shots))
+        for k in held
+    ]
     written: dict[str, Path] = {}
     for name, figure in FIGURES.items():
         path = figure.draw(data, out_dir / f"{name}.png")
@@ -195,10 +249,10 @@ def build_report(
     mu = ens.attrs.get("friction_dynamic", "")
     sections = []
     for name, figure in FIGURES.items():
-        note = data.shown if name in ("strain_panels", "shear_panels") else ""
+        note = figure.note(data) if name in written else ""
         sections.append(section(name, figure.title, figure.caption, written.get(name), figure.missing, note))
         if name == "metrics_vs_throw":
-            sections.append('<h2 id="metrics">Metric tables</h2>' + metrics_tables(ens))
+            sections.append('<h2 id="metrics">Metric tables</h2>' + metrics_tables(ens, REALIZATIONS_SHOWN))
     parts = [
         f"<h1>Fault-zone ensemble report: {html.escape(scene.name)}</h1>",
         f"<p>{html.escape(scene.description)}</p>",
@@ -220,7 +274,7 @@ def build_report(
         *sections,
         study_sections(studies, out_dir),
         regime_sections(regime_maps, out_dir),
-        '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
+        '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, read, len(files)),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
         f"pipeline.report {html.escape(__version__)}.</p>",
     ]
@@ -277,27 +331,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scene", required=True, help="scene YAML file")
     parser.add_argument("--input", required=True, help="ensemble.nc of the scene")
     parser.add_argument("--out", required=True, help="output folder (index.html and PNG figures)")
-    parser.add_argument(
-        "--regime-map",
-        action="append",
-        default=[],
-        metavar="CSV",
-        help="regime-map table of pipeline.regime (docs/regime_map.csv): its table and figure (repeatable)",
-    )
-    parser.add_argument(
-        "--compare",
-        action="append",
-        default=[],
-        metavar="ENSEMBLE",
-        help="ensemble.nc of another scene for the dip-against-friction figure (repeatable)",
-    )
-    parser.add_argument(
-        "--study",
-        action="append",
-        default=[],
-        metavar="STUDY",
-        help="study.nc of pipeline.study: its table and Pareto figures (repeatable)",
-    )
+    for flag, metavar, what in (
+        ("--regime-map", "CSV", "regime-map table of pipeline.regime (docs/regime_map.csv): its table and figure"),
+        ("--compare", "ENSEMBLE", "ensemble.nc of another scene for the dip-against-friction figure"),
+        ("--study", "STUDY", "study.nc of pipeline.study: its table and Pareto figures"),
+    ):
+        parser.add_argument(flag, action="append", default=[], metavar=metavar, help=f"{what} (repeatable)")
     parser.add_argument(
         "files", nargs="*", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc, dem.nc files"
     )

@@ -4,6 +4,13 @@ Each :class:`Figure` draws from a :class:`ReportData` (the ensemble, a few reali
 files, other scenes' ensembles) into one PNG, or returns None where its data is absent. Its
 title and caption are read from ``workflow/report/<name>.rst``, which Snakemake's
 ``--report`` shows too: one text for both.
+
+The ``fig_*`` functions share their arguments: ``ens`` is the ensemble (the contents of
+ensemble.nc), ``path`` the PNG they write and return. What a figure draws does not grow with
+the number of realizations ``N``: per-realization lines, panels and the gather-correlation
+matrix are drawn for at most :data:`REALIZATIONS_SHOWN` of them (the first by index), each
+figure is closed once written, and the page says how many realizations a figure leaves out
+(:meth:`ReportData.not_drawn`); means, spreads, histograms and probabilities are over all ``N``.
 """
 
 from __future__ import annotations
@@ -29,6 +36,8 @@ from pipeline.ensemble import collect_inputs  # noqa: E402
 from pipeline.io import read_dataset  # noqa: E402
 
 DPI = 110
+#: Most realizations drawn one by one in a figure or listed one per row in a table of the page.
+REALIZATIONS_SHOWN = 50
 CAPTIONS = Path(__file__).resolve().parent.parent.parent / "workflow" / "report"
 
 
@@ -63,22 +72,7 @@ def _fault_line(ax: plt.Axes, ens: xr.Dataset, r_i: int, t_i: int, **kw: object)
 
 
 def fig_vp_realizations(models: dict[int, xr.Dataset], path: Path, limit: int = 4) -> Path | None:
-    """Vp at the largest throw of up to ``limit`` realizations (paper figure 4).
-
-    Parameters
-    ----------
-    models : dict of int to xarray.Dataset
-        model.nc datasets by realization index.
-    path : Path
-        PNG to write.
-    limit : int
-        Most realizations shown.
-
-    Returns
-    -------
-    Path or None
-        The written PNG; None when no model is given.
-    """
+    """Vp at the largest throw of up to ``limit`` realizations (model.nc by index; paper figure 4); None without."""
     keys = sorted(models)[:limit]
     if not keys:
         return None
@@ -131,20 +125,7 @@ def fault_region(ens: xr.Dataset, margin: float = 0.3) -> tuple[float, float]:
 
 
 def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
-    """Mean and standard-deviation maps at the largest throw, around the fault zone.
-
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+    """Mean and standard-deviation maps at the largest throw, around the fault zone."""
     fields = [f for f in ("volumetric_strain", "max_shear_strain", "vp") if f"{f}_mean" in ens]
     xlim = fault_region(ens)
     x = ens["x"].values
@@ -168,21 +149,8 @@ def fig_ensemble_maps(ens: xr.Dataset, path: Path) -> Path:
     return _save(fig, path)
 
 
-def fig_fault_zone_probability(ens: xr.Dataset, path: Path) -> Path:
-    """Fault-zone probability at every non-zero throw, with each realization's fitted fault.
-
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+def fig_fault_zone_probability(ens: xr.Dataset, path: Path, limit: int = REALIZATIONS_SHOWN) -> Path:
+    """Fault-zone probability at every non-zero throw, with the fitted faults of the first ``limit`` realizations."""
     throws = ens["throw"].values
     idx = [i for i, t in enumerate(throws) if t > 0] or list(range(throws.size))
     x, z = ens["x"].values, ens["z"].values
@@ -204,7 +172,7 @@ def fig_fault_zone_probability(ens: xr.Dataset, path: Path) -> Path:
         image = ax.imshow(
             p, origin="lower", extent=_extent(x, z), cmap=cmap, vmin=0, vmax=1, interpolation="nearest", aspect="equal"
         )
-        for r_i in range(ens.sizes["realization"]):
+        for r_i in range(min(limit, ens.sizes["realization"])):
             _fault_line(ax, ens, r_i, t_i, color="k", lw=0.6, alpha=0.6)
         ax.set_xlim(*xlim)
         ax.set_ylim(*_extent(x, z)[2:])
@@ -224,20 +192,7 @@ METRIC_PANELS = (
 
 
 def fig_metric_histograms(ens: xr.Dataset, path: Path) -> Path:
-    """Histograms of the fault metrics at the largest throw.
-
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+    """Histograms of the fault metrics of all realizations at the largest throw."""
     panels = [(m, label) for m, label in METRIC_PANELS if m in ens]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False, constrained_layout=True)
     n = ens.sizes["realization"]
@@ -257,26 +212,13 @@ def fig_metric_histograms(ens: xr.Dataset, path: Path) -> Path:
     return _save(fig, path)
 
 
-def fig_metrics_vs_throw(ens: xr.Dataset, path: Path) -> Path:
-    """Per-realization metrics against the imposed throw, with the ensemble mean and spread.
-
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+def fig_metrics_vs_throw(ens: xr.Dataset, path: Path, limit: int = REALIZATIONS_SHOWN) -> Path:
+    """The first ``limit`` realizations' metrics against the imposed throw, with the mean and spread of all."""
     panels = [(m, label) for m, label in METRIC_PANELS if m in ens]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False, constrained_layout=True)
     t = ens["throw"].values
     for ax, (m, label) in zip(axes[0], panels, strict=True):
-        for r_i in range(ens.sizes["realization"]):
+        for r_i in range(min(limit, ens.sizes["realization"])):
             ax.plot(t, ens[m].values[r_i], color="0.6", lw=0.7)
         mean, std = ens[f"{m}_mean"].values, ens[f"{m}_std"].values
         ax.plot(t, mean, color="C0", lw=1.8, label="mean")
@@ -295,20 +237,7 @@ def fig_metrics_vs_throw(ens: xr.Dataset, path: Path) -> Path:
 
 
 def fig_sem_decay(ens: xr.Dataset, path: Path) -> Path:
-    """Domain-mean SEM of the fields and SEM of the mean dip against the number of realizations.
-
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+    """Domain-mean SEM of the fields and SEM of the mean dip against the number of realizations."""
     n = ens["n_realizations"].values
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     ax = axes[0]
@@ -394,24 +323,7 @@ def plot_gather(
 
 
 def fig_shot_gathers(shots: dict[int, xr.Dataset], ens: xr.Dataset, path: Path, limit: int = 3) -> Path:
-    """First shot's gather for a few realizations and the ensemble mean (first component).
-
-    Parameters
-    ----------
-    shots : dict of int to xarray.Dataset
-        shots.nc datasets by realization index (each drawn on its own time axis).
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-    limit : int
-        Most realizations shown.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+    """First shot's gather of up to ``limit`` realizations (shots.nc by index, own time axes) and the mean."""
     keys = sorted(shots)[:limit]
     rx, t = ens["receiver_x"].values, ens["time"].values
     mean = ens["traces_mean"].values[0, 0]
@@ -430,20 +342,12 @@ def fig_shot_gathers(shots: dict[int, xr.Dataset], ens: xr.Dataset, path: Path, 
     return _save(fig, path)
 
 
-def fig_shot_spread(ens: xr.Dataset, path: Path) -> Path:
-    """Std gather, RMS along the line, trace correlation along the line, gather correlations.
+def fig_shot_spread(ens: xr.Dataset, path: Path, correlation: xr.DataArray | None = None) -> Path:
+    """Std gather, RMS and trace correlation along the line, and the gather correlations of shot 0.
 
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
+    ``correlation`` is ``gather_correlation`` of the first realizations (at most
+    :data:`REALIZATIONS_SHOWN` of them, as :func:`pipeline.report.build.read_ensemble` reads it);
+    by default the ensemble's own, which then must hold no more realizations than that.
     """
     rx, t = ens["receiver_x"].values, ens["time"].values
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
@@ -474,30 +378,25 @@ def fig_shot_spread(ens: xr.Dataset, path: Path) -> Path:
     axes[2].set_xlabel("receiver x [m]")
     axes[2].set_ylabel("mean correlation between realizations")
     axes[2].set_ylim(min(0.0, float(np.nanmin(ens["trace_correlation_mean"].values, initial=0.0))), 1.02)
-    c = ens["gather_correlation"].values[:, :, 0, 0]
-    image = axes[3].imshow(c, vmin=min(0.0, float(np.nanmin(c))), vmax=1, cmap="viridis")
-    labels = [str(v) for v in ens["realization"].values]
-    axes[3].set_xticks(range(len(labels)), labels, fontsize=7)
-    axes[3].set_yticks(range(len(labels)), labels, fontsize=7)
+    corr = ens["gather_correlation"] if correlation is None else correlation
+    c = corr.values[:, :, 0, 0]
+    image = axes[3].imshow(c, vmin=min(0.0, float(np.nanmin(c))), vmax=1, cmap="viridis", interpolation="nearest")
+    labels = [str(v) for v in corr["realization"].values]
+    if len(labels) <= 12:  # one tick per realization while they stay legible
+        axes[3].set_xticks(range(len(labels)), labels, fontsize=7)
+        axes[3].set_yticks(range(len(labels)), labels, fontsize=7)
     axes[3].set_xlabel("realization")
-    axes[3].set_title("gather correlation (shot 0)", fontsize=9, loc="left")
+    n = ens.sizes["realization"]
+    title = "gather correlation (shot 0)" if len(labels) == n else f"gather correlation, first {len(labels)} of {n}"
+    if "gather_correlation_mean" in ens:
+        title += f"; mean over all pairs {float(ens['gather_correlation_mean'].values[0, 0]):.3g}"
+    axes[3].set_title(title, fontsize=9, loc="left")
     fig.colorbar(image, ax=axes[3], shrink=0.8)
     return _save(fig, path)
 
 
 def friction_of(ens: xr.Dataset) -> float:
-    """Smallest dynamic friction coefficient of the ensemble's scene (NaN if not recorded).
-
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
-
-    Returns
-    -------
-    float
-        ``friction_dynamic_min`` of ensemble.nc.
-    """
+    """Smallest dynamic friction coefficient of the ensemble's scene, ``friction_dynamic_min`` (NaN if not recorded)."""
     return float(ens.attrs.get("friction_dynamic_min", np.nan))
 
 
@@ -576,20 +475,7 @@ def fig_friction_strain_panels(scenes: dict[str, tuple[xr.Dataset, xr.Dataset]],
 
 
 def fig_dip_vs_friction(ensembles: dict[str, xr.Dataset], path: Path) -> Path:
-    """Mean dip at the largest throw (± std) against the scene's smallest mu_d.
-
-    Parameters
-    ----------
-    ensembles : dict of str to xarray.Dataset
-        Ensembles by scene name.
-    path : Path
-        PNG to write.
-
-    Returns
-    -------
-    Path
-        The written PNG.
-    """
+    """Mean dip at the largest throw (± std) against the scene's smallest mu_d, for the ensembles by scene name."""
     fig, ax = plt.subplots(figsize=(5.0, 3.6), constrained_layout=True)
     for i, (name, e) in enumerate(ensembles.items()):
         mu = friction_of(e)
@@ -617,7 +503,12 @@ def fig_dip_vs_friction(ensembles: dict[str, xr.Dataset], path: Path) -> Path:
 
 @dataclass
 class ReportData:
-    """What the figures draw from."""
+    """What the figures draw from.
+
+    ``ens`` is the ensemble without its ``N x N`` gather correlation, of which
+    ``gather_correlation`` holds the first realizations' block (None without shots); the
+    per-realization files are those of a few realizations, by index.
+    """
 
     scene: Scene
     ens: xr.Dataset
@@ -625,6 +516,7 @@ class ReportData:
     models: dict[int, xr.Dataset] = field(default_factory=dict)
     shots: dict[int, xr.Dataset] = field(default_factory=dict)
     others: dict[str, xr.Dataset] = field(default_factory=dict)
+    gather_correlation: xr.DataArray | None = None
 
     @property
     def shown(self) -> str:
@@ -633,6 +525,13 @@ class ReportData:
             return ""
         k, s = next(iter(self.strains.items()))
         return f"realization {k} (seed {s.attrs.get('seed', '?')})"
+
+    def not_drawn(self, what: str, limit: int = REALIZATIONS_SHOWN) -> str:
+        """The page's note on a figure that draws ``what`` for the first ``limit`` realizations only ('' if all)."""
+        n = self.ens.sizes["realization"]
+        if n <= limit:
+            return ""
+        return f"{what} of the first {limit} of {n} realizations; the other {n - limit} are counted in the statistics"
 
 
 @cache
@@ -663,6 +562,9 @@ class Figure:
         Drawn only for scenes with shots.
     needs_compare : bool
         Drawn only with other scenes' ensembles (``--compare``): not part of the workflow's report.
+    note : callable, optional
+        ``note(data)``: what the figure shows of the realizations, said after its caption
+        (which realization, how many are not drawn); '' for nothing.
     """
 
     name: str
@@ -670,6 +572,7 @@ class Figure:
     missing: str = "no data"
     needs_shots: bool = False
     needs_compare: bool = False
+    note: Callable[[ReportData], str] = lambda data: ""
 
     @property
     def title(self) -> str:
@@ -711,13 +614,21 @@ NO_FILES = "no per-realization files given"
 FIGURES: dict[str, Figure] = {
     f.name: f
     for f in (
-        Figure("strain_panels", _strain("volumetric_strain"), NO_FILES),
-        Figure("shear_panels", _strain("max_shear_strain"), NO_FILES),
+        Figure("strain_panels", _strain("volumetric_strain"), NO_FILES, note=lambda d: d.shown),
+        Figure("shear_panels", _strain("max_shear_strain"), NO_FILES, note=lambda d: d.shown),
         Figure("vp_realizations", lambda d, p: fig_vp_realizations(d.models, p), NO_FILES + " (model.nc)"),
         Figure("ensemble_maps", lambda d, p: fig_ensemble_maps(d.ens, p)),
-        Figure("fault_zone_probability", lambda d, p: fig_fault_zone_probability(d.ens, p)),
+        Figure(
+            "fault_zone_probability",
+            lambda d, p: fig_fault_zone_probability(d.ens, p),
+            note=lambda d: d.not_drawn("fitted faults"),
+        ),
         Figure("metric_histograms", lambda d, p: fig_metric_histograms(d.ens, p)),
-        Figure("metrics_vs_throw", lambda d, p: fig_metrics_vs_throw(d.ens, p)),
+        Figure(
+            "metrics_vs_throw",
+            lambda d, p: fig_metrics_vs_throw(d.ens, p),
+            note=lambda d: d.not_drawn("thin lines"),
+        ),
         Figure("sem_decay", lambda d, p: fig_sem_decay(d.ens, p)),
         Figure(
             "shot_gathers",
@@ -727,9 +638,10 @@ FIGURES: dict[str, Figure] = {
         ),
         Figure(
             "shot_spread",
-            _with_traces(lambda d, p: fig_shot_spread(d.ens, p)),
+            _with_traces(lambda d, p: fig_shot_spread(d.ens, p, d.gather_correlation)),
             "no shots in this scene",
             needs_shots=True,
+            note=lambda d: d.not_drawn("gather correlations"),
         ),
         Figure(
             "friction_strain_panels",

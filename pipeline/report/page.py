@@ -31,6 +31,7 @@ def fmt(v: float, digits: int = 3) -> str:
 
 
 def table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 0) -> str:
+    """An HTML table; the first ``left`` columns aligned left."""
     head = "".join(f'<th class="{"l" if i < left else ""}">{html.escape(h)}</th>' for i, h in enumerate(header))
     body = "".join(
         "<tr>"
@@ -41,19 +42,18 @@ def table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 0) -
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
-def metrics_tables(ens: xr.Dataset) -> str:
-    """HTML tables: metric mean ± std per throw, and every realization's metrics at the last throw.
+def not_listed(total: int, limit: int, where: str) -> str:
+    """The page's note on a table of the first ``limit`` of ``total`` rows ('' if all): ``where`` the rest are."""
+    if total <= limit:
+        return ""
+    return (
+        f'<p class="note">First {limit} of {total} rows listed; the other {total - limit} '
+        f"are in {html.escape(where)}.</p>"
+    )
 
-    Parameters
-    ----------
-    ens : xarray.Dataset
-        The ensemble (contents of ensemble.nc).
 
-    Returns
-    -------
-    str
-        HTML fragment.
-    """
+def metrics_tables(ens: xr.Dataset, limit: int) -> str:
+    """HTML tables: metric mean ± std per throw, and the first ``limit`` realizations' metrics at the last throw."""
     names = [
         m
         for m in (
@@ -78,14 +78,16 @@ def metrics_tables(ens: xr.Dataset) -> str:
         rows.append(row)
     out = "<p>Ensemble mean ± standard deviation per throw.</p>" + table(["throw [m]", *names], rows)
     seeds = ens["seed"].values
+    shown = min(limit, ens.sizes["realization"])
     rows = [
         [str(k), str(seeds[i]), *[fmt(ens[m].values[i, -1], 4) for m in names]]
-        for i, k in enumerate(ens["realization"].values)
+        for i, k in enumerate(ens["realization"].values[:shown])
     ]
+    rest = not_listed(ens.sizes["realization"], shown, "ensemble.nc (the metric variables by realization)")
     out += f"<p>Per realization at the largest throw ({float(ens['throw'][-1]):g} m).</p>" + table(
         ["realization", "seed", *names], rows
     )
-    return out
+    return out + rest
 
 
 def section(stem: str, title: str, caption: str, path: Path | None, missing: str = "", note: str = "") -> str:
