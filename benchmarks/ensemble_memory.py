@@ -12,6 +12,19 @@ wall time. Optionally the report stage too (``--report``). Usage::
 Files are distinct per realization for the first ``--distinct`` realizations and copies (with
 their ``realization`` and ``seed`` attributes rewritten) after that, which is enough for
 memory and time, not for statistics.
+
+What grows with the number of realizations N, and why (peak memory should not):
+
+- disk, temporarily: the ensemble's spill, N x 8 bytes x (5 x cells + a gather's samples);
+- ensemble.nc: the N x N ``gather_correlation`` (8 N^2 bytes per shot and component, an output
+  of that size by nature, written a block of rows at a time) and the O(N) per-realization
+  metrics; the memory holds one block (within ``--memory-budget``) and the metrics (a few kB
+  per realization);
+- wall time: reading and hashing N realizations' files, linearly; the gather-correlation pass
+  reads the spill once per block of rows, ``ceil(8 N^2 x shots x components / (budget / 2))``
+  times, so beyond the budget its time grows as N^3 (N = 1000, 2 shots, 8 MiB: 4 passes);
+- the report: nothing but the O(N) metric variables it reads from ensemble.nc; it draws and
+  lists at most ``pipeline.report.figures.REALIZATIONS_SHOWN`` realizations one by one.
 """
 
 from __future__ import annotations

@@ -15,8 +15,9 @@ their number ``N``:
 - :func:`chunked_nan_quantile`: exact quantiles over the rows, equal to ``numpy.nanquantile``
   ('linear') bit for bit, computed a chunk of columns at a time; the chunk width is chosen so
   that the chunk and its sorted copy fit ``budget_bytes``.
-- :func:`chunked_gram`: the Gram matrix ``A A^T`` of the spilled rows over a column range,
-  accumulated over column chunks of the same bounded size.
+- :func:`chunked_gram`: rows of the Gram matrix ``A A^T`` of the spilled rows over a column
+  range, accumulated over column chunks of the same bounded size; :func:`row_blocks` splits the
+  rows so that each block of the ``N x N`` result fits a budget too.
 
 Memory in use is then the per-element accumulators (a few copies of one realization), the
 chunk budget, and any ``O(N)`` per-realization scalars the caller keeps; disk holds the spill

@@ -80,6 +80,7 @@ def test_report_builds_and_references_only_existing_local_figures(tmp_path, smal
         assert must in page, must
     for p in files:  # input checksums listed
         assert p.name in page
+    assert "rows listed" not in page and "counted in the statistics" not in page  # 3 realizations: all shown
     assert not list(tmp_path.glob(".report.*"))  # no temporary folder left
 
 

@@ -44,13 +44,17 @@ def _versions() -> dict[str, str]:
 
 
 def provenance_html(
-    scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequence[Path], given: int | None = None
+    scene: Scene,
+    ens: xr.Dataset,
+    ens_path: Path,
+    files: Sequence[Path],
+    given: int | None = None,
+    shown: int = REALIZATIONS_SHOWN,
 ) -> str:
     """Scene YAML, versions, seeds and input checksums as HTML.
 
-    The per-realization tables list the first :data:`~pipeline.report.figures.REALIZATIONS_SHOWN`
-    realizations (seeds) and their inputs; the page says how many rows are left out and where
-    they are (ensemble.nc records them all).
+    The per-realization tables list the first ``shown`` realizations (seeds) and their inputs;
+    the page says how many rows are left out and where they are (ensemble.nc records them all).
 
     Parameters
     ----------
@@ -65,6 +69,8 @@ def provenance_html(
     given : int, optional
         Per-realization files given to the report, of which only ``files`` were read
         (the others were grouped by their attributes); default ``len(files)``.
+    shown : int
+        Most realizations listed.
 
     Returns
     -------
@@ -76,7 +82,7 @@ def provenance_html(
     rows.append(["pipeline (ensemble.nc)", str(ens.attrs.get("pipeline_version", "?"))])
     out = "<h3>Versions</h3>" + table(["package", "version"], rows, left=2)
     n = ens.sizes["realization"]
-    shown = min(n, REALIZATIONS_SHOWN)
+    shown = min(n, shown)
     seeds = zip(ens["realization"].values[:shown], ens["seed"].values[:shown], strict=True)
     out += "<h3>Realizations and seeds</h3>" + table(["realization", "seed"], [[str(k), str(v)] for k, v in seeds])
     out += not_listed(n, shown, "ensemble.nc (coordinate seed)")
@@ -140,6 +146,15 @@ def _read_realization_files(realizations: Sequence[Realization], kind: str, limi
     return out
 
 
+def _read_stage_file(path: Path, stage: str, variable: str) -> xr.Dataset:
+    """A file of ``stage`` holding ``variable``, in memory; else an InputError naming the file."""
+    ds = read_dataset(path)
+    if ds.attrs.get("stage") != stage or variable not in ds:
+        article = "an" if stage[0] in "aeiou" else "a"
+        raise InputError(f"{path}: not {article} {stage}.nc (stage {ds.attrs.get('stage')!r})")
+    return ds
+
+
 def regime_sections(tables: Sequence[Path], out_dir: Path) -> str:
     """HTML of the failure-regime maps (:func:`pipeline.regime.report_section`)."""
     from pipeline.regime import report_section
@@ -154,9 +169,7 @@ def study_sections(studies: Sequence[Path], out_dir: Path) -> str:
 
     parts = []
     for path in studies:
-        ds = read_dataset(path)
-        if ds.attrs.get("stage") != "study" or "knob" not in ds:
-            raise InputError(f"{path}: not a study.nc (stage {ds.attrs.get('stage')!r})")
+        ds = _read_stage_file(path, "study", "knob")
         name = str(ds.attrs.get("study_name", Path(path).stem))
         figures = plot_pareto(ds, out_dir, prefix=f"study_{name}_")
         parts.append(
@@ -177,6 +190,7 @@ def build_report(
     compare: Sequence[Path] = (),
     studies: Sequence[Path] = (),
     regime_maps: Sequence[Path] = (),
+    shown: int = REALIZATIONS_SHOWN,
 ) -> Path:
     """Write ``index.html`` and its figures into ``out_dir`` (which must exist, empty).
 
@@ -196,13 +210,15 @@ def build_report(
         study.nc files (:mod:`pipeline.study`): their tables and Pareto figures.
     regime_maps : sequence of Path
         Regime-map tables (:mod:`pipeline.regime`): their table and figure.
+    shown : int
+        Most realizations drawn one by one or listed one per row; the page counts the others.
 
     Returns
     -------
     Path
         ``out_dir / "index.html"``.
     """
-    ens, gather_correlation = read_ensemble(ens_path)
+    ens, gather_correlation = read_ensemble(ens_path, shown)
     if ens.attrs.get("stage") != "ensemble":
         raise InputError(f"{ens_path}: stage is {ens.attrs.get('stage')!r}, not an ensemble.nc")
     for key in ("fault_zone_probability", "fault_dip", "volumetric_strain_mean"):
@@ -212,9 +228,7 @@ def build_report(
         raise InputError(f"{ens_path}: ensemble of scene '{ens.attrs.get('scene_name')}', not '{scene.name}'")
     others = {}
     for p in compare:
-        e = read_dataset(p)
-        if e.attrs.get("stage") != "ensemble" or "fault_dip_mean" not in e:
-            raise InputError(f"{p}: not an ensemble.nc (stage {e.attrs.get('stage')!r})")
+        e = _read_stage_file(p, "ensemble", "fault_dip_mean")
         others[str(e.attrs.get("scene_name", Path(p).stem))] = e
     if not files:
         recorded = [Path(p) for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
@@ -228,6 +242,7 @@ def build_report(
         shots=_read_realization_files(realizations, "shots", 3),
         others=others,
         gather_correlation=gather_correlation,
+        limit=shown,
     )
     by_index = {r.index: r for r in realizations}
     read = [
@@ -252,7 +267,7 @@ def build_report(
         note = figure.note(data) if name in written else ""
         sections.append(section(name, figure.title, figure.caption, written.get(name), figure.missing, note))
         if name == "metrics_vs_throw":
-            sections.append('<h2 id="metrics">Metric tables</h2>' + metrics_tables(ens, REALIZATIONS_SHOWN))
+            sections.append('<h2 id="metrics">Metric tables</h2>' + metrics_tables(ens, shown))
     parts = [
         f"<h1>Fault-zone ensemble report: {html.escape(scene.name)}</h1>",
         f"<p>{html.escape(scene.description)}</p>",
@@ -274,7 +289,7 @@ def build_report(
         *sections,
         study_sections(studies, out_dir),
         regime_sections(regime_maps, out_dir),
-        '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, read, len(files)),
+        '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, read, len(files), shown),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
         f"pipeline.report {html.escape(__version__)}.</p>",
     ]

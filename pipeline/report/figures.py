@@ -517,6 +517,7 @@ class ReportData:
     shots: dict[int, xr.Dataset] = field(default_factory=dict)
     others: dict[str, xr.Dataset] = field(default_factory=dict)
     gather_correlation: xr.DataArray | None = None
+    limit: int = REALIZATIONS_SHOWN
 
     @property
     def shown(self) -> str:
@@ -526,9 +527,9 @@ class ReportData:
         k, s = next(iter(self.strains.items()))
         return f"realization {k} (seed {s.attrs.get('seed', '?')})"
 
-    def not_drawn(self, what: str, limit: int = REALIZATIONS_SHOWN) -> str:
+    def not_drawn(self, what: str) -> str:
         """The page's note on a figure that draws ``what`` for the first ``limit`` realizations only ('' if all)."""
-        n = self.ens.sizes["realization"]
+        n, limit = self.ens.sizes["realization"], self.limit
         if n <= limit:
             return ""
         return f"{what} of the first {limit} of {n} realizations; the other {n - limit} are counted in the statistics"
@@ -620,13 +621,13 @@ FIGURES: dict[str, Figure] = {
         Figure("ensemble_maps", lambda d, p: fig_ensemble_maps(d.ens, p)),
         Figure(
             "fault_zone_probability",
-            lambda d, p: fig_fault_zone_probability(d.ens, p),
+            lambda d, p: fig_fault_zone_probability(d.ens, p, d.limit),
             note=lambda d: d.not_drawn("fitted faults"),
         ),
         Figure("metric_histograms", lambda d, p: fig_metric_histograms(d.ens, p)),
         Figure(
             "metrics_vs_throw",
-            lambda d, p: fig_metrics_vs_throw(d.ens, p),
+            lambda d, p: fig_metrics_vs_throw(d.ens, p, d.limit),
             note=lambda d: d.not_drawn("thin lines"),
         ),
         Figure("sem_decay", lambda d, p: fig_sem_decay(d.ens, p)),
