@@ -117,6 +117,9 @@ def main() -> None:
     parser.add_argument("--distinct", type=int, default=40, help="realizations generated; the rest are copies")
     parser.add_argument("--budget-mib", type=float, default=None, help="chunk budget of the ensemble stage")
     parser.add_argument("--report", action="store_true", help="time the report stage as well")
+    parser.add_argument(
+        "--report-only", action="store_true", help="time the report stage alone, on the ensemble_<N>.nc of a workdir"
+    )
     args = parser.parse_args()
     folder = args.workdir or Path(tempfile.mkdtemp(prefix="ensemble_memory_"))
     folder.mkdir(parents=True, exist_ok=True)
@@ -129,11 +132,12 @@ def main() -> None:
         out = folder / f"ensemble_{n}.nc"
         extra = ["--memory-budget", str(args.budget_mib)] if args.budget_mib else []
         row = {"realizations": n, "input_bytes": sum(p.stat().st_size for p in chosen)}
-        row["ensemble"] = run_child(
-            ["ensemble", "--scene", str(scene_path), "--out", str(out), *extra, *map(str, chosen)]
-        )
+        if not args.report_only:
+            row["ensemble"] = run_child(
+                ["ensemble", "--scene", str(scene_path), "--out", str(out), *extra, *map(str, chosen)]
+            )
         row["ensemble_nc_bytes"] = out.stat().st_size
-        if args.report:
+        if args.report or args.report_only:
             report_dir = folder / f"report_{n}"
             row["report"] = run_child(
                 ["report", "--scene", str(scene_path), "--input", str(out), "--out", str(report_dir), *map(str, chosen)]

@@ -137,6 +137,9 @@ def _write_block_variables(path: str, sizes: Mapping[str, int], variables: Mappi
                 fill_value=False,
                 chunksizes=(rows_per_chunk, *shape[1:]) if all(shape) else None,
             )
+            # HDF5 keeps written chunks in a per-variable cache (by default far larger than a
+            # chunk): two chunks are enough for blocks of whole rows, and keep memory flat in N
+            out.set_var_chunk_cache(size=2 * rows_per_chunk * row_bytes, nelems=7, preemption=1.0)
             out.setncatts({k: v for k, v in var.attrs.items() if k != "_FillValue"})
             written = np.zeros(shape[0], bool)
             for start, values in var.blocks():

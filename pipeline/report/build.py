@@ -109,8 +109,12 @@ def provenance_html(
     return out
 
 
+#: Per-realization profiles of ensemble.nc that no figure or table of the report shows (not read).
+NOT_DRAWN = ("fault_zone_width_profile", "rms_amplitude")
+
+
 def read_ensemble(path: Path, shown: int = REALIZATIONS_SHOWN) -> tuple[xr.Dataset, xr.DataArray | None]:
-    """ensemble.nc without its ``N x N`` variables, and the first ``shown`` realizations' gather correlations.
+    """ensemble.nc without its ``N x N`` variables (nor :data:`NOT_DRAWN`), and the first ``shown`` gather correlations.
 
     Parameters
     ----------
@@ -128,6 +132,7 @@ def read_ensemble(path: Path, shown: int = REALIZATIONS_SHOWN) -> tuple[xr.Datas
     try:
         with xr.open_dataset(path, engine="netcdf4", decode_times=False) as handle:
             pairs = [str(v) for v, var in handle.data_vars.items() if "realization_other" in var.dims]
+            pairs += [v for v in NOT_DRAWN if v in handle.data_vars]
             corr = None
             if "gather_correlation" in handle:
                 corr = handle["gather_correlation"].isel(realization=slice(shown), realization_other=slice(shown))

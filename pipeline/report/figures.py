@@ -389,7 +389,7 @@ def fig_shot_spread(ens: xr.Dataset, path: Path, correlation: xr.DataArray | Non
     n = ens.sizes["realization"]
     title = "gather correlation (shot 0)" if len(labels) == n else f"gather correlation, first {len(labels)} of {n}"
     if "gather_correlation_mean" in ens:
-        title += f"; mean over all pairs {float(ens['gather_correlation_mean'].values[0, 0]):.3g}"
+        title += f"\nmean over all {n * (n - 1) // 2} pairs {float(ens['gather_correlation_mean'].values[0, 0]):.3g}"
     axes[3].set_title(title, fontsize=9, loc="left")
     fig.colorbar(image, ax=axes[3], shrink=0.8)
     return _save(fig, path)
