@@ -91,6 +91,12 @@ class Fault:
     direction: str
     throw: float
     rate: float
+    ramp_time: float
+
+    @property
+    def ramp_slip(self) -> float:
+        """Slip [m] during the loading ramp: ``rate * ramp_time / 2`` (half-cosine rate)."""
+        return 0.5 * self.rate * self.ramp_time
 
     @property
     def slip_vector(self) -> tuple[float, float]:
@@ -645,7 +651,8 @@ class SizeEstimate:
         Discs: ``0.85 W H / (pi E[R^2])``.
     dem_steps : float
         DEM time steps: settling at most ``settle_max_time / tau`` plus the faulting steps
-        ``slip / (rate tau)``, with ``tau = dt_safety sqrt(m_min / K_max)``.
+        ``slip / (rate tau) + ramp_time / (2 tau)`` (the ramp's slip at half the rate), with
+        ``tau = dt_safety sqrt(m_min / K_max)``.
     timestep : float
         DEM time step estimate tau [s].
     grid_points : float
@@ -701,7 +708,7 @@ def estimate_sizes(raw: dict[str, Any]) -> SizeEstimate:
     tau = num["dt_safety"] * math.sqrt(_ratio(m_min, k_max))
     f = raw["fault"]
     slip = max(raw["snapshots"]["throws"]) / math.sin(math.radians(f["dip"]))
-    dem_steps = _ratio(num["settle_max_time"], tau) + _ratio(slip, f["rate"] * tau)
+    dem_steps = _ratio(num["settle_max_time"], tau) + _ratio(slip, f["rate"] * tau) + _ratio(0.5 * f["ramp_time"], tau)
     n_throws = len(raw["snapshots"]["throws"]) + 1
     w, h = raw["grid"]["window"], raw["grid"]["spacing"]
     cells = _nodes(w["x_max"] - w["x_min"], h) * _nodes(w["z_max"] - w["z_min"], h)
@@ -740,7 +747,8 @@ def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
     Limits: :data:`MEMORY_LIMIT_ENV` (GB, default 64) on every stage's estimated memory and
     :data:`STEPS_LIMIT_ENV` (default 1e9) on the DEM time steps; the wall displacement per
     step must stay below :data:`MAX_SLIP_PER_STEP` of the smallest radius (else a loading
-    rate so fast that the walls pass through discs, or a single step covers the throw).
+    rate so fast that the walls pass through discs, or a single step covers the throw), and
+    the loading ramp may not cover more than the run's whole slip.
 
     Raises
     ------
@@ -770,6 +778,14 @@ def check_sizes(raw: dict[str, Any]) -> SizeEstimate:
         "fault.rate",
         f"{f['rate']} m/s moves the walls {per_step:.3g} m per DEM time step ({est.timestep:.3g} s), more than "
         f"{MAX_SLIP_PER_STEP:g} of the smallest radius {r_min:g} m: the loading would not be quasi-static",
+    )
+    ramp_slip = 0.5 * f["rate"] * f["ramp_time"]
+    total_slip = f["throw"] / math.sin(math.radians(f["dip"]))
+    _check(
+        ramp_slip <= total_slip,
+        "fault.ramp_time",
+        f"{f['ramp_time']} s at fault.rate {f['rate']} m/s ramps over {ramp_slip:.6g} m of slip, more than the "
+        f"run's whole slip {total_slip:.6g} m (fault.throw {f['throw']} m)",
     )
     max_steps = _limit(STEPS_LIMIT_ENV, DEFAULT_STEPS_LIMIT)
     settle_steps = _ratio(raw["numerics"]["settle_max_time"], est.timestep)
@@ -931,6 +947,23 @@ def read_yaml_file(path: str | Path, what: str) -> Any:
         raise ConfigError(f"{path}: cannot read {what}: {exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {yaml_error_line(exc)}") from None
+
+
+def read_validated_yaml(path: str | Path, schema_path: str | Path, what: str) -> Any:
+    """Read a user's YAML file and validate it against a JSON schema (no defaults filled).
+
+    Raises
+    ------
+    ConfigError
+        ``<path>: <key>: <message>`` for the first error in key order, or the reading error.
+    """
+    raw = read_yaml_file(path, what)
+    schema = read_yaml(schema_path)
+    errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(raw), key=lambda e: list(e.path))
+    if errors:
+        where = ".".join(str(p) for p in errors[0].absolute_path) or f"<{what}>"
+        raise ConfigError(f"{path}: {where}: {errors[0].message}")
+    return raw
 
 
 def yaml_error_line(exc: yaml.YAMLError) -> str:
