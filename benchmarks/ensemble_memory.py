@@ -104,7 +104,10 @@ def run_child(args: list[str]) -> dict:
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     if done.returncode != 0:
         raise SystemExit(f"child failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if result["rc"] != 0:  # e.g. files of --workdir written under other scene defaults: remove them
+        raise SystemExit(f"stage {args[0]} exited {result['rc']}: {done.stderr.strip()[-2000:]}")
+    return result
 
 
 def main() -> None:
