@@ -12,6 +12,19 @@ wall time. Optionally the report stage too (``--report``). Usage::
 Files are distinct per realization for the first ``--distinct`` realizations and copies (with
 their ``realization`` and ``seed`` attributes rewritten) after that, which is enough for
 memory and time, not for statistics.
+
+What grows with the number of realizations N, and why (peak memory should not):
+
+- disk, temporarily: the ensemble's spill, N x 8 bytes x (5 x cells + a gather's samples);
+- ensemble.nc: the N x N ``gather_correlation`` (8 N^2 bytes per shot and component, an output
+  of that size by nature, written a block of rows at a time) and the O(N) per-realization
+  metrics; the memory holds one block (within ``--memory-budget``) and the metrics (a few kB
+  per realization);
+- wall time: reading and hashing N realizations' files, linearly; the gather-correlation pass
+  reads the spill once per block of rows, ``ceil(8 N^2 x shots x components / (budget / 2))``
+  times, so beyond the budget its time grows as N^3 (N = 1000, 2 shots, 8 MiB: 4 passes);
+- the report: nothing but the O(N) metric variables it reads from ensemble.nc; it draws and
+  lists at most ``pipeline.report.figures.REALIZATIONS_SHOWN`` realizations one by one.
 """
 
 from __future__ import annotations
@@ -91,7 +104,10 @@ def run_child(args: list[str]) -> dict:
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     if done.returncode != 0:
         raise SystemExit(f"child failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if result["rc"] != 0:  # e.g. files of --workdir written under other scene defaults: remove them
+        raise SystemExit(f"stage {args[0]} exited {result['rc']}: {done.stderr.strip()[-2000:]}")
+    return result
 
 
 def main() -> None:
@@ -104,6 +120,9 @@ def main() -> None:
     parser.add_argument("--distinct", type=int, default=40, help="realizations generated; the rest are copies")
     parser.add_argument("--budget-mib", type=float, default=None, help="chunk budget of the ensemble stage")
     parser.add_argument("--report", action="store_true", help="time the report stage as well")
+    parser.add_argument(
+        "--report-only", action="store_true", help="time the report stage alone, on the ensemble_<N>.nc of a workdir"
+    )
     args = parser.parse_args()
     folder = args.workdir or Path(tempfile.mkdtemp(prefix="ensemble_memory_"))
     folder.mkdir(parents=True, exist_ok=True)
@@ -116,11 +135,12 @@ def main() -> None:
         out = folder / f"ensemble_{n}.nc"
         extra = ["--memory-budget", str(args.budget_mib)] if args.budget_mib else []
         row = {"realizations": n, "input_bytes": sum(p.stat().st_size for p in chosen)}
-        row["ensemble"] = run_child(
-            ["ensemble", "--scene", str(scene_path), "--out", str(out), *extra, *map(str, chosen)]
-        )
+        if not args.report_only:
+            row["ensemble"] = run_child(
+                ["ensemble", "--scene", str(scene_path), "--out", str(out), *extra, *map(str, chosen)]
+            )
         row["ensemble_nc_bytes"] = out.stat().st_size
-        if args.report:
+        if args.report or args.report_only:
             report_dir = folder / f"report_{n}"
             row["report"] = run_child(
                 ["report", "--scene", str(scene_path), "--input", str(out), "--out", str(report_dir), *map(str, chosen)]

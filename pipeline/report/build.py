@@ -22,9 +22,9 @@ from pipeline.cli import stage_entry
 from pipeline.config import Scene, load_scene
 from pipeline.ensemble import Realization, collect_inputs
 from pipeline.io import InputError, read_dataset, sha256_of
-from pipeline.report.figures import FIGURES, ReportData
+from pipeline.report.figures import FIGURES, REALIZATIONS_SHOWN, ReportData
 from pipeline.report.images import image_sections
-from pipeline.report.page import fmt, metrics_tables, page, section, table
+from pipeline.report.page import fmt, metrics_tables, not_listed, page, section, table
 
 LOG = logging.getLogger("pipeline.report")
 
@@ -44,8 +44,18 @@ def _versions() -> dict[str, str]:
     }
 
 
-def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequence[Path]) -> str:
+def provenance_html(
+    scene: Scene,
+    ens: xr.Dataset,
+    ens_path: Path,
+    files: Sequence[Path],
+    given: int | None = None,
+    shown: int = REALIZATIONS_SHOWN,
+) -> str:
     """Scene YAML, versions, seeds and input checksums as HTML.
+
+    The per-realization tables list the first ``shown`` realizations (seeds) and their inputs;
+    the page says how many rows are left out and where they are (ensemble.nc records them all).
 
     Parameters
     ----------
@@ -56,7 +66,12 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     ens_path : Path
         ensemble.nc (its own sha256 is listed).
     files : sequence of Path
-        Per-realization files the report read (listed with their sha256).
+        Per-realization files whose data the report read (listed with their sha256).
+    given : int, optional
+        Per-realization files given to the report, of which only ``files`` were read
+        (the others were grouped by their attributes); default ``len(files)``.
+    shown : int
+        Most realizations listed.
 
     Returns
     -------
@@ -67,17 +82,26 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     rows = [[k, v] for k, v in versions.items()]
     rows.append(["pipeline (ensemble.nc)", str(ens.attrs.get("pipeline_version", "?"))])
     out = "<h3>Versions</h3>" + table(["package", "version"], rows, left=2)
-    rows = [[str(k), str(s)] for k, s in zip(ens["realization"].values, ens["seed"].values, strict=True)]
-    out += "<h3>Realizations and seeds</h3>" + table(["realization", "seed"], rows)
-    rows = [[ens_path.name, sha256_of(ens_path)]]
+    n = ens.sizes["realization"]
+    shown = min(n, shown)
+    seeds = zip(ens["realization"].values[:shown], ens["seed"].values[:shown], strict=True)
+    out += "<h3>Realizations and seeds</h3>" + table(["realization", "seed"], [[str(k), str(v)] for k, v in seeds])
+    out += not_listed(n, shown, "ensemble.nc (coordinate seed)")
     recorded = [item for item in str(ens.attrs.get("inputs", "")).split("; ") if " sha256:" in item]
     paths = [p for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
     names = paths if len(paths) == len(recorded) else [item.split(" sha256:")[0] for item in recorded]
-    rows += [[name, item.split(" sha256:")[-1]] for name, item in zip(names, recorded, strict=True)]
+    per_realization = max(1, -(-len(recorded) // max(n, 1)))  # inputs recorded per realization
+    listed = min(len(recorded), shown * per_realization)
+    rows = [[ens_path.name, sha256_of(ens_path)]]
+    rows += [[name, item.split(" sha256:")[-1]] for name, item in zip(names[:listed], recorded[:listed], strict=True)]
     out += "<h3>Inputs (sha256)</h3>" + table(["file", "sha256"], rows, left=2)
+    out += not_listed(len(recorded), listed, "ensemble.nc (global attributes inputs and input_paths)")
     if files:
         rows = [[str(p), sha256_of(p)] for p in files]
-        out += "<p>Per-realization files read by the report:</p>" + table(["file", "sha256"], rows, left=2)
+        given = len(files) if given is None else given
+        others = f"; the other {given - len(files)} given were grouped by their attributes only" * (given > len(files))
+        out += f"<p>Per-realization files whose data the report read{others}:</p>"
+        out += table(["file", "sha256"], rows, left=2)
     out += (
         f"<h3>Scene '{html.escape(scene.name)}' (sha256 {html.escape(scene.sha256)})</h3>"
         f"<pre>{html.escape(str(ens.attrs.get('scene', scene.to_yaml())))}</pre>"
@@ -86,12 +110,55 @@ def provenance_html(scene: Scene, ens: xr.Dataset, ens_path: Path, files: Sequen
     return out
 
 
+#: Per-realization profiles of ensemble.nc that no figure or table of the report shows (not read).
+NOT_DRAWN = ("fault_zone_width_profile", "rms_amplitude")
+
+
+def read_ensemble(path: Path, shown: int = REALIZATIONS_SHOWN) -> tuple[xr.Dataset, xr.DataArray | None]:
+    """ensemble.nc without its ``N x N`` variables (nor :data:`NOT_DRAWN`), and the first ``shown`` gather correlations.
+
+    Parameters
+    ----------
+    path : Path
+        ensemble.nc.
+    shown : int
+        Realizations of the gather-correlation block read.
+
+    Returns
+    -------
+    tuple
+        The dataset (in memory) and ``gather_correlation`` of realizations ``0:shown`` with each
+        other (None if the ensemble has none).
+    """
+    try:
+        with xr.open_dataset(path, engine="netcdf4", decode_times=False) as handle:
+            pairs = [str(v) for v, var in handle.data_vars.items() if "realization_other" in var.dims]
+            pairs += [v for v in NOT_DRAWN if v in handle.data_vars]
+            corr = None
+            if "gather_correlation" in handle:
+                corr = handle["gather_correlation"].isel(realization=slice(shown), realization_other=slice(shown))
+                corr = corr.load()
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
+    return read_dataset(path, drop_variables=pairs), corr
+
+
 def _read_realization_files(realizations: Sequence[Realization], kind: str, limit: int) -> dict[int, xr.Dataset]:
+    """The ``kind`` files of the first ``limit`` realizations that have one, by realization index."""
     out = {}
     for r in realizations:
         if kind in r.files and len(out) < limit:
             out[r.index] = read_dataset(r.files[kind])
     return out
+
+
+def _read_stage_file(path: Path, stage: str, variable: str) -> xr.Dataset:
+    """A file of ``stage`` holding ``variable``, in memory; else an InputError naming the file."""
+    ds = read_dataset(path)
+    if ds.attrs.get("stage") != stage or variable not in ds:
+        article = "an" if stage[0] in "aeiou" else "a"
+        raise InputError(f"{path}: not {article} {stage}.nc (stage {ds.attrs.get('stage')!r})")
+    return ds
 
 
 def regime_sections(tables: Sequence[Path], out_dir: Path) -> str:
@@ -108,9 +175,7 @@ def study_sections(studies: Sequence[Path], out_dir: Path) -> str:
 
     parts = []
     for path in studies:
-        ds = read_dataset(path)
-        if ds.attrs.get("stage") != "study" or "knob" not in ds:
-            raise InputError(f"{path}: not a study.nc (stage {ds.attrs.get('stage')!r})")
+        ds = _read_stage_file(path, "study", "knob")
         name = str(ds.attrs.get("study_name", Path(path).stem))
         figures = plot_pareto(ds, out_dir, prefix=f"study_{name}_")
         parts.append(
@@ -132,6 +197,7 @@ def build_report(
     studies: Sequence[Path] = (),
     regime_maps: Sequence[Path] = (),
     image_ensemble: Path | None = None,
+    shown: int = REALIZATIONS_SHOWN,
 ) -> Path:
     """Write ``index.html`` and its figures into ``out_dir`` (which must exist, empty).
 
@@ -153,13 +219,15 @@ def build_report(
         Regime-map tables (:mod:`pipeline.regime`): their table and figure.
     image_ensemble : Path, optional
         image_ensemble.nc: the seismic-image section (:mod:`pipeline.report.images`).
+    shown : int
+        Most realizations drawn one by one or listed one per row; the page counts the others.
 
     Returns
     -------
     Path
         ``out_dir / "index.html"``.
     """
-    ens = read_dataset(ens_path)
+    ens, gather_correlation = read_ensemble(ens_path, shown)
     if ens.attrs.get("stage") != "ensemble":
         raise InputError(f"{ens_path}: stage is {ens.attrs.get('stage')!r}, not an ensemble.nc")
     for key in ("fault_zone_probability", "fault_dip", "volumetric_strain_mean"):
@@ -169,9 +237,7 @@ def build_report(
         raise InputError(f"{ens_path}: ensemble of scene '{ens.attrs.get('scene_name')}', not '{scene.name}'")
     others = {}
     for p in compare:
-        e = read_dataset(p)
-        if e.attrs.get("stage") != "ensemble" or "fault_dip_mean" not in e:
-            raise InputError(f"{p}: not an ensemble.nc (stage {e.attrs.get('stage')!r})")
+        e = _read_stage_file(p, "ensemble", "fault_dip_mean")
         others[str(e.attrs.get("scene_name", Path(p).stem))] = e
     if not files:
         recorded = [Path(p) for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
@@ -184,7 +250,15 @@ def build_report(
         models=_read_realization_files(realizations, "model", 4),
         shots=_read_realization_files(realizations, "shots", 3),
         others=others,
+        gather_correlation=gather_correlation,
+        limit=shown,
     )
+    by_index = {r.index: r for r in realizations}
+    read = [
+        by_index[k].files[kind]
+        for kind, held in (("strain", data.strains), ("model", data.models), ("shots", data.shots))
+        for k in held
+    ]
     written: dict[str, Path] = {}
     for name, figure in FIGURES.items():
         path = figure.draw(data, out_dir / f"{name}.png")
@@ -200,10 +274,10 @@ def build_report(
     mu = ens.attrs.get("friction_dynamic", "")
     sections = []
     for name, figure in FIGURES.items():
-        note = data.shown if name in ("strain_panels", "shear_panels") else ""
+        note = figure.note(data) if name in written else ""
         sections.append(section(name, figure.title, figure.caption, written.get(name), figure.missing, note))
         if name == "metrics_vs_throw":
-            sections.append('<h2 id="metrics">Metric tables</h2>' + metrics_tables(ens))
+            sections.append('<h2 id="metrics">Metric tables</h2>' + metrics_tables(ens, shown))
     parts = [
         f"<h1>Fault-zone ensemble report: {html.escape(scene.name)}</h1>",
         f"<p>{html.escape(scene.description)}</p>",
@@ -227,7 +301,7 @@ def build_report(
         image_html,
         study_sections(studies, out_dir),
         regime_sections(regime_maps, out_dir),
-        '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, files),
+        '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, read, len(files), shown),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
         f"pipeline.report {html.escape(__version__)}.</p>",
     ]
@@ -285,27 +359,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scene", required=True, help="scene YAML file")
     parser.add_argument("--input", required=True, help="ensemble.nc of the scene")
     parser.add_argument("--out", required=True, help="output folder (index.html and PNG figures)")
-    parser.add_argument(
-        "--regime-map",
-        action="append",
-        default=[],
-        metavar="CSV",
-        help="regime-map table of pipeline.regime (docs/regime_map.csv): its table and figure (repeatable)",
-    )
-    parser.add_argument(
-        "--compare",
-        action="append",
-        default=[],
-        metavar="ENSEMBLE",
-        help="ensemble.nc of another scene for the dip-against-friction figure (repeatable)",
-    )
-    parser.add_argument(
-        "--study",
-        action="append",
-        default=[],
-        metavar="STUDY",
-        help="study.nc of pipeline.study: its table and Pareto figures (repeatable)",
-    )
+    for flag, metavar, what in (
+        ("--regime-map", "CSV", "regime-map table of pipeline.regime (docs/regime_map.csv): its table and figure"),
+        ("--compare", "ENSEMBLE", "ensemble.nc of another scene for the dip-against-friction figure"),
+        ("--study", "STUDY", "study.nc of pipeline.study: its table and Pareto figures"),
+    ):
+        parser.add_argument(flag, action="append", default=[], metavar=metavar, help=f"{what} (repeatable)")
     parser.add_argument("--image-ensemble", metavar="NC", help="image_ensemble.nc: the seismic-image section")
     parser.add_argument(
         "files", nargs="*", metavar="FILE", help="per-realization strain.nc, model.nc, shots.nc, dem.nc files"
