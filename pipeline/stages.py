@@ -42,6 +42,15 @@ WHOLE_SCENE = "*"
 JOB_GROUPING_KEYS: tuple[str, ...] = ("acquisition.realizations_per_process",)
 
 
+def consecutive_groups(count: int, per: int) -> list[list[int]]:
+    """Realization indices ``0 .. count-1`` in consecutive groups of ``per`` (the last may be smaller).
+
+    The jobs that run several realizations in one process (batched faulting, batched seismic
+    modelling) group them this way, so a seed appended to the scene joins the last group only.
+    """
+    return [list(range(i, min(i + per, count))) for i in range(0, count, per)]
+
+
 @dataclass(frozen=True)
 class Stage:
     """One stage of the chain.

@@ -39,6 +39,7 @@ from pipeline.fault.driver import CHUNK, FaultRun, _check_device, read_packing
 from pipeline.fault.engine import DEMError
 from pipeline.io import sha256_of, write_dataset
 from pipeline.pack import target_fraction
+from pipeline.stages import consecutive_groups
 
 log = logging.getLogger("pipeline.fault")
 
@@ -73,9 +74,7 @@ def realizations_per_job(scene: Scene) -> int:
 def realization_batches(scene: Scene) -> list[list[int]]:
     """The realization indices of each batched faulting job: consecutive groups of
     :func:`realizations_per_job` (the last one may be smaller)."""
-    per = realizations_per_job(scene)
-    ks = list(range(len(scene.realizations.seeds)))
-    return [ks[i : i + per] for i in range(0, len(ks), per)]
+    return consecutive_groups(len(scene.realizations.seeds), realizations_per_job(scene))
 
 
 def fault_batch(runs: Sequence[FaultRun]) -> float:

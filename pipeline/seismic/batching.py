@@ -9,6 +9,8 @@ parses (no Devito import here).
 
 from __future__ import annotations
 
+from pipeline.stages import consecutive_groups
+
 __all__ = ["realization_batches", "realizations_per_process"]
 
 
@@ -20,6 +22,4 @@ def realizations_per_process(scene) -> int:
 
 def realization_batches(scene) -> list[list[int]]:
     """The realization indices of each seismic job: consecutive groups of :func:`realizations_per_process`."""
-    per = realizations_per_process(scene)
-    ks = list(range(len(scene.realizations.seeds)))
-    return [ks[i : i + per] for i in range(0, len(ks), per)]
+    return consecutive_groups(len(scene.realizations.seeds), realizations_per_process(scene))
