@@ -20,7 +20,8 @@ from pipeline.cli import StageError
 from pipeline.config import ConfigError, scene_from_dict
 from pipeline.fault import driver
 from pipeline.fault.batch import BatchEngine
-from pipeline.fault.batch_run import estimated_discs, realization_batches, realizations_per_job, run_fault_batch
+from pipeline.fault.batch_run import run_fault_batch
+from pipeline.fault.batching import estimated_discs, realization_batches, realizations_per_job
 from pipeline.fault.engine import DEMError
 from pipeline.fault.lattice import lattice_packing
 from pipeline.io import write_dataset

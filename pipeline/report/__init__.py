@@ -24,7 +24,18 @@ once complete; on bad input (exit 2) nothing is written. An existing ``--out`` i
 only if it holds nothing but ``index.html`` and PNG files (a previous report).
 """
 
-from pipeline.report.build import build_report, main
-from pipeline.report.figures import FIGURES
-
 __all__ = ["FIGURES", "build_report", "main"]
+
+
+def __getattr__(name: str):
+    # the stage and its figures (matplotlib, xarray) load only when asked for: the workflow
+    # reads the figure catalog (pipeline.report.catalog) when it parses
+    if name in ("build_report", "main"):
+        from pipeline.report import build
+
+        return getattr(build, name)
+    if name == "FIGURES":
+        from pipeline.report.figures import FIGURES
+
+        return FIGURES
+    raise AttributeError(f"module 'pipeline.report' has no attribute {name!r}")

@@ -34,6 +34,7 @@ from pipeline import plotting  # noqa: E402
 from pipeline.config import Scene  # noqa: E402
 from pipeline.ensemble import collect_inputs  # noqa: E402
 from pipeline.io import read_dataset  # noqa: E402
+from pipeline.report.catalog import FIGURE_SPECS, workflow_figures  # noqa: E402, F401 (workflow_figures: re-exported)
 
 DPI = 110
 #: Most realizations drawn one by one in a figure or listed one per row in a table of the page.
@@ -559,21 +560,28 @@ class Figure:
         ``draw(data, path)``: writes the PNG and returns its path, or None without data.
     missing : str
         What the page says when the figure is absent.
-    needs_shots : bool
-        Drawn only for scenes with shots.
-    needs_compare : bool
-        Drawn only with other scenes' ensembles (``--compare``): not part of the workflow's report.
     note : callable, optional
         ``note(data)``: what the figure shows of the realizations, said after its caption
         (which realization, how many are not drawn); '' for nothing.
+
+    Which scenes draw it (``needs_shots``, ``needs_compare``) is the catalog's
+    (:data:`pipeline.report.catalog.FIGURE_SPECS`).
     """
 
     name: str
     draw: Callable[[ReportData, Path], Path | None]
     missing: str = "no data"
-    needs_shots: bool = False
-    needs_compare: bool = False
     note: Callable[[ReportData], str] = lambda data: ""
+
+    @property
+    def needs_shots(self) -> bool:
+        """Drawn only for scenes with shots."""
+        return FIGURE_SPECS[self.name].needs_shots
+
+    @property
+    def needs_compare(self) -> bool:
+        """Drawn only with other scenes' ensembles (``--compare``): not part of the workflow's report."""
+        return FIGURE_SPECS[self.name].needs_compare
 
     @property
     def title(self) -> str:
@@ -611,8 +619,7 @@ def _friction_panels(data: ReportData, path: Path) -> Path | None:
 
 NO_FILES = "no per-realization files given"
 
-#: Every figure, in page order.
-FIGURES: dict[str, Figure] = {
+_DRAWN = {
     f.name: f
     for f in (
         Figure("strain_panels", _strain("volumetric_strain"), NO_FILES, note=lambda d: d.shown),
@@ -635,31 +642,27 @@ FIGURES: dict[str, Figure] = {
             "shot_gathers",
             _with_traces(lambda d, p: fig_shot_gathers(d.shots, d.ens, p) if d.shots else None),
             "no shots in this scene or no shots.nc given",
-            needs_shots=True,
         ),
         Figure(
             "shot_spread",
             _with_traces(lambda d, p: fig_shot_spread(d.ens, p, d.gather_correlation)),
             "no shots in this scene",
-            needs_shots=True,
             note=lambda d: d.not_drawn("gather correlations"),
         ),
         Figure(
             "friction_strain_panels",
             _friction_panels,
             "no other scene given (--compare), or its strain.nc files are not where its ensemble.nc recorded them",
-            needs_compare=True,
         ),
         Figure(
             "dip_vs_friction",
             lambda d, p: fig_dip_vs_friction({d.scene.name: d.ens, **d.others}, p) if d.others else None,
             "no other scene given (--compare)",
-            needs_compare=True,
         ),
     )
 }
 
-
-def workflow_figures(scene: Scene) -> list[str]:
-    """Figures the workflow's report of ``scene`` always writes (registered with Snakemake)."""
-    return [f.name for f in FIGURES.values() if not f.needs_compare and (not f.needs_shots or scene.wants("shots"))]
+if set(_DRAWN) != set(FIGURE_SPECS):
+    raise RuntimeError(f"figures drawn {sorted(_DRAWN)} differ from the catalog's {sorted(FIGURE_SPECS)}")
+#: Every figure, in page order (the catalog's).
+FIGURES: dict[str, Figure] = {name: _DRAWN[name] for name in FIGURE_SPECS}

@@ -52,17 +52,21 @@ class Job:
     realization: int | None = None
     inputs: dict = field(default_factory=dict)
     options: str = ""
+    #: the scene to write to scene_file when the job is first planned, if it is not there
+    #: (a study job's: its folder is named by what it depends on, so the file never changes)
+    scene_to_write: object = None
 
 
 #: Output file (under results/) -> its job, for every stage.
 JOBS = {}
 
 
-def register(stage_name, out_dir, scene_file, trigger, realization=None, inputs=None, options=""):
-    """Add the job of `stage_name` writing into `out_dir` (`options`: extra options of the stage);
-    return its output file."""
+def register(stage_name, out_dir, scene_file, trigger, realization=None, inputs=None, options="", scene=None):
+    """Add the job of `stage_name` writing into `out_dir` (`options`: extra options of the stage;
+    `scene`: written to `scene_file` when the job is first planned, if it is not there); return
+    its output file."""
     out = f"{out_dir}/{stages.stage(stage_name).filename}"
-    JOBS[out] = Job(stage_name, scene_file, trigger, realization, dict(inputs or {}), options)
+    JOBS[out] = Job(stage_name, scene_file, trigger, realization, dict(inputs or {}), options, scene)
     return out
 
 
@@ -105,8 +109,19 @@ def job_of(stage_name, wildcards):
 
 
 def stage_inputs(stage_name):
-    """Input function: the job's slice (its trigger) and upstream files, by product."""
-    return lambda wildcards: {"slice": job_of(stage_name, wildcards).trigger, **job_of(stage_name, wildcards).inputs}
+    """Input function: the job's slice (its trigger) and upstream files, by product. Writes the
+    job's scene file first where the job was registered with a scene to write (study jobs):
+    only the jobs a run plans pay for it."""
+
+    def inputs(wildcards):
+        job = job_of(stage_name, wildcards)
+        if job.scene_to_write is not None:
+            if not os.path.isfile(job.scene_file):
+                stages.write_if_changed(job.scene_file, stages.resolved_scene_text(job.scene_to_write))
+            job.scene_to_write = None
+        return {"slice": job.trigger, **job.inputs}
+
+    return inputs
 
 
 def job_param(stage_name, attribute):

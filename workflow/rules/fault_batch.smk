@@ -1,9 +1,9 @@
 # Batched faulting (README "On a GPU"): with `numerics.realizations_per_gpu` above 1 (or
 # `auto`: about 1e5 discs per job), one DEM job per group of the scene's realizations
-# (pipeline.fault.batch_run.realization_batches) faults them in shared launches. Each dem.nc
+# (pipeline.fault.batching.realization_batches) faults them in shared launches. Each dem.nc
 # holds the same data as the per-realization rule `fault` writes, which keeps the scene's
 # other runs (study variants). Each job depends on the slices of its realizations.
-from pipeline.fault.batch_run import realization_batches, realizations_per_job
+from pipeline.fault.batching import realization_batches, realizations_per_job
 
 FAULT_BATCHES = realization_batches(SCENE) if realizations_per_job(SCENE) > 1 else []
 #: dem.nc files written by a batched job (the rule `fault` leaves them alone).

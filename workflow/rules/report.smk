@@ -1,5 +1,6 @@
-# Figures of the HTML report (its figure registry), also registered for `snakemake --report`.
-from pipeline.report.figures import workflow_figures
+# Figures of the HTML report (its figure catalog, which imports no plotting library), also
+# registered for `snakemake --report`.
+from pipeline.report.catalog import workflow_figures
 
 REPORT_FIGURES = workflow_figures(SCENE)
 

@@ -2,8 +2,9 @@
 # the workflow and, if present, of the working directory), each setting against the finest one
 # of its scene (pipeline.study). Every setting's stages are jobs of the rules above, in folders
 # results/studies/runs/<stage>-<key> named by what their results depend on, so settings (and
-# studies) that differ only downstream share the upstream runs. Not part of `all`; loading the
-# workflow writes each planned study job's scene.yaml (once) so that a dry run shows the plan.
+# studies) that differ only downstream share the upstream runs. Not part of `all`; each study
+# job's scene.yaml is written (once) when a run first plans the job (common.smk, stage_inputs),
+# so a dry run of `study` shows the plan and a run of other targets writes none of them.
 from pathlib import Path
 
 from pipeline.study import RUNS_DIR, load_study, plan_study
@@ -32,13 +33,11 @@ for _name, _path in STUDY_FILES.items():
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
     for _job in STUDY_PLANS[_name].jobs.values():
-        # The job's scene, written once: the folder is named by the digest of what the job
-        # depends on, so its content never needs to change (a few KB per job, on every load).
-        if not _job.scene_file.is_file():
-            stages.write_if_changed(_job.scene_file, stages.resolved_scene_text(_job.scene))
+        # The job's scene is its trigger: the folder is named by the digest of what the job
+        # depends on, so its content never needs to change.
         if str(_job.output) not in JOBS:
             register(_job.stage, str(_job.folder), str(_job.scene_file), str(_job.scene_file), _job.realization,
-                     _job.inputs, options=STUDY_OPTIONS.get(_job.stage, ""))
+                     _job.inputs, options=STUDY_OPTIONS.get(_job.stage, ""), scene=_job.scene)
 
 
 rule study_sweep:
