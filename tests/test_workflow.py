@@ -116,28 +116,8 @@ def test_dry_run_default_scene_plans_chain(tmp_path):
         assert re.search(rf"^{rule}\s+\d+$", proc.stdout, re.M), rule
 
 
-def test_bad_scene_refused_with_key(tmp_path, scene_dict):
-    scene_dict["fault"]["dip"] = 0.0
-    scene_file = tmp_path / "scene.yaml"
-    scene_file.write_text(yaml.safe_dump(scene_dict))
-    proc = subprocess.run(
-        [
-            *SNAKEMAKE,
-            "-n",
-            "-s",
-            str(ROOT / "Snakefile"),
-            "--directory",
-            str(tmp_path),
-            "--configfile",
-            str(scene_file),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
-    assert proc.returncode == 2
-    assert "fault.dip" in proc.stderr
+# A bad scene under Snakemake (exit 2 before any job, one line naming the key) is
+# tests/test_rerun.py::test_scene_error_is_one_line.
 
 
 @pytest.mark.slow
