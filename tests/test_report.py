@@ -139,6 +139,7 @@ def test_report_bad_input_exit_2_nothing_written(tmp_path, small_ensemble, capsy
         "not an ensemble": ["--input", str(strain)],
         "bad file": ["--input", str(ens_path), str(tmp_path / "missing.nc")],
         "bad compare": ["--input", str(ens_path), "--compare", str(strain)],
+        "bad study": ["--input", str(ens_path), "--study", str(ens_path)],
     }
     precious = tmp_path / "results"
     precious.mkdir()

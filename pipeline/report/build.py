@@ -168,14 +168,14 @@ def regime_sections(tables: Sequence[Path], out_dir: Path) -> str:
     return "".join(report_section(Path(t), out_dir) for t in tables)
 
 
-def study_sections(studies: Sequence[Path], out_dir: Path) -> str:
-    """HTML of the speed-against-accuracy studies: table and one Pareto figure per knob."""
+def study_sections(studies: Sequence[tuple[Path, xr.Dataset]], out_dir: Path) -> str:
+    """HTML of the speed-against-accuracy studies ((study.nc, its contents) each): table and
+    one Pareto figure per knob."""
     from pipeline.report.page import figure_html
     from pipeline.study import plot_pareto, study_table_html
 
     parts = []
-    for path in studies:
-        ds = _read_stage_file(path, "study", "knob")
+    for path, ds in studies:
         name = str(ds.attrs.get("study_name", Path(path).stem))
         figures = plot_pareto(ds, out_dir, prefix=f"study_{name}_")
         parts.append(
@@ -239,6 +239,8 @@ def build_report(
     for p in compare:
         e = _read_stage_file(p, "ensemble", "fault_dip_mean")
         others[str(e.attrs.get("scene_name", Path(p).stem))] = e
+    # the study files too before any figure is drawn: a wrong one is refused before the work
+    study_data = [(Path(p), _read_stage_file(p, "study", "knob")) for p in studies]
     if not files:
         recorded = [Path(p) for p in str(ens.attrs.get("input_paths", "")).split("; ") if p]
         files = [p for p in recorded if p.is_file()]
@@ -299,7 +301,7 @@ def build_report(
         + '<li><a href="#metrics">Metric tables</a></li><li><a href="#provenance">Provenance</a></li></ul>',
         *sections,
         image_html,
-        study_sections(studies, out_dir),
+        study_sections(study_data, out_dir),
         regime_sections(regime_maps, out_dir),
         '<h2 id="provenance">Provenance</h2>' + provenance_html(scene, ens, ens_path, read, len(files), shown),
         f"<p class='note'>Written {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by "
