@@ -112,6 +112,7 @@ from pipeline.streaming import (
     chunked_nan_quantile,
     nan_quantile,
     row_blocks,
+    tile_width_for,
 )
 
 LOG = logging.getLogger("pipeline.ensemble")
@@ -414,10 +415,17 @@ class TraceStatistics:
         Folder of the temporary spill (default: the system's temporary folder).
     budget_bytes : int
         Bytes for one block of gather-correlation rows and one chunk of the spill read for it.
+    capacity : int, optional
+        Most realizations to be added; given, the spill is tiled so that each chunk of the
+        gather-correlation pass is one contiguous read (:class:`pipeline.streaming.RowSpill`).
     """
 
     def __init__(
-        self, shape: tuple[int, ...], scratch: str | Path | None = None, budget_bytes: int = DEFAULT_BUDGET_BYTES
+        self,
+        shape: tuple[int, ...],
+        scratch: str | Path | None = None,
+        budget_bytes: int = DEFAULT_BUDGET_BYTES,
+        capacity: int | None = None,
     ) -> None:
         self.shape = tuple(shape)
         self.budget_bytes = budget_bytes
@@ -427,7 +435,8 @@ class TraceStatistics:
         self.unit_sq = np.zeros(self.shape[:-1])
         self.gather_sum = np.zeros(self.shape)
         self.gather_sq = np.zeros(self.shape[:2])
-        self.spill = RowSpill(int(np.prod(self.shape)), scratch)
+        tile = None if capacity is None else tile_width_for(capacity, budget_bytes // 2, copies=1)
+        self.spill = RowSpill(int(np.prod(self.shape)), scratch, capacity=capacity, tile_width=tile)
 
     @property
     def count(self) -> int:
@@ -517,7 +526,7 @@ def trace_statistics(traces: FloatArray, budget_bytes: int = DEFAULT_BUDGET_BYTE
         (shot, component): its mean over pairs of realizations.
     """
     t = np.asarray(traces, float)
-    acc = TraceStatistics(t.shape[1:], budget_bytes=budget_bytes)
+    acc = TraceStatistics(t.shape[1:], budget_bytes=budget_bytes, capacity=t.shape[0])
     with acc.spill:
         for gather in t:
             acc.add(gather)
@@ -675,7 +684,9 @@ def _ensemble_dataset(
 
     with contextlib.ExitStack() as cleanup:
         for f in field_names:
-            spills[f] = cleanup.enter_context(RowSpill(int(np.prod(shape)), scratch))
+            spills[f] = cleanup.enter_context(
+                RowSpill(int(np.prod(shape)), scratch, n_real, tile_width_for(n_real, budget_bytes, copies=2))
+            )
         for r_i, real in enumerate(realizations):
             s_path = real.files["strain"]
             s = ref if r_i == 0 else read_dataset(s_path, STRAIN_SPEC, scene=scene)
@@ -767,7 +778,9 @@ def _ensemble_dataset(
                 p = read_dataset(p_path, SHOTS_SPEC, scene=scene)
                 if shots_ref is None:
                     shots_ref = p  # the first realization's acquisition (one file: bounded)
-                    traces_acc = TraceStatistics((*p["traces"].shape[:-1], time.size), scratch, budget_bytes)
+                    traces_acc = TraceStatistics(
+                        (*p["traces"].shape[:-1], time.size), scratch, budget_bytes, capacity=n_real
+                    )
                     keep.callback(traces_acc.spill.close)
                 else:
                     for c in ("receiver_x", "source_x"):
@@ -788,7 +801,7 @@ def _ensemble_dataset(
             moments = Moments(shape)
             domain = np.full((n_real, throws.size), np.nan)
             zone = np.full((n_real, throws.size), np.nan)
-            for i, row in enumerate(spills[f].iter_rows()):
+            for i, row in enumerate(spills[f].iter_rows(budget_bytes)):
                 moments.add(row.reshape(shape))
                 sem_n = moments.sem()
                 domain[i] = _cell_mean(sem_n)

@@ -682,8 +682,7 @@ def record_scene_sections(
         p = Path(p)
         if p.suffix == ".nc" and p.is_file():
             with contextlib.suppress(OSError, ValueError, InputError):
-                with xr.open_dataset(p, engine="netcdf4") as handle:
-                    keys |= set(recorded_sections(handle, p))
+                keys |= set(recorded_sections(global_attributes(p), p))
     return json.dumps({k: section_sha256(scene, k) for k in sorted(keys)}, sort_keys=True)
 
 
@@ -747,24 +746,41 @@ def data_sha256(path: str | Path) -> str:
     Hashed: every variable (name, dimensions, dtype, shape, attributes, raw values) and the
     global attributes except the volatile ones (:func:`is_volatile_attribute`: creation
     time, history, wall-clock timings). Other files hash their bytes (:func:`sha256_of`).
+    The file is read with netCDF4 itself, raw (no masking, scaling or character decoding:
+    what xarray reads with ``decode_cf=False``), because the ensemble stage hashes every
+    file of every realization and xarray's dataset construction cost 20-40 ms a file.
     """
+    import netCDF4
+
     path = Path(path)
     if path.suffix != ".nc":
         return sha256_of(path)
     digest = hashlib.sha256()
-    with xr.open_dataset(path, engine="netcdf4", decode_cf=False, mask_and_scale=False, decode_times=False) as ds:
-        for name in sorted(map(str, ds.variables)):
-            var = ds.variables[name]
-            values = np.ascontiguousarray(var.values)
-            digest.update(f"{name}|{var.dims}|{values.dtype.str}|{values.shape}|".encode())
-            digest.update(repr(sorted((k, _attr_text(v)) for k, v in var.attrs.items())).encode())
+    with netCDF4.Dataset(path, "r") as nc:
+        for name in sorted(map(str, nc.variables)):
+            var = nc.variables[name]
+            var.set_auto_maskandscale(False)
+            var.set_auto_chartostring(False)
+            values = np.ascontiguousarray(var[...])
+            if values.dtype.kind == "O" and all(isinstance(v, str) for v in values.flat):
+                values = np.asarray(values.tolist(), dtype=str)  # variable-length strings, as xarray reads them
+            digest.update(f"{name}|{tuple(var.dimensions)}|{values.dtype.str}|{values.shape}|".encode())
+            digest.update(repr(sorted((k, _attr_text(var.getncattr(k))) for k in var.ncattrs())).encode())
             if values.dtype.kind == "O":
                 digest.update(repr(values.tolist()).encode())
             else:
                 digest.update(values.tobytes())
-        stable = sorted((k, _attr_text(v)) for k, v in ds.attrs.items() if not is_volatile_attribute(k))
+        stable = sorted((k, _attr_text(nc.getncattr(k))) for k in nc.ncattrs() if not is_volatile_attribute(k))
         digest.update(repr(stable).encode())
     return digest.hexdigest()
+
+
+def global_attributes(path: str | Path) -> dict[str, object]:
+    """A NetCDF file's global attributes alone (netCDF4, no variable read)."""
+    import netCDF4
+
+    with netCDF4.Dataset(path, "r") as nc:
+        return {k: nc.getncattr(k) for k in nc.ncattrs()}
 
 
 # ------------------------------------------------------------------ products

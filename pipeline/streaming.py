@@ -11,7 +11,9 @@ their number ``N``:
   order ``N`` times the machine epsilon at worst; 1e-12 for the sizes used here).
 - :class:`RowSpill`: rows of one length (one per realization) appended to an unnamed temporary
   file, read back either row by row (a replay in realization order) or as a block of columns
-  for all rows (a spatial chunk). Only the block in hand is in memory.
+  for all rows (a spatial chunk). Only the block in hand is in memory. The file is laid out
+  in column tiles of the chunk width (:func:`tile_width_for`) so that a chunk is one
+  contiguous read whether or not the spill fits the page cache.
 - :func:`chunked_nan_quantile`: exact quantiles over the rows, equal to ``numpy.nanquantile``
   ('linear') bit for bit, computed a chunk of columns at a time; the chunk width is chosen so
   that the chunk and its sorted copy fit ``budget_bytes``.
@@ -104,7 +106,14 @@ class Moments:
 
 
 class RowSpill:
-    """Float64 rows of one length appended to an unnamed temporary file.
+    """Float64 rows of one length appended to an unnamed temporary file, stored in column tiles.
+
+    The file holds the rows tile by tile: tile ``t`` is columns ``t W : (t + 1) W`` of every row
+    (``W`` = ``tile_width``), its rows one after the other. A block of columns of all rows,
+    what the chunked passes read, is then one contiguous read per tile instead of one small
+    read per row: with a spill larger than the page cache, ``N`` reads of a few kB each at
+    scattered offsets made the gather-correlation pass of a thousand realizations disk-bound.
+    With one tile (the default) the layout is plain row-major.
 
     Parameters
     ----------
@@ -113,10 +122,25 @@ class RowSpill:
     directory : str or Path, optional
         Where the temporary file lives (default: the system's temporary folder, ``TMPDIR``).
         The file has no name and is removed when the spill is closed or the process ends.
+    capacity : int, optional
+        Most rows the spill will hold; required with more than one tile (it fixes where each
+        tile starts).
+    tile_width : int, optional
+        Columns per tile (default: ``row_size``, one tile); see :func:`tile_width_for`.
     """
 
-    def __init__(self, row_size: int, directory: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        row_size: int,
+        directory: str | Path | None = None,
+        capacity: int | None = None,
+        tile_width: int | None = None,
+    ) -> None:
         self.row_size = int(row_size)
+        self.tile_width = self.row_size if tile_width is None else max(1, min(int(tile_width), self.row_size))
+        if self.tile_width < self.row_size and (capacity is None or capacity < 1):
+            raise ValueError("a spill of several column tiles needs its capacity (rows) in advance")
+        self.capacity = None if capacity is None else int(capacity)
         self.rows = 0
         self._file = tempfile.TemporaryFile(dir=directory)
 
@@ -132,33 +156,90 @@ class RowSpill:
 
     @property
     def nbytes(self) -> int:
-        """Bytes on disk."""
+        """Bytes of the rows held."""
         return self.rows * self.row_size * 8
+
+    def tiles(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, int]]:
+        """The tiles' column ranges ``(c0, c1)`` that overlap columns ``start:stop``."""
+        stop = self.row_size if stop is None else stop
+        w = self.tile_width
+        for c0 in range((start // w) * w, stop, w):
+            yield c0, min(c0 + w, self.row_size)
+
+    def _offset(self, c0: int, row: int, column: int) -> int:
+        """Byte offset of ``(row, column)`` in the tile starting at column ``c0``."""
+        rows_per_tile = self.capacity if self.tile_width < self.row_size else 0  # one tile: no bound
+        width = min(self.tile_width, self.row_size - c0)
+        return 8 * (c0 * rows_per_tile + row * width + (column - c0))
 
     def append(self, row: FloatArray) -> None:
         """Append one row (any shape with ``row_size`` values, written in C order)."""
         flat = np.ascontiguousarray(row, dtype=np.float64).reshape(-1)
         if flat.size != self.row_size:
             raise ValueError(f"row of {flat.size} values appended to a spill of rows of {self.row_size}")
-        os.pwrite(self._file.fileno(), flat.tobytes(), self.nbytes)
+        if self.capacity is not None and self.rows >= self.capacity:
+            raise ValueError(f"spill of capacity {self.capacity} rows is full")
+        fd = self._file.fileno()
+        for c0, c1 in self.tiles():
+            os.pwrite(fd, memoryview(flat[c0:c1]).cast("B"), self._offset(c0, self.rows, c0))
         self.rows += 1
 
-    def iter_rows(self) -> Iterator[FloatArray]:
-        """The rows in the order they were appended, one at a time."""
-        for i in range(self.rows):
-            yield self.columns(0, self.row_size, rows=(i, i + 1))[0]
+    def iter_rows(self, budget_bytes: int = DEFAULT_BUDGET_BYTES) -> Iterator[FloatArray]:
+        """The rows in the order they were appended, read a block of rows within ``budget_bytes`` at a time."""
+        for r0, r1 in row_blocks(self.rows, self.row_size * 8, budget_bytes):
+            yield from self.columns(0, self.row_size, rows=(r0, r1))
 
     def columns(self, start: int, stop: int, rows: tuple[int, int] | None = None) -> FloatArray:
-        """Columns ``start:stop`` of every row (or of ``rows[0]:rows[1]``), shape (rows, stop - start)."""
+        """Columns ``start:stop`` of every row (or of ``rows[0]:rows[1]``), shape (rows, stop - start).
+
+        A range that covers whole tiles is read with one read per tile; part of a tile, with
+        one read per row.
+        """
         r0, r1 = rows if rows is not None else (0, self.rows)
         out = np.empty((r1 - r0, stop - start))
-        width = (stop - start) * 8
         fd = self._file.fileno()
-        for j, i in enumerate(range(r0, r1)):
-            got = os.preadv(fd, [memoryview(out[j]).cast("B")], (i * self.row_size + start) * 8)
-            if got != width:
-                raise OSError(f"spill file: read {got} of {width} bytes of row {i}")
+        for c0, c1 in self.tiles(start, stop):
+            a, b = max(start, c0), min(stop, c1)
+            if a == c0 and b == c1 and (b - a == stop - start):  # the whole request is this tile
+                _read_exactly(fd, out, self._offset(c0, r0, a))
+                continue
+            if a == c0 and b == c1:  # whole tile, rows contiguous in the file
+                block = np.empty((r1 - r0, b - a))
+                _read_exactly(fd, block, self._offset(c0, r0, a))
+                out[:, a - start : b - start] = block
+                continue
+            for j, i in enumerate(range(r0, r1)):
+                _read_exactly(fd, out[j, a - start : b - start], self._offset(c0, i, a))
         return out
+
+
+def _read_exactly(fd: int, out: FloatArray, offset: int) -> None:
+    """Fill the C-contiguous array ``out`` from the file at ``offset``, or raise OSError."""
+    buf = memoryview(out).cast("B")
+    done = 0
+    while done < buf.nbytes:
+        got = os.preadv(fd, [buf[done:]], offset + done)
+        if got <= 0:
+            raise OSError(f"spill file: read {done} of {buf.nbytes} bytes at offset {offset}")
+        done += got
+
+
+def tile_width_for(capacity: int, budget_bytes: int, copies: int = 2) -> int:
+    """Tile width of a spill of ``capacity`` rows whose tile, ``copies`` times, fits ``budget_bytes``.
+
+    The chunked passes (:func:`chunked_nan_quantile`: a chunk and its sorted copy in the
+    budget; :func:`chunked_gram`: one chunk in half the budget) then read one tile per chunk.
+    """
+    return max(1, int(budget_bytes) // (8 * max(int(capacity), 1) * copies))
+
+
+def spill_chunks(spill: RowSpill, start: int, stop: int, budget_bytes: int, copies: int) -> Iterator[tuple[int, int]]:
+    """Column ranges covering ``start:stop``, each within one tile of ``spill`` and within the budget.
+
+    :func:`column_chunks` cut at the tile boundaries, so that each range is read from one tile.
+    """
+    for c0, c1 in spill.tiles(start, stop):
+        yield from column_chunks(spill.rows, max(start, c0), min(stop, c1), budget_bytes, copies)
 
 
 def column_chunks(n_rows: int, start: int, stop: int, budget_bytes: int, copies: int = 2) -> Iterator[tuple[int, int]]:
@@ -236,7 +317,7 @@ def chunked_nan_quantile(spill: RowSpill, q: Sequence[float], budget_bytes: int 
         Equal to ``numpy.nanquantile(rows, q, axis=0)`` bit for bit, whatever the budget.
     """
     out = np.full((len(q), spill.row_size), np.nan)
-    for c0, c1 in column_chunks(spill.rows, 0, spill.row_size, budget_bytes, copies=2):
+    for c0, c1 in spill_chunks(spill, 0, spill.row_size, budget_bytes, copies=2):
         out[:, c0:c1] = nan_quantile(spill.columns(c0, c1), q)
     return out
 
@@ -290,7 +371,7 @@ def chunked_gram(
     """
     r0, r1 = rows if rows is not None else (0, spill.rows)
     gram = np.zeros((r1 - r0, spill.rows))
-    for c0, c1 in column_chunks(spill.rows, start, stop, budget_bytes, copies=1):
+    for c0, c1 in spill_chunks(spill, start, stop, budget_bytes, copies=1):
         block = spill.columns(c0, c1)
         gram += block[r0:r1] @ block.T
     return gram

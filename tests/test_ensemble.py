@@ -345,6 +345,37 @@ def test_chunked_gram_matches_product(tmp_path):
             np.testing.assert_allclose(g, a[:, 10:40] @ a[:, 10:40].T, rtol=1e-13, atol=1e-13)
 
 
+@pytest.mark.parametrize("tile", [1, 7, 50, 64])
+def test_tiled_spill_reads_back_what_was_written(tile, tmp_path):
+    """Column tiles (one read per tile) give the same rows, column blocks, quantiles and Gram as row-major."""
+    rng = np.random.default_rng(40 + tile)
+    a = rng.normal(size=(9, 50))
+    a[2, 5] = np.nan
+    q = (0.0, 0.25, 0.5, 1.0)
+    with streaming.RowSpill(50, tmp_path, capacity=9, tile_width=tile) as spill:
+        for row in a:
+            spill.append(row)
+        with pytest.raises(ValueError, match="capacity 9"):
+            spill.append(a[0])
+        np.testing.assert_array_equal(np.array(list(spill.iter_rows(budget_bytes=8 * 50 * 2))), a)
+        for start, stop, rows in ((0, 50, None), (3, 11, None), (13, 14, (2, 5)), (0, 7, (8, 9))):
+            got = spill.columns(start, stop, rows)
+            r0, r1 = rows or (0, 9)
+            np.testing.assert_array_equal(got, a[r0:r1, start:stop])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ref = np.nanquantile(a, q, axis=0)
+        for budget in (1, 8 * 9 * 2 * 7, 10**9):
+            np.testing.assert_array_equal(streaming.chunked_nan_quantile(spill, q, budget), ref)
+            g = streaming.chunked_gram(spill, 10, 40, budget, rows=(1, 4))
+            np.testing.assert_allclose(g, a[1:4, 10:40] @ a[:, 10:40].T, rtol=1e-13, atol=1e-13)
+
+
+def test_tiled_spill_needs_its_capacity(tmp_path):
+    with pytest.raises(ValueError, match="capacity"):
+        streaming.RowSpill(50, tmp_path, tile_width=7)
+
+
 def _build(files, scene, n, **kw):
     chosen = [p for p in files if int(p.parent.name[1:]) < n]
     return ensemble.build_ensemble(scene, ensemble.collect_inputs(chosen), **kw)

@@ -96,3 +96,41 @@ def test_read_errors_name_file_and_variable(tmp_path):
     (tmp_path / "junk.nc").write_text("not netcdf")
     with pytest.raises(InputError, match="junk.nc"):
         read_dataset(tmp_path / "junk.nc")
+
+
+def _xarray_digest(path) -> str:
+    """The data digest from xarray's raw view of the file (``decode_cf=False``): the reference."""
+    import hashlib
+
+    from pipeline.io import _attr_text, is_volatile_attribute
+
+    digest = hashlib.sha256()
+    with xr.open_dataset(path, engine="netcdf4", decode_cf=False, mask_and_scale=False, decode_times=False) as ds:
+        for name in sorted(map(str, ds.variables)):
+            var = ds.variables[name]
+            values = np.ascontiguousarray(var.values)
+            digest.update(f"{name}|{var.dims}|{values.dtype.str}|{values.shape}|".encode())
+            digest.update(repr(sorted((k, _attr_text(v)) for k, v in var.attrs.items())).encode())
+            digest.update(repr(values.tolist()).encode() if values.dtype.kind == "O" else values.tobytes())
+        digest.update(
+            repr(sorted((k, _attr_text(v)) for k, v in ds.attrs.items() if not is_volatile_attribute(k))).encode()
+        )
+    return digest.hexdigest()
+
+
+def test_data_digest_reads_what_xarray_reads(tmp_path, scene):
+    """The netCDF4 digest equals xarray's raw view: strings, scalars, fill values, packed ints, time stamps."""
+    ds = _dataset()
+    ds["component"] = ("component", np.array(["pressure", "vz"]), {"units": "1", "long_name": "component"})
+    ds["scale"] = ((), 2.5, {"units": "m", "long_name": "a scalar"})
+    ds["masked"] = ("particle", np.where(np.arange(50) % 7 == 0, np.nan, 1.0), {"units": "1", "long_name": "m"})
+    ds["masked"].encoding["_FillValue"] = -999.0
+    ds["packed"] = ("particle", np.linspace(0, 1, 50), {"units": "1", "long_name": "packed"})
+    ds["packed"].encoding.update(dtype="int16", scale_factor=1e-3, _FillValue=-1)
+    path = write_dataset(ds, tmp_path / "mixed.nc", stage="pack", scene=scene, realization=0)
+    assert data_sha256(path) == _xarray_digest(path)
+    again = write_dataset(ds, tmp_path / "again.nc", stage="pack", scene=scene, realization=0)
+    assert data_sha256(again) == data_sha256(path)  # creation time and history are volatile
+    ds["x"][3] += 1e-12
+    changed = write_dataset(ds, tmp_path / "changed.nc", stage="pack", scene=scene, realization=0)
+    assert data_sha256(changed) != data_sha256(path)
