@@ -717,8 +717,8 @@ def check_scene_sections(path: str | Path, ds: xr.Dataset, scene: Scene) -> None
 
 # ------------------------------------------------------------------ data digest
 #: Global attributes that change between identical runs (times, wall clocks, how the seismic
-#: stage got its Operator and how many realizations its process ran): not hashed.
-VOLATILE_ATTRIBUTES = ("history", "created", "operator_source", "seismic_batch_size")
+#: stage got its Operator and how many realizations a seismic or faulting job ran): not hashed.
+VOLATILE_ATTRIBUTES = ("history", "created", "operator_source", "seismic_batch_size", "fault_batch_size")
 
 
 def is_volatile_attribute(name: str) -> bool:

@@ -39,7 +39,7 @@ WHOLE_SCENE = "*"
 #: Key paths that only group a stage's jobs and never change a result: left out of every
 #: slice (:func:`slice_of`) and section digest (:func:`pipeline.io.section_sha256`), so that
 #: regrouping re-runs nothing and refuses no file.
-JOB_GROUPING_KEYS: tuple[str, ...] = ("acquisition.realizations_per_process",)
+JOB_GROUPING_KEYS: tuple[str, ...] = ("acquisition.realizations_per_process", "numerics.realizations_per_gpu")
 
 
 def consecutive_groups(count: int, per: int) -> list[list[int]]:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from pipeline import stages
 from pipeline.cli import StageError
 from pipeline.config import ConfigError, scene_from_dict
 from pipeline.fault import driver
@@ -23,7 +24,7 @@ from pipeline.fault.batch import BatchEngine
 from pipeline.fault.batch_run import estimated_discs, realization_batches, realizations_per_job, run_fault_batch
 from pipeline.fault.engine import DEMError
 from pipeline.fault.lattice import lattice_packing
-from pipeline.io import write_dataset
+from pipeline.io import data_sha256, section_sha256, write_dataset
 from tests.test_fault_run import DATA_VARS, H, W, small_scene
 
 N_REAL = 3
@@ -75,6 +76,7 @@ def test_batched_faulting_is_bitwise_identical_to_each_run_alone(batch_case, tmp
             assert db.attrs["fault_batch_size"] == N_REAL
             assert int(da["broken_bonds_total"].values[-1]) > 0  # the cover did break
             steps.add(int(da.attrs["fault_steps"]))
+        assert data_sha256(a) == data_sha256(b)  # the batch size is volatile: downstream digests agree
         assert not b.with_name(b.name + ".checkpoint.npz").exists()
     # the realizations took different numbers of fault steps: some were frozen while others ran
     assert len(steps) > 1
@@ -169,6 +171,18 @@ def test_interrupted_batch_resumes_in_a_batch_or_alone_to_the_same_bits(batch_ca
         with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
             for var in DATA_VARS:
                 assert np.array_equal(da[var].values, db[var].values), var
+
+
+def test_realizations_per_gpu_is_in_no_slice_and_no_section_digest(scene):
+    """Regrouping the faulting jobs changes no slice and no recorded digest; another numerics key does."""
+    regrouped = scene.replace(**{"numerics.realizations_per_gpu": 4})
+    changed = scene.replace(**{"numerics.dt_safety": 0.5 * scene.numerics.dt_safety})
+    for name, k in (("fault", 0), ("report", None)):
+        assert stages.slice_of(regrouped, name, k) == stages.slice_of(scene, name, k)
+        assert stages.slice_of(changed, name, k) != stages.slice_of(scene, name, k)
+    for section in ("numerics", "*"):
+        assert section_sha256(regrouped, section) == section_sha256(scene, section)
+        assert section_sha256(changed, section) != section_sha256(scene, section)
 
 
 def test_realizations_per_job_and_batches(scene):
