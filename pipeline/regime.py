@@ -47,7 +47,7 @@ import io
 import logging
 import math
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -269,6 +269,12 @@ def measure(dem: xr.Dataset, strain: xr.Dataset, scene: Scene, material: str | N
     return m
 
 
+def chain_paths(scene: Scene, realization: int, workdir: Path) -> tuple[Path, Path]:
+    """Where :func:`run_chain` keeps one realization's ``dem.nc`` and ``strain.nc``."""
+    folder = Path(workdir) / scene.sha256[:16] / f"seed{scene.seed_of(realization)}"
+    return folder / "dem.nc", folder / "strain.nc"
+
+
 def run_chain(scene: Scene, realization: int, workdir: Path, device: str = "cpu") -> tuple[Path, Path, float]:
     """Pack, fault and grid one realization of ``scene`` (reused from ``workdir`` when done).
 
@@ -277,10 +283,10 @@ def run_chain(scene: Scene, realization: int, workdir: Path, device: str = "cpu"
     from pipeline.fault import driver
 
     seed = scene.seed_of(realization)
-    folder = Path(workdir) / scene.sha256[:16] / f"seed{seed}"
+    dem_path, strain_path = chain_paths(scene, realization, workdir)
+    folder = dem_path.parent
     folder.mkdir(parents=True, exist_ok=True)
     scene_path, packing_path = folder / "scene.yaml", folder / "packing.nc"
-    dem_path, strain_path = folder / "dem.nc", folder / "strain.nc"
     if not scene_path.exists():
         scene_path.write_text(scene.to_yaml())
     if not packing_path.exists():
@@ -410,16 +416,55 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
     return [{k: (v if k == "regime" else float(v)) for k, v in row.items()} for row in rows]
 
 
-def _measure_in_worker(
-    scene_yaml: str, realization: int, workdir: str, device: str, material: str | None
-) -> RunMeasure:
-    """:func:`run_and_measure` in a worker process (the scene travels as its YAML)."""
+def scene_from_yaml(text: str, source: str) -> Scene:
+    """A scene sent to a worker process as its YAML text, validated again there."""
     import yaml
 
     from pipeline.config import scene_from_dict
 
-    scene = scene_from_dict(yaml.safe_load(scene_yaml), source="regime map")
-    return run_and_measure(scene, realization, Path(workdir), device, material)
+    return scene_from_dict(yaml.safe_load(text), source=source)
+
+
+def run_in_workers(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    jobs: int,
+    on_done: Callable[[int, Any], None] | None = None,
+) -> list[Any]:
+    """``fn(*task)`` for every task, ``jobs`` at a time in spawned worker processes.
+
+    With ``jobs <= 1`` the tasks run here, one after the other. The results come back in the
+    order of ``tasks`` whatever ``jobs`` is; ``on_done(i, result)`` is called as task ``i``
+    finishes. ``fn`` must be a module-level function and its arguments picklable (a scene
+    travels as its YAML, :func:`scene_from_yaml`). The workers are spawned, not forked: a
+    CUDA context does not survive a fork, and on a GPU the workers share the device.
+    """
+    results: list[Any] = [None] * len(tasks)
+    if jobs <= 1:
+        for i, task in enumerate(tasks):
+            results[i] = fn(*task)
+            if on_done is not None:
+                on_done(i, results[i])
+        return results
+    import concurrent.futures
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(fn, *task): i for i, task in enumerate(tasks)}
+        for fut in concurrent.futures.as_completed(futures):
+            i = futures[fut]
+            results[i] = fut.result()
+            if on_done is not None:
+                on_done(i, results[i])
+    return results
+
+
+def _measure_in_worker(
+    scene_yaml: str, realization: int, workdir: str, device: str, material: str | None
+) -> RunMeasure:
+    """:func:`run_and_measure` in a worker process."""
+    return run_and_measure(scene_from_yaml(scene_yaml, "regime map"), realization, Path(workdir), device, material)
 
 
 def run_map(study: RegimeMap, workdir: Path, device: str = "cpu", jobs: int = 1) -> list[RunMeasure]:
@@ -432,19 +477,11 @@ def run_map(study: RegimeMap, workdir: Path, device: str = "cpu", jobs: int = 1)
         (pi, mu, with_pi(study.scene, pi, mu, study.material)) for pi in study.pi for mu in study.friction_dynamic
     ]
     tasks = [(pi, mu, scene, k) for pi, mu, scene in points for k in range(len(study.seeds))]
-    if jobs <= 1:
-        runs = [run_and_measure(scene, k, workdir, device, study.material) for _, _, scene, k in tasks]
-    else:
-        import concurrent.futures
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futures = [
-                pool.submit(_measure_in_worker, scene.to_yaml(), k, str(workdir), device, study.material)
-                for _, _, scene, k in tasks
-            ]
-            runs = [f.result() for f in futures]
+    runs = run_in_workers(
+        _measure_in_worker,
+        [(scene.to_yaml(), k, str(workdir), device, study.material) for _, _, scene, k in tasks],
+        jobs,
+    )
     for (pi, mu, _, _), m in zip(tasks, runs, strict=True):
         LOG.info(
             "Pi %.3g mu_d %.2f seed %d: %s (subsidence %.2f, opening %.2f, dip %.1f)",

@@ -17,11 +17,9 @@ Runs are independent processes (``--jobs``; on a GPU they share the device) and 
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import json
 import logging
 import math
-import multiprocessing
 import time
 from pathlib import Path
 from typing import Any
@@ -96,17 +94,12 @@ def _run_one(scene_yaml: str, realization: int, workdir: str, device: str, with_
     """One realization in a worker process: chain, measures (and model.nc when asked)."""
     from dataclasses import asdict
 
-    import yaml
-
     from pipeline import regime
-    from pipeline.config import scene_from_dict
 
-    scene = scene_from_dict(yaml.safe_load(scene_yaml), source="friction test")
+    scene = regime.scene_from_yaml(scene_yaml, "friction test")
     t0 = time.perf_counter()
-    dem_path, strain_path, wall = regime.run_chain(scene, realization, Path(workdir), device)
-    with xr.open_dataset(dem_path) as dem, xr.open_dataset(strain_path) as strain:
-        m = regime.measure(dem.load(), strain.load(), scene)
-    m.dem_wall_time = wall
+    m = regime.run_and_measure(scene, realization, Path(workdir), device)
+    _, strain_path = regime.chain_paths(scene, realization, Path(workdir))
     out = asdict(m)
     out["strain"] = str(strain_path)
     if with_model:
@@ -127,24 +120,22 @@ def run_scenes(
     scenes: list[Scene], workdir: Path, device: str, jobs: int, with_model: list[bool]
 ) -> list[list[dict[str, Any]]]:
     """Every realization of every scene, ``jobs`` at a time; results per scene, in seed order."""
+    from pipeline.regime import run_in_workers
+
     # seed by seed, alternating scenes: a run cut short still has every scene's first seeds
     most = max(len(s.realizations.seeds) for s in scenes)
     tasks = [(i, k) for k in range(most) for i, s in enumerate(scenes) if k < len(s.realizations.seeds)]
+
+    def done(t: int, _: dict[str, Any]) -> None:
+        i, k = tasks[t]
+        LOG.info("%s seed %d done", scenes[i].name, scenes[i].seed_of(k))
+
+    runs = run_in_workers(
+        _run_one, [(scenes[i].to_yaml(), k, str(workdir), device, with_model[i]) for i, k in tasks], jobs, done
+    )
     results: list[list[dict[str, Any] | None]] = [[None] * len(s.realizations.seeds) for s in scenes]
-    if jobs <= 1:
-        for i, k in tasks:
-            results[i][k] = _run_one(scenes[i].to_yaml(), k, str(workdir), device, with_model[i])
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futures = {
-                pool.submit(_run_one, scenes[i].to_yaml(), k, str(workdir), device, with_model[i]): (i, k)
-                for i, k in tasks
-            }
-            for fut in concurrent.futures.as_completed(futures):
-                i, k = futures[fut]
-                results[i][k] = fut.result()
-                LOG.info("%s seed %d done", scenes[i].name, scenes[i].seed_of(k))
+    for (i, k), run in zip(tasks, runs, strict=True):
+        results[i][k] = run
     return [[r for r in per if r is not None] for per in results]
 
 

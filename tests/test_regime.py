@@ -247,3 +247,14 @@ def test_friction_command_end_to_end(tmp_path, scene_dict):
     assert len(summary["scenes"]["tiny_mu03"]["dip"]["values"]) == 2
     for name in ("tiny_mu03_volumetric_strain.png", "tiny_mu01_max_shear_strain.png", "tiny_mu03_vp.png"):
         assert (tmp_path / "fig" / name).stat().st_size > 5_000
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_run_in_workers_keeps_task_order_and_reports_each(jobs):
+    tasks = [(7, 2), (9, 4), (1, 1), (100, 7)]
+    seen = []
+    got = regime.run_in_workers(divmod, tasks, jobs, on_done=lambda i, r: seen.append((i, r)))
+    assert got == [divmod(*t) for t in tasks]
+    assert sorted(seen) == list(enumerate(got))
+    with pytest.raises(ZeroDivisionError):
+        regime.run_in_workers(divmod, [(1, 0)], jobs)
