@@ -18,7 +18,8 @@ moments (:mod:`pipeline.streaming`; equal to numpy's two-pass ``nanmean`` / ``na
 1e-12 relative), the fields and unit gathers of every realization are spilled to an unnamed
 temporary file in ``DIR`` (``N`` x 8 bytes x (5 x cells + traces samples)), replayed in
 realization order for the SEM decay, and read back a chunk of columns of at most ``MIB`` at a
-time for the exact quantiles (``numpy.nanquantile``, bit for bit). The ``N x N`` gather
+time for the exact quantiles (``numpy.nanquantile``, bit for bit); the spill is laid out in
+column tiles of that chunk width, so that a chunk is one contiguous read. The ``N x N`` gather
 correlation is an output of ``8 N^2`` bytes per shot and component (16 MB for 2 shots at
 ``N = 1000``): it is computed a block of rows at a time from the spilled unit gathers (the
 block and the chunk of the spill read for it within ``MIB``; ``ceil(8 N^2 x shots x
