@@ -21,10 +21,10 @@ What grows with the number of realizations N, and why (peak memory should not):
   metrics; the memory holds one block (within ``--memory-budget``) and the metrics (a few kB
   per realization);
 - wall time: reading and hashing N realizations' files, linearly; the gather-correlation pass
-  reads the spill once per block of rows, ``ceil(8 N^2 x shots x components / (budget / 2))``
-  times, so beyond the budget its volume grows as N^3 (N = 1000, 2 shots, 8 MiB: 4 passes).
+  reads the spill once per block of rows, ``ceil(8 N^2 x shots x components / (budget / 4))``
+  times, so beyond the budget its volume grows as N^3 (N = 1000, 2 shots, 8 MiB: 8 passes).
   The spill is stored in column tiles of the chunk width, so each chunk is one contiguous read
-  of ``budget / 2`` bytes: when the spill outgrows the page cache (2.6 GB at N = 1000 here),
+  of ``budget / 4`` bytes: when the spill outgrows the page cache (2.6 GB at N = 1000 here),
   the passes stay bound by disk bandwidth, not by one seek per realization and chunk;
 - the report: nothing but the O(N) metric variables it reads from ensemble.nc; it draws and
   lists at most ``pipeline.report.figures.REALIZATIONS_SHOWN`` realizations one by one.

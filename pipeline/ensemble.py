@@ -23,7 +23,7 @@ column tiles of that chunk width, so that a chunk is one contiguous read. The ``
 correlation is an output of ``8 N^2`` bytes per shot and component (16 MB for 2 shots at
 ``N = 1000``): it is computed a block of rows at a time from the spilled unit gathers (the
 block and the chunk of the spill read for it within ``MIB``; ``ceil(8 N^2 x shots x
-components / (MIB / 2))`` passes over the spill) and written into the file block by block
+components / (MIB / 4))`` passes over the spill) and written into the file block by block
 (:class:`pipeline.io.BlockVariable`), never held whole; the file, not the memory, grows as
 ``N^2``.
 
@@ -397,6 +397,12 @@ def _cell_mean(a: FloatArray, mask: NDArray[np.bool_] | None = None) -> FloatArr
 # ---------------------------------------------------------------------------------------------
 
 
+#: The gather-correlation pass splits its budget in this many shares: the block of rows it
+#: yields, the chunk of the spill read for it, the Gram rows of one shot and component
+#: (within the block's share) and the writer's HDF5 chunk cache and compression buffers.
+GRAM_SHARES = 4
+
+
 class TraceStatistics:
     """Statistics of shot gathers over realizations, added one realization at a time.
 
@@ -406,7 +412,7 @@ class TraceStatistics:
     correlations without the pairs), and the unit gathers spilled to a temporary file
     (:class:`pipeline.streaming.RowSpill`), whose Gram matrix is the ``N x N`` gather correlation:
     :meth:`gather_correlation_blocks` yields it a block of rows at a time, each block and each
-    chunk of the spill read for it within ``budget_bytes / 2``.
+    chunk of the spill read for it within ``budget_bytes /`` :data:`GRAM_SHARES`.
 
     Parameters
     ----------
@@ -436,7 +442,7 @@ class TraceStatistics:
         self.unit_sq = np.zeros(self.shape[:-1])
         self.gather_sum = np.zeros(self.shape)
         self.gather_sq = np.zeros(self.shape[:2])
-        tile = None if capacity is None else tile_width_for(capacity, budget_bytes // 2, copies=1)
+        tile = None if capacity is None else tile_width_for(capacity, budget_bytes // GRAM_SHARES, copies=1)
         self.spill = RowSpill(int(np.prod(self.shape)), scratch, capacity=capacity, tile_width=tile)
 
     @property
@@ -475,13 +481,13 @@ class TraceStatistics:
         n = self.count
         n_shot, n_comp = self.shape[:2]
         length = self.shape[2] * self.shape[3]
-        half = self.budget_bytes // 2
-        for r0, r1 in row_blocks(n, 8 * n * n_shot * n_comp, half):
+        share = self.budget_bytes // GRAM_SHARES
+        for r0, r1 in row_blocks(n, 8 * n * n_shot * n_comp, share):
             block = np.empty((r1 - r0, n, n_shot, n_comp))
             for s in range(n_shot):
                 for c in range(n_comp):
                     start = (s * n_comp + c) * length
-                    block[:, :, s, c] = chunked_gram(self.spill, start, start + length, half, rows=(r0, r1))
+                    block[:, :, s, c] = chunked_gram(self.spill, start, start + length, share, rows=(r0, r1))
             yield r0, block
 
 

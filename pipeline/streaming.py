@@ -360,7 +360,7 @@ def chunked_gram(
     start, stop : int
         Column range of the dot products.
     budget_bytes : int
-        Bytes for one chunk of columns of all rows.
+        Bytes for one chunk of columns of all rows (the only array besides the result).
     rows : tuple of int, optional
         ``(r0, r1)``: only the dot products of rows ``r0:r1`` with every row (default: all rows).
 
@@ -369,9 +369,13 @@ def chunked_gram(
     ndarray, shape (r1 - r0, rows)
         Dot products of rows ``r0:r1`` with every row (NaN propagates as in a plain product).
     """
+    from scipy.linalg.blas import dgemm
+
     r0, r1 = rows if rows is not None else (0, spill.rows)
     gram = np.zeros((r1 - r0, spill.rows))
     for c0, c1 in spill_chunks(spill, start, stop, budget_bytes, copies=1):
         block = spill.columns(c0, c1)
-        gram += block[r0:r1] @ block.T
+        # gram += block[r0:r1] @ block.T in place, without a temporary product or copies:
+        # a C-ordered (rows, width) array is the Fortran-ordered transpose BLAS takes as is
+        dgemm(1.0, block.T, block[r0:r1].T, beta=1.0, c=gram.T, trans_a=True, overwrite_c=True)
     return gram
