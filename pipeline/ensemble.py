@@ -104,7 +104,7 @@ from numpy.typing import NDArray
 from pipeline import metrics, stages
 from pipeline.cli import stage_entry, stage_parser
 from pipeline.config import Scene, load_scene
-from pipeline.io import BlockVariable, InputError, read_dataset, write_dataset
+from pipeline.io import BlockVariable, InputError, global_attributes, read_dataset, write_dataset
 from pipeline.streaming import (
     DEFAULT_BUDGET_BYTES,
     Moments,
@@ -250,11 +250,8 @@ def collect_inputs(paths: Iterable[str | Path], scene: Scene | None = None) -> l
 
 def _global_attributes(path: Path) -> dict[str, object]:
     """A NetCDF file's global attributes, without reading (or decoding) its variables."""
-    import netCDF4
-
     try:
-        with netCDF4.Dataset(path) as handle:
-            return {name: handle.getncattr(name) for name in handle.ncattrs()}
+        return global_attributes(path)
     except (OSError, ValueError) as exc:
         raise InputError(f"{path}: not a readable NetCDF file ({exc})") from None
 
