@@ -79,8 +79,11 @@ def completed(tmp_path_factory) -> Path:
         for name in line.split(", "):
             (workdir / name).parent.mkdir(parents=True, exist_ok=True)
             (workdir / name).touch()
-    proc = snakemake(workdir, read_yaml(DEFAULT_SCENE), "--touch")
+    # every job touched (forced: the outputs made above are already newer than their slices),
+    # so that Snakemake records its metadata (params, code, input sets) as a real run does
+    proc = snakemake(workdir, read_yaml(DEFAULT_SCENE), "--touch", "--forceall")
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert len(list((workdir / ".snakemake" / "metadata").iterdir())) >= 10, "no job metadata recorded"
     return workdir
 
 
@@ -167,7 +170,12 @@ def test_new_seed_runs_one_chain(rundir):
     expected = chain_from("pack", realizations=[N], to="rockphys") | {("seismic", k) for k in group}
     assert planned(rundir, scene) == expected
     scene["acquisition"]["realizations_per_process"] = 1  # one job per realization: nobody else's shots
-    assert planned(rundir, scene) == chain_from("pack", realizations=[N])
+    # the old realizations' seismic jobs moved from the batched rule to the per-realization
+    # one: Snakemake's params, code and input-set triggers re-plan them; on modification
+    # times alone, only the new chain runs
+    regrouped = {("seismic", k) for k in range(N)}
+    assert planned(rundir, scene) == chain_from("pack", realizations=[N]) | regrouped
+    assert planned(rundir, scene, "--rerun-triggers", "mtime") == chain_from("pack", realizations=[N])
 
 
 def test_realizations_per_process_is_in_no_slice(rundir):
@@ -179,8 +187,12 @@ def test_realizations_per_process_is_in_no_slice(rundir):
 
 
 def test_removed_seed_reruns_ensemble_and_report(rundir):
+    """Removing the last seed shrinks its seismic group: that job is re-planned (its rule and
+    params and input set changed; with a group of one, the per-realization rule), unless only
+    modification times trigger re-runs."""
     scene = edited(lambda s: s["realizations"]["seeds"].pop())
-    assert planned(rundir, scene) == ONLY_ENSEMBLE
+    assert planned(rundir, scene) == ONLY_ENSEMBLE | {("seismic", k) for k in range(N - 1)}
+    assert planned(rundir, scene, "--rerun-triggers", "mtime") == ONLY_ENSEMBLE
 
 
 @pytest.mark.slow
