@@ -96,9 +96,9 @@ def stage_entry(
         try:
             for dest in getattr(args, OUTPUT_FILE_ARGUMENTS, ()):
                 value = getattr(args, dest, None)
-                if isinstance(value, str):
+                for path in [value] if isinstance(value, str) else value or ():  # one file, or a batch's
                     try:
-                        check_output_path(value)
+                        check_output_path(path)
                     except OutputError as exc:
                         raise InputError(f"--{dest.replace('_', '-')} {exc}") from None
             run(args)
@@ -132,3 +132,35 @@ def stage_parser(stage: str, description: str) -> argparse.ArgumentParser:
     parser.add_argument("--out", required=True, help="output NetCDF file")
     parser.set_defaults(**{OUTPUT_FILE_ARGUMENTS: ("out",)})
     return parser
+
+
+def batch_parser(stage: str, description: str, inputs: str, outputs: str) -> argparse.ArgumentParser:
+    """The parser of a stage's ``--batch`` entry: ``--scene``, then ``--input`` and ``--out`` lists.
+
+    ``inputs`` and ``outputs`` name the files (``"packing.nc"``, ``"dem.nc"``) in the help;
+    every ``--out`` is checked before the run, as a single run's is (:func:`stage_entry`).
+    """
+    parser = argparse.ArgumentParser(prog=f"pipeline.{stage} --batch", description=description)
+    parser.add_argument("--scene", required=True, help="scene YAML file")
+    parser.add_argument("--input", required=True, nargs="+", help=f"{inputs} files (one per realization)")
+    parser.add_argument("--out", required=True, nargs="+", help=f"{outputs} files, in the order of --input")
+    parser.set_defaults(**{OUTPUT_FILE_ARGUMENTS: ("out",)})
+    return parser
+
+
+def check_batch_files(input_paths: Sequence[object], out_paths: Sequence[object], inputs: str) -> None:
+    """Refuse a batch whose ``--input`` and ``--out`` lists differ in length, are empty, or name an output twice.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option; ``inputs`` says what the inputs are (``"packings"``).
+    """
+    from pathlib import Path
+
+    if len(input_paths) != len(out_paths):
+        raise ConfigError(f"--input names {len(input_paths)} {inputs} but --out {len(out_paths)} outputs")
+    if not input_paths:
+        raise ConfigError(f"--input: no {inputs} given")
+    if len({Path(str(p)).resolve() for p in out_paths}) != len(out_paths):
+        raise ConfigError("--out: the same output file is named twice")

@@ -88,6 +88,14 @@ def test_cli_batch_refuses_mismatched_inputs_and_outputs(batch_case, tmp_path):
     code = driver.main(["--batch", "--scene", str(scene_path), "--input", *map(str, packings), "--out", "a.nc"])
     assert code == 2
     assert not (tmp_path / "a.nc").exists()
+    # an output that is a folder: refused before any packing is read or run
+    outs = [tmp_path / f"dem{r}.nc" for r in range(len(packings))]
+    outs[-1].mkdir()
+    code = driver.main(
+        ["--batch", "--scene", str(scene_path), "--input", *map(str, packings), "--out", *map(str, outs)]
+    )
+    assert code == 2
+    assert not any(p.is_file() for p in outs)
 
 
 def test_batch_refuses_engines_of_different_scenes(batch_case, scene_dict):

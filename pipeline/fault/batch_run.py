@@ -32,7 +32,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from pipeline.cli import StageError, stage_entry
+from pipeline.cli import StageError, batch_parser, check_batch_files, stage_entry
 from pipeline.config import ConfigError, load_scene
 from pipeline.fault.batch import BatchEngine
 from pipeline.fault.driver import CHUNK, FaultRun, _check_device, read_packing
@@ -134,10 +134,7 @@ def run_fault_batch(
     list of Path
         The written files.
     """
-    if len(input_paths) != len(out_paths):
-        raise ConfigError(f"--input names {len(input_paths)} packings but --out {len(out_paths)} outputs")
-    if len(input_paths) < 1:
-        raise ConfigError("--input: no packing given")
+    check_batch_files(input_paths, out_paths, "packings")
     outs = [Path(p) for p in out_paths]
     if checkpoints is None:
         ckpts = [out.with_name(out.name + ".checkpoint.npz") for out in outs]
@@ -145,8 +142,6 @@ def run_fault_batch(
         raise ConfigError(f"--checkpoint names {len(checkpoints)} files but --out {len(outs)} outputs")
     else:
         ckpts = [Path(c) for c in checkpoints]
-    if len({p.resolve() for p in outs}) != len(outs):
-        raise ConfigError("--out: the same output file is named twice")
     scene = load_scene(scene_path)
     packings = [read_packing(p, scene) for p in input_paths]
     device = _check_device(device)
@@ -197,13 +192,8 @@ def run_fault_batch(
 
 def build_parser() -> argparse.ArgumentParser:
     """The batch entry's argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="pipeline.fault --batch",
-        description="DEM faulting of several packings of one scene, the faulting phase in one batch.",
-    )
-    parser.add_argument("--scene", required=True, help="scene YAML file")
-    parser.add_argument("--input", required=True, nargs="+", help="packing.nc files (one per realization)")
-    parser.add_argument("--out", required=True, nargs="+", help="dem.nc files, in the order of --input")
+    description = "DEM faulting of several packings of one scene, the faulting phase in one batch."
+    parser = batch_parser("fault", description, "packing.nc", "dem.nc")
     parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N | auto | cuda:auto")
     parser.add_argument("--resume", action="store_true", help="continue each realization from its checkpoint")
     parser.add_argument("--checkpoint", nargs="+", default=None, help="checkpoint files (default <out>.checkpoint.npz)")

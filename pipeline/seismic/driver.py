@@ -560,22 +560,14 @@ def run_batch(
     list of Path
         The written files.
     """
+    from pipeline.cli import check_batch_files
     from pipeline.config import ConfigError
-    from pipeline.io import InputError, OutputError, check_output_path
 
     started = time.perf_counter()
     _quiet_devito()
-    if len(input_paths) != len(out_paths) or not input_paths:
-        raise ConfigError(f"--input names {len(input_paths)} model files but --out {len(out_paths)} outputs")
+    check_batch_files(input_paths, out_paths, "model files")
     if realizations is not None and len(realizations) != len(input_paths):
         raise ConfigError(f"--realization names {len(realizations)} indices but --input {len(input_paths)} files")
-    if len({Path(p).resolve() for p in out_paths}) != len(out_paths):
-        raise ConfigError("--out: the same output file is named twice")
-    for out in out_paths:
-        try:
-            check_output_path(out)
-        except OutputError as exc:
-            raise InputError(f"--out {exc}") from None
     scene = scene_for_seismic(scene_path)
     indices = list(realizations) if realizations is not None else [None] * len(input_paths)
     models = [read_model(p, scene, throw, k) for p, k in zip(input_paths, indices, strict=True)]
@@ -616,13 +608,10 @@ def _common_options(parser: argparse.ArgumentParser) -> None:
 
 def build_batch_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m pipeline.seismic --batch``."""
-    parser = argparse.ArgumentParser(
-        prog="pipeline.seismic --batch",
-        description="Forward seismic modelling of several model.nc files of one scene in one process.",
-    )
-    parser.add_argument("--scene", required=True, help="scene YAML file")
-    parser.add_argument("--input", required=True, nargs="+", help="model.nc files (one per realization)")
-    parser.add_argument("--out", required=True, nargs="+", help="shots.nc files, in the order of --input")
+    from pipeline.cli import batch_parser
+
+    description = "Forward seismic modelling of several model.nc files of one scene in one process."
+    parser = batch_parser("seismic", description, "model.nc", "shots.nc")
     parser.add_argument("--realization", type=int, nargs="+", help="realization indices (provenance)")
     _common_options(parser)
     return parser
