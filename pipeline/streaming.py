@@ -227,8 +227,9 @@ def _read_exactly(fd: int, out: FloatArray, offset: int) -> None:
 def tile_width_for(capacity: int, budget_bytes: int, copies: int = 2) -> int:
     """Tile width of a spill of ``capacity`` rows whose tile, ``copies`` times, fits ``budget_bytes``.
 
-    The chunked passes (:func:`chunked_nan_quantile`: a chunk and its sorted copy in the
-    budget; :func:`chunked_gram`: one chunk in half the budget) then read one tile per chunk.
+    The chunked passes then read one tile per chunk: :func:`chunked_nan_quantile` holds a
+    chunk and its sorted copy (``copies=2``), :func:`chunked_gram` one chunk (``copies=1``,
+    within the share of the budget its caller gives it).
     """
     return max(1, int(budget_bytes) // (8 * max(int(capacity), 1) * copies))
 
