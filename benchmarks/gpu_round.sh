@@ -27,10 +27,10 @@ for what in "$@"; do
       --set particles.diameter_min=2.5 --set particles.diameter_max=5.0 --device cuda --jobs 4 \
       --workdir /tmp/paper_friction_work --out "$OUT/paper_friction.json" --figures /tmp/paper_friction_figures
       tar -C /tmp -czf "$OUT/paper_friction_figures.tar.gz" paper_friction_figures 2>/dev/null ;;
-    map)  # the map at the default scene's loading rate (0.5 m/s), five seeds a point
-      sed '/fault.rate/d; /^overrides:/d; s/^seeds: .*/seeds: [1, 2, 3, 4, 5]/' config/regime/regime_map.yaml \
-        >config/regime/regime_map_rate05.yaml
-      part regime_map 400 python3 -m pipeline.regime map --study config/regime/regime_map_rate05.yaml \
+    map)  # the current map (0.5 m/s, the ramp) with eight seeds a point
+      sed 's/^seeds: .*/seeds: [1, 2, 3, 4, 5, 6, 7, 8]/' config/regime/regime_map_ramp.yaml \
+        >config/regime/regime_map_seeds8.yaml
+      part regime_map 400 python3 -m pipeline.regime map --study config/regime/regime_map_seeds8.yaml \
       --out "$OUT/regime_map.csv" --figure "$OUT/regime_map.png" --workdir /tmp/regime_map_work --device cuda --jobs 6 ;;
     # the seismic solvers on the machine's CPU cores (1, 8 and 16 OpenMP threads), and the
     # stage's cost per shot on the default chain (one thread); one part per device call

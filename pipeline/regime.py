@@ -29,8 +29,8 @@ Classification (:func:`classify`), from measurements at the largest throw:
 
 Commands::
 
-    python -m pipeline.regime map --study config/regime/regime_map.yaml --out docs/regime_map.csv
-    python -m pipeline.regime figure --table docs/regime_map.csv --out docs/figures/regime_map.png
+    python -m pipeline.regime map --study config/regime/regime_map_ramp.yaml --out docs/regime_map_ramp.csv
+    python -m pipeline.regime figure --table docs/regime_map_ramp.csv --out docs/figures/regime_map_ramp.png
     python -m pipeline.regime friction --scene A.yaml --scene B.yaml --seeds 8 --out summary.json
 
 ``map`` runs every (Pi, mu_d, seed) point through the stages pack, fault and grid (in this
@@ -69,7 +69,7 @@ REGIMES = ("shear_fault", "block_and_crack", "cantilever", "unclassified")
 MIN_SUBSIDENCE = metrics.MIN_SUBSIDENCE
 #: Open space of at least this fraction of the horizontal extension is an open crack.
 MAX_OPENING = 0.25
-#: Largest Pi at which every run of the regime map shear-faulted (docs/regime_map.csv,
+#: Largest Pi at which every run of the regime map shear-faulted (docs/regime_map_ramp.csv,
 #: README "Failure regimes"); the shipped scenes stay below it.
 SHEAR_FAULT_MAX_PI = 0.45
 

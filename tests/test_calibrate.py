@@ -155,10 +155,12 @@ def _small_scene(scene_dict: dict, bonds: bool) -> object:
     strict=True,
     raises=AssertionError,
     reason="measured (2-core CPU, seed 1): peaks 6.9, 10.5, 17.8 MPa at sigma_3 0.30, 0.60, 1.21 MPa, so "
-    "phi 58 deg and c 0.47 MPa. The discs do not rotate (the paper's model), which makes the assembly far stronger "
-    "than rotating discs, and an 8-diameter specimen's curve collapses and re-jams (at sigma_3 0.3 MPa: 5.4 MPa, "
-    "then 0.9 at 3 % strain, then 6.9 at 6 %): three peaks of such curves leave c to their noise; a wider "
-    "specimen at I <= 1e-3 (a GPU run) is needed",
+    "phi 58 deg and c 0.47 MPa; a 16-diameter specimen (520 discs) gives c 0.72 MPa, so size is not the cause. "
+    "The discs do not rotate (the paper's model) and the assembly locks: after 3-4 % axial strain the axial "
+    "stress rises linearly to 44-49 MPa at every sigma_3 (lateral strain twice the axial), and ten times the "
+    "contact stiffness gives sigma_1 / sigma_3 of 145, 77 and 42 instead of 23, 17 and 15: the strength grows "
+    "with K (3-6 times for 10 times K), not with the confinement: no Mohr-Coulomb envelope through the origin "
+    "exists at these strains",
 )
 def test_cohesionless_envelope_passes_through_the_origin(scene_dict):
     """No bonds: |c| below 5 % of the largest confining pressure; friction angle positive."""

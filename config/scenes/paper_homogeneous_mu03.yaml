@@ -3,7 +3,7 @@
 # at a tensile stress T = K r0 / (2 R_mean) = 3.9 MPa, a sandstone's tensile strength (a few
 # MPa), and Pi = T / (rho_p g H) = 0.32: in the shear-fault regime of the regime map
 # (Pi <= 0.45 faults along a closed inclined band with the hanging wall following its base;
-# README "Failure regimes", docs/regime_map.csv). With the printed r0 (T = 130 MPa, Pi = 10.6)
+# README "Failure regimes", docs/regime_map_ramp.csv). With the printed r0 (T = 130 MPa, Pi = 10.6)
 # the cover hangs as a cantilever and does not fault (paper_homogeneous_mu03_as_printed.yaml). The
 # stiffness, and with it the Young's modulus (~9 GPa) and the time step, are the paper's.
 # The paper's homogeneous scene (figure 2): mu_d = 0.3. Full size: GPU.
