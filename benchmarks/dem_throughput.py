@@ -14,7 +14,9 @@ paper scene, 290k discs and 100 m throw at 1 m/s, extrapolated at this rate),
 bytes_per_particle_step (estimated DRAM traffic of one step: what the kernels read and
 write per particle, neighbours' data counted once), measured copy bandwidth of the device
 (a Warp copy kernel) and the fraction of it this run reaches, the process CPU time, and a
-SHA-256 of the final state. After each particle count a summary line says whether all
+SHA-256 of the final state; on a CPU also the seconds per step of each kernel group
+(``cpu_kernel_seconds_per_step``: integrate, rebuild, forces) over as many further steps.
+After each particle count a summary line says whether all
 variants (fast graphs on/off, reordering on/off, block sizes) ended in the bitwise same
 state, as they must.
 """
@@ -34,6 +36,7 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from pipeline.fault import kernels as K  # noqa: E402
 from pipeline.fault.boundaries import fault_boundaries  # noqa: E402
 from pipeline.fault.engine import ContactMaterial, DEMEngine  # noqa: E402
 from pipeline.fault.lattice import hex_lattice  # noqa: E402
@@ -162,6 +165,8 @@ def bench(
     wp.synchronize_device(eng.device)
     dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     rate = eng.n * steps / dt
+    digest = state_digest(eng)  # of the timed steps, before the breakdown advances the state
+    breakdown = {} if is_cuda else cpu_kernel_breakdown(eng, steps)
     slots = float(eng._a["nbr_count"].numpy().mean())
     bpps = bytes_per_particle_step(eng, slots, 8 if eng.precision == "float64" else 4)
     full = paper_steps()
@@ -187,7 +192,42 @@ def bench(
         "rollbacks": eng.rollbacks,
         "reorder": bool(reorder),
         "reorder_seconds": reorder_seconds,
-        "state_sha256": state_digest(eng),
+        "state_sha256": digest,
+        **breakdown,
+    }
+
+
+def cpu_kernel_breakdown(eng: DEMEngine, steps: int) -> dict:
+    """Seconds per step of each kernel group on a CPU (launches are synchronous there).
+
+    Replays the engine's recorded launches (``DEMEngine._run_batch``'s CPU path) one kernel
+    at a time: the integration, the neighbour rebuild (only when its flag is set, as the
+    engine does) and the force gather; also how many rebuilds the steps needed.
+    """
+    eng._run_batch(1, True)  # records the launches of a moving step
+    cmds = eng._cpu_cmds[True]
+    integ, rebuild, forces = cmds[0], cmds[1:4], cmds[4]
+    flags = eng._a["flags"].numpy()  # host memory on a CPU: the kernels write it in place
+    seconds = {"integrate": 0.0, "rebuild": 0.0, "forces": 0.0}
+    rebuilds = 0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        integ.launch()
+        t1 = time.perf_counter()
+        if flags[K.FLAG_REBUILD] != 0:
+            rebuilds += 1
+            for cmd in rebuild:
+                cmd.launch()
+        t2 = time.perf_counter()
+        forces.launch()
+        t3 = time.perf_counter()
+        seconds["integrate"] += t1 - t0
+        seconds["rebuild"] += t2 - t1
+        seconds["forces"] += t3 - t2
+    eng.steps_done += steps
+    return {
+        "cpu_kernel_seconds_per_step": {k: v / steps for k, v in seconds.items()},
+        "cpu_kernel_rebuilds": rebuilds,
     }
 
 
