@@ -129,13 +129,15 @@ def job_param(stage_name, attribute):
     return lambda wildcards: getattr(job_of(stage_name, wildcards), attribute)
 
 
-def upstream_files(stage_name):
-    """Params function: every upstream file of the job, flattened (for stages taking FILE...)."""
+def upstream_files(stage_name, exclude=()):
+    """Params function: every upstream file of the job, flattened (for stages taking FILE...),
+    but for the named inputs in `exclude` (passed by their own option)."""
 
     def files(wildcards):
         out = []
-        for value in job_of(stage_name, wildcards).inputs.values():
-            out += value if isinstance(value, list) else [value]
+        for name, value in job_of(stage_name, wildcards).inputs.items():
+            if name not in exclude:
+                out += value if isinstance(value, list) else [value]
         return out
 
     return files

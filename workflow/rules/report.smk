@@ -22,7 +22,7 @@ rule report:
     params:
         scene=job_param("report", "scene_file"),
         folder=lambda wildcards, output: os.path.dirname(output.index),
-        files=lambda wildcards: [f for f in upstream_files("report")(wildcards) if not f.endswith("ensemble.nc")],
+        files=upstream_files("report", exclude=("ensemble", "image_ensemble")),
         images=lambda wildcards: " ".join(
             f"--image-ensemble {f}" for f in [job_of("report", wildcards).inputs.get("image_ensemble")] if f
         ),
