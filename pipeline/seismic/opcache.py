@@ -9,13 +9,20 @@ defining parameters loads it instead of building it.
 The key is a hash of everything that shapes the generated code: the solver's parameters
 (physics, grid layout, space order, time steps, receivers, components, source, language,
 C-PML layout, image-table size), the Devito version, its compiler/platform settings and the
-source of the modules that write the equations (so an edited equation never meets a stale
-Operator). Entries are written to a temporary file and renamed (atomic on POSIX); a file
+source of the modules that write the equations and the entries (so an edited equation never
+meets a stale Operator). Entries are written to a temporary file and renamed (atomic on POSIX); a file
 that cannot be read is logged and rebuilt.
+
+An entry holds what running the Operator needs, not what building it needed: the Operator's
+IET (its lowered loop nests and stencil expressions, the input of code generation) is left
+out once the properties that running reads from it are computed (:func:`run_only_state`).
+Unpickling rebuilds every SymPy expression the entry holds, so the IET was half of an entry's
+load time on the default scene.
 """
 
 from __future__ import annotations
 
+import copyreg
 import gc
 import hashlib
 import json
@@ -29,12 +36,12 @@ from typing import Any
 
 log = logging.getLogger("pipeline.seismic")
 
-__all__ = ["CACHE_ENV", "OperatorCache"]
+__all__ = ["CACHE_ENV", "RUN_PROPERTIES", "OperatorCache", "run_only_state"]
 
 #: Environment variable naming the cache directory; ``off`` disables the cache.
 CACHE_ENV = "FAULTDEM_OPERATOR_CACHE"
 
-_SOURCES = ("operators.py", "solver.py")
+_SOURCES = ("operators.py", "solver.py", "opcache.py")
 
 
 def _source_digest() -> str:
@@ -43,6 +50,51 @@ def _source_digest() -> str:
     for name in _SOURCES:
         h.update((here / name).read_bytes())
     return h.hexdigest()
+
+
+#: The Operator's cached properties that ``Operator.arguments`` (run time) computes, two of
+#: them (``dimensions``, ``npthreads``) from the IET; an entry leaves the IET out only when
+#: the Operator holds them all (cached in its ``__dict__``, they are pickled with it).
+RUN_PROPERTIES = (
+    "dimensions",
+    "npthreads",
+    "nthreads",
+    "threads_info",
+    "input",
+    "objects",
+    "transients",
+    "reads",
+    "writes",
+    "_known_arguments",
+    "_access_modes",
+)
+
+
+def run_only_state(operator) -> dict:
+    """The pickled state of a compiled Operator, without its IET when running can do without it.
+
+    Devito's own state (``Operator.__getstate__``: the compiled shared object included), with
+    ``body`` None once every :data:`RUN_PROPERTIES` is cached on the Operator (the solver
+    prepares its arguments before storing it); otherwise the whole state. An Operator
+    loaded from it runs (``arguments``, ``cfunction``, ``apply``) but cannot generate code
+    again; the generated C source stays in its cached ``ccode``.
+    """
+    state = operator.__getstate__()
+    if all(name in operator.__dict__ for name in RUN_PROPERTIES) and state.get("binary") is not None:
+        state["body"] = None
+    return state
+
+
+class _EntryPickler(pickle.Pickler):
+    """Pickles Devito Operators with :func:`run_only_state`."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        from devito import Operator
+
+        if isinstance(obj, Operator):
+            # what default pickling does with Operator.__getnewargs_ex__ and __getstate__
+            return (copyreg.__newobj_ex__, (type(obj), *obj.__getnewargs_ex__()), run_only_state(obj))
+        return NotImplemented
 
 
 class OperatorCache:
@@ -130,7 +182,7 @@ class OperatorCache:
             fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=f".{key}.", suffix=".tmp")
             try:
                 with os.fdopen(fd, "wb") as fh:
-                    pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+                    _EntryPickler(fh, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
                 os.replace(tmp, self._path(key))
             except BaseException:
                 Path(tmp).unlink(missing_ok=True)

@@ -39,6 +39,7 @@ __all__ = [
     "check_discretization",
     "half_node_buoyancy",
     "validated_model",
+    "RunArguments",
     "Solver",
     "vacuum_boundary_nodes",
     "vacuum_image_entries",
@@ -437,6 +438,72 @@ def vacuum_image_entries(air: np.ndarray, space_order: int, top_row: int) -> dic
     return {name: np.array(rows, dtype=np.int64).reshape(-1, 5) for name, rows in (("p", p_rows), ("vz", v_rows))}
 
 
+class RunArguments:
+    """An Operator's arguments prepared once, for running it again and again on new data.
+
+    Devito's ``Operator.apply`` processes its arguments on every call: defaults, checks
+    against the iteration space, and the ctypes structures that point the generated code at
+    each Function's data buffer (7 ms a call on the default scene's acoustic Operator, 5 %
+    of a shot). None of that depends on the values in the buffers, only on the buffers
+    themselves, the keyword arguments and the Operator, so a solver whose shots and models
+    write every field, coefficient and sparse point into the same buffers in place
+    (``.data[:] = ...``), with the same iteration range and ``dt``, can prepare them once
+    (``Operator.arguments``) and call the compiled function (``Operator.cfunction``) with
+    the same values for every shot. The values hold the buffers' addresses, so this only
+    holds while no Function's data is reallocated, which Devito never does after the first
+    allocation; the receivers' data are the buffers the generated code writes. Only a
+    process of one rank (no MPI): ``apply`` also scatters and gathers sparse data across
+    ranks.
+
+    Parameters
+    ----------
+    operator : devito.Operator
+        A compiled Operator.
+    kwargs : dict
+        Its run-time arguments (``time_m``, ``time_M``, ``dt``, ``nthreads``), as ``apply`` takes them.
+
+    Raises
+    ------
+    RuntimeError
+        Devito runs with MPI.
+    """
+
+    def __init__(self, operator: Operator, kwargs: dict) -> None:
+        from devito import configuration
+        from devito.types import Timer
+
+        if configuration["mpi"]:
+            raise RuntimeError("prepared Operator arguments need a single-rank run (Devito's mpi is on)")
+        self.operator = operator
+        self.kwargs = dict(kwargs)
+        self.arguments = operator.arguments(**self.kwargs)  # keeps the ctypes structures alive
+        self.values = [self.arguments[p.name] for p in operator.parameters]
+        timers = [p for p in operator.parameters if isinstance(p, Timer)]
+        if len(timers) != 1:
+            raise RuntimeError(f"Operator {operator.name} has {len(timers)} profiling timers, not one")
+        self.sections = tuple(timers[0].sections)
+        self.timers = self.arguments[timers[0].name]._obj  # the C struct of the sections' times
+
+    def run(self) -> float:
+        """Run the compiled function once; return its time [s], the sum of its profiled sections.
+
+        Each section's C timer accumulates, so all are zeroed first (as ``apply`` does); the
+        sum is the operator time Devito's ``apply`` reports for its sections, less its
+        rounding of each section up to a microsecond.
+
+        Raises
+        ------
+        RuntimeError
+            The generated code returned an error code.
+        """
+        for name in self.sections:
+            setattr(self.timers, name, 0.0)
+        status = self.operator.cfunction(*self.values)
+        if status:
+            raise RuntimeError(f"Devito Operator {self.operator.name} failed with status {status}")
+        return float(sum(getattr(self.timers, name) for name in self.sections))
+
+
 class Solver:
     """A 2D acoustic or elastic finite-difference solver with a cached Devito Operator.
 
@@ -529,6 +596,7 @@ class Solver:
         self.operator_source = "built"
         self.model_vmax: float | None = None
         self._operator: Operator | None = None
+        self._run_arguments: RunArguments | None = None
         self._cache = cache
         self._cache_key = None
         if cache is not None:
@@ -590,8 +658,20 @@ class Solver:
             self.compile_seconds = time.perf_counter() - start
             self._operator = op
             if self._cache is not None:
+                # prepared first, so that the entry carries what running needs and no more
+                # (see OperatorCache.store)
+                self._arguments()
                 self.cache_store_seconds = self._cache.store(self._cache_key, (self.fields, op))
         return self._operator
+
+    def _arguments(self) -> RunArguments:
+        """The Operator's prepared arguments, the same for every shot and model of the solver."""
+        if self._run_arguments is None:
+            kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
+            if self.nthreads > 1:
+                kwargs["nthreads"] = self.nthreads
+            self._run_arguments = RunArguments(self.operator, kwargs)
+        return self._run_arguments
 
     def _set_pml(self) -> None:
         lay = self.layout
@@ -766,13 +846,7 @@ class Solver:
         for rec in fs.recs.values():
             rec.coordinates.data[:] = rec_xz
             rec.data[:] = 0.0
-        kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
-        if self.nthreads > 1:
-            kwargs["nthreads"] = self.nthreads
-        op = self.operator
-        summary = op.apply(**kwargs)
-        vanilla = getattr(summary, "globals", {}).get("vanilla")
-        self.last_operator_seconds = float(vanilla.time if vanilla else sum(e.time for e in summary.values()))
+        self.last_operator_seconds = self._arguments().run()
         self.operator_seconds += self.last_operator_seconds
         out = {comp: np.array(rec.data, dtype=float).T.copy() for comp, rec in fs.recs.items()}
         for comp, arr in out.items():
