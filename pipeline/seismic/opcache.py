@@ -15,9 +15,12 @@ that cannot be read is logged and rebuilt.
 
 An entry holds what running the Operator needs, not what building it needed: the Operator's
 IET (its lowered loop nests and stencil expressions, the input of code generation) is left
-out once the properties that running reads from it are computed (:func:`run_only_state`).
-Unpickling rebuilds every SymPy expression the entry holds, so the IET was half of an entry's
-load time on the default scene.
+out once the properties that running reads from it are computed (:func:`run_only_state`),
+and so are the Functions' data (the solver zero-fills every Function and writes every value
+a run reads before it runs: :meth:`pipeline.seismic.operators.FieldSet.allocate`).
+Unpickling rebuilds every SymPy expression the entry holds, and each Function unpickled with
+its data allocates it there, which clears SymPy's cache between the Functions: the IET and
+the data were two thirds of an entry's load time on the default scene.
 """
 
 from __future__ import annotations
@@ -86,7 +89,11 @@ def run_only_state(operator) -> dict:
 
 
 class _EntryPickler(pickle.Pickler):
-    """Pickles Devito Operators with :func:`run_only_state`."""
+    """Pickles Devito Operators with :func:`run_only_state` and Devito Functions without data."""
+
+    def __init__(self, file: Any, protocol: int) -> None:
+        super().__init__(file, protocol=protocol)
+        self.protocol_number = protocol
 
     def reducer_override(self, obj: Any) -> Any:
         from devito import Operator
@@ -94,11 +101,24 @@ class _EntryPickler(pickle.Pickler):
         if isinstance(obj, Operator):
             # what default pickling does with Operator.__getnewargs_ex__ and __getstate__
             return (copyreg.__newobj_ex__, (type(obj), *obj.__getnewargs_ex__()), run_only_state(obj))
+        if getattr(type(obj), "is_DiscreteFunction", False) is True:
+            # Devito rebuilds a Function from its constructor's arguments, the data among them
+            # as ``initializer``; without it the Function allocates on first use
+            reduced = obj.__reduce_ex__(self.protocol_number)
+            try:
+                rebuild, (target, args, kwargs), *rest = reduced
+            except (TypeError, ValueError):
+                return NotImplemented
+            if not isinstance(kwargs, dict) or "initializer" not in kwargs:
+                return NotImplemented
+            return (rebuild, (target, args, {**kwargs, "initializer": None}), *rest)
         return NotImplemented
 
 
 class OperatorCache:
     """A directory of pickled ``(FieldSet, Operator)`` pairs keyed by their defining parameters.
+
+    The pairs come back without the Functions' data: their owner fills it before a run.
 
     Parameters
     ----------
@@ -182,7 +202,7 @@ class OperatorCache:
             fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=f".{key}.", suffix=".tmp")
             try:
                 with os.fdopen(fd, "wb") as fh:
-                    _EntryPickler(fh, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+                    _EntryPickler(fh, pickle.HIGHEST_PROTOCOL).dump(obj)
                 os.replace(tmp, self._path(key))
             except BaseException:
                 Path(tmp).unlink(missing_ok=True)

@@ -192,7 +192,32 @@ class FieldSet:
     def zero(self) -> None:
         """Reset wavefields and PML memory variables to zero (before each shot)."""
         for f in list(self.fields.values()) + list(self.memory.values()):
-            f.data_with_halo[:] = 0.0
+            f.data_with_halo.fill(0)  # NumPy's fill: Devito's indexing is for MPI decompositions
+
+    def functions(self) -> list:
+        """Every Devito Function of the set: fields, coefficients, memory variables, image
+        tables, and the sparse points with their coordinates."""
+        sparse = [s for s in (self.src, *self.recs.values()) if s is not None]
+        return [
+            *self.fields.values(),
+            *self.coeffs.values(),
+            *self.memory.values(),
+            *self.images.values(),
+            *sparse,
+            *(s.coordinates for s in sparse),
+        ]
+
+    def allocate(self) -> None:
+        """Allocate every Function's data, zero-filled, halos included.
+
+        Devito allocates a Function's data on first use without clearing it; the solver
+        writes every coefficient, profile, table and sparse value a run reads, and zeroes
+        the wavefields before each shot, so what stays of the allocation is what no write
+        reaches (halos of the coefficients, a mask a model leaves alone): zero, in a set
+        just built as in one loaded from the operator cache (whose entries carry no data).
+        """
+        for f in self.functions():
+            f.data_with_halo.fill(0)
 
 
 def _coef(grid: Grid, name: str, staggered) -> Function:
@@ -216,21 +241,28 @@ def _pml_coefficients(grid: Grid) -> dict:
     return out
 
 
-def _image_table(grid: Grid, field_name: str, capacity: int) -> dict:
-    """Integer node indices and sign of an image table: ``f[dst] = sign * f[src]`` per entry."""
+#: Columns of an image table (:func:`_image_table`): destination node, source node, sign.
+IMAGE_COLUMNS = ("dx", "dz", "sx", "sz", "sign")
+
+
+def _image_table(grid: Grid, field_name: str, capacity: int) -> Function:
+    """An image table, one row per entry ``f[dx, dz] = sign * f[sx, sz]`` (:data:`IMAGE_COLUMNS`).
+
+    One integer Function of shape ``(capacity, 5)``, not one per column: each Function is a
+    Devito object that the on-disk operator cache rebuilds and every run's arguments
+    process. The sign (-1, 0 or 1) is exact as an integer; the product with the float
+    field is the float product.
+    """
     n = Dimension(name=f"n_{field_name}img")
-    out = {}
-    for part, dtype in (("dx", np.int32), ("dz", np.int32), ("sx", np.int32), ("sz", np.int32), ("sign", np.float32)):
-        name = f"img_{field_name}_{part}"
-        out[part] = Function(name=name, dimensions=(n,), shape=(capacity,), dtype=dtype, space_order=0)
-    out["dim"] = n
-    return out
+    column = Dimension(name=f"c_{field_name}img")
+    shape = (capacity, len(IMAGE_COLUMNS))
+    return Function(name=f"img_{field_name}", dimensions=(n, column), shape=shape, dtype=np.int32, space_order=0)
 
 
-def _image_eqs(fld, t, table: dict) -> list:
-    n = table["dim"]
-    dst = fld[t + 1, table["dx"][n], table["dz"][n]]
-    return [Eq(dst, table["sign"][n] * fld[t + 1, table["sx"][n], table["sz"][n]])]
+def _image_eqs(fld, t, table: Function) -> list:
+    n = table.dimensions[0]
+    dx, dz, sx, sz, sign = (table[n, k] for k in range(len(IMAGE_COLUMNS)))
+    return [Eq(fld[t + 1, dx, dz], sign * fld[t + 1, sx, sz])]
 
 
 def _sparse(grid: Grid, name: str, npoint: int, nt: int) -> SparseTimeFunction:
@@ -333,7 +365,8 @@ def acoustic_equations(
         ``p[dst] = sign * p[src]`` for every entry of ``fieldset.images['vz']`` and
         ``fieldset.images['p']`` (integer node indices ``dx, dz, sx, sz`` and ``sign``):
         the image method of the flat surface applied column by column to a surface under
-        vacuum (entries that are not needed copy a node onto itself).
+        vacuum (entries that are not needed copy a node onto itself). Each table is one
+        integer Function of shape ``(vacuum_images, 5)`` (:data:`IMAGE_COLUMNS`).
 
     Returns
     -------

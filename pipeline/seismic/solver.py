@@ -43,6 +43,7 @@ __all__ = [
     "Solver",
     "vacuum_boundary_nodes",
     "vacuum_image_entries",
+    "write",
 ]
 
 #: Courant number ``vmax dt / h`` of the critical dt of Devito's seismic models in 2D
@@ -273,6 +274,17 @@ def check_discretization(dx: float, dt: float, vmax: float, space_order: int) ->
             f"dt = {dt:.4g} s exceeds the stability limit {limit:.4g} s "
             f"(dx = {dx:g} m, vmax = {vmax:g} m/s, space order {space_order})"
         )
+
+
+def write(function, values) -> None:
+    """Write values into a Devito Function's data (its domain) in place, as ``.data[:] =`` does.
+
+    NumPy's copy into the Data array: Devito's ``Data.__setitem__`` maps global to local
+    indices for a domain decomposed over MPI ranks, which on one rank costs 0.1-0.2 ms a
+    call, a few per shot and per model. The values are cast to the Function's dtype the same
+    way (rounding to nearest).
+    """
+    np.copyto(function.data, values, casting="unsafe")
 
 
 def validated_model(
@@ -620,6 +632,7 @@ class Solver:
                 self.grid = self.fields.grid
                 self._eqs = None
                 self.operator_source = "cache"
+                self.fields.allocate()
                 self._set_pml()
                 return
         self.grid = layout.devito_grid()
@@ -638,6 +651,7 @@ class Solver:
             pml_widths=widths,
             **extra,
         )
+        self.fields.allocate()
         self._set_pml()
 
     # -- operator -------------------------------------------------------------------------
@@ -681,8 +695,8 @@ class Solver:
         for axis, n, lo, hi in (("x", nx, lay.npml, lay.npml), ("z", nz, z_lo, lay.npml)):
             for loc, stag in (("i", False), ("h", True)):
                 a, b = cpml_profile(n, lo, hi, lay.dx, self.dt, self.vmax, self.f0, stag, self.pml_reflection)
-                c[f"pml_a{axis}{loc}"].data[:] = a
-                c[f"pml_b{axis}{loc}"].data[:] = b
+                write(c[f"pml_a{axis}{loc}"], a)
+                write(c[f"pml_b{axis}{loc}"], b)
 
     # -- model ----------------------------------------------------------------------------
     def set_model(self, vp: np.ndarray, vs: np.ndarray | None, rho: np.ndarray) -> None:
@@ -708,10 +722,10 @@ class Solver:
         j0 = self.layout.free_surface_row
         c = self.fields.coeffs
         bx_arr, bz_arr = half_node_buoyancy(b)
-        c["c2"].data[:] = c2
+        write(c["c2"], c2)
         if self.physics == "acoustic":
-            c["bx"].data[:] = bx_arr
-            c["bz"].data[:] = bz_arr
+            write(c["bx"], bx_arr)
+            write(c["bz"], bz_arr)
             kappa = rho_s * c2
             if j0 is not None:
                 kappa[:, : j0 + 1] = 0.0
@@ -720,7 +734,7 @@ class Solver:
             # edge of the rock cells, where the driver measures source and receiver depths,
             # not one node out in the vacuum
             kappa[vacuum_boundary_nodes(air)] = 0.0
-            c["K"].data[:] = kappa
+            write(c["K"], kappa)
             self._set_images(air)
             return
         mu = np.where(air, 0.0, rho_s * vs**2)
@@ -740,7 +754,7 @@ class Solver:
             bx_arr[:, :j0] = 0.0
             bz_arr[:, :j0] = 0.0
             fluid_top = np.repeat((mu[:, j0] <= 0)[:, None].astype(float), shape[1], axis=1)
-            c["fsmask"].data[:] = fluid_top
+            write(c["fsmask"], fluid_top)
         # staircase topography: a rock node under vacuum ("top") is a free-surface node like
         # row j0 (s_zz = 0, s_xx from dvx/dx alone, no v_z above it); a rock node beside
         # vacuum ("side") is its vertical counterpart (s_xx = 0, s_zz from dvz/dz alone, no
@@ -775,15 +789,15 @@ class Solver:
         kzx = np.ones(shape)
         kzx[side] = 2.0
         kzx[:, :-1][side[:, 1:]] = 2.0
-        c["kxz"].data[:] = kxz
-        c["kzx"].data[:] = kzx
-        c["bx"].data[:] = bx_arr
-        c["bz"].data[:] = bz_arr
-        c["c11"].data[:] = c11
-        c["c13"].data[:] = c13
-        c["d13"].data[:] = d13
-        c["d33"].data[:] = d33
-        c["muxz"].data[:] = muxz
+        write(c["kxz"], kxz)
+        write(c["kzx"], kzx)
+        write(c["bx"], bx_arr)
+        write(c["bz"], bz_arr)
+        write(c["c11"], c11)
+        write(c["c13"], c13)
+        write(c["d13"], d13)
+        write(c["d33"], d33)
+        write(c["muxz"], muxz)
 
     def _set_images(self, air: np.ndarray) -> None:
         """Fill the acoustic image tables for the vacuum surfaces of a model."""
@@ -797,12 +811,10 @@ class Solver:
                 raise ValueError(f"{len(rows)} {name} image nodes exceed the solver's {self.image_capacity}")
             if len(rows) and ((rows[:, 0] == idle[0]) & (rows[:, 1] == idle[1])).any():
                 raise ValueError("the grid's bottom-left node is vacuum under a surface")
-            table = self.fields.images[name]
             full = np.empty((self.image_capacity, 5), dtype=np.int64)
             full[:] = (idle[0], idle[1], idle[0], idle[1], 1)
             full[: len(rows)] = rows
-            for col, part in enumerate(("dx", "dz", "sx", "sz", "sign")):
-                table[part].data[:] = full[:, col]
+            write(self.fields.images[name], full)
         self.image_nodes = {name: len(rows) for name, rows in entries.items()}
 
     # -- shots ----------------------------------------------------------------------------
@@ -841,11 +853,11 @@ class Solver:
         self._check_inside(np.vstack([np.asarray(source_xz, float).reshape(1, 2), rec_xz]))
         fs: FieldSet = self.fields
         fs.zero()
-        fs.src.coordinates.data[:] = np.asarray(source_xz, dtype=float).reshape(1, 2)
-        fs.src.data[:] = self.source_signal(wavelet)[:, None]
+        write(fs.src.coordinates, np.asarray(source_xz, dtype=float).reshape(1, 2))
+        write(fs.src, self.source_signal(wavelet)[:, None])
         for rec in fs.recs.values():
-            rec.coordinates.data[:] = rec_xz
-            rec.data[:] = 0.0
+            write(rec.coordinates, rec_xz)
+            write(rec, 0.0)
         self.last_operator_seconds = self._arguments().run()
         self.operator_seconds += self.last_operator_seconds
         out = {comp: np.array(rec.data, dtype=float).T.copy() for comp, rec in fs.recs.items()}
