@@ -25,7 +25,7 @@ import argparse
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,6 +168,7 @@ def simulate(
     shot_x: Sequence[float] | None = None,
     vmax: float | None = None,
     cache: OperatorCache | None = None,
+    before_shots: Callable[[], object] | None = None,
 ) -> dict:
     """Run every shot of an acquisition on one FD model with one solver.
 
@@ -189,6 +190,9 @@ def simulate(
         than it raises ValueError.
     cache : OperatorCache, optional
         On-disk Operator cache for a solver this process has not built yet.
+    before_shots : callable, optional
+        Called with no argument once the solver holds the model, before the first shot
+        (:func:`run_batch` starts the previous realization's write there).
 
     Returns
     -------
@@ -238,6 +242,8 @@ def simulate(
     wavelet = zero_dc(ricker(time_axis, f0), dt, f0)
     traces = np.zeros((sx.size, len(comps), rx.size, nt), dtype=np.float32)
     rec_xz = np.column_stack([rx, r_depth])
+    if before_shots is not None:
+        before_shots()
     for k in range(sx.size):
         t0 = time.perf_counter()
         out = solver.shot((sx[k], s_depth[k]), rec_xz, wavelet)
@@ -426,11 +432,19 @@ def scene_for_seismic(scene_path: str | Path):
 
 
 def model_shots(
-    model: ModelInput, scene, *, nthreads: int, allow_coarse: bool, cache: OperatorCache | None, started: float
+    model: ModelInput,
+    scene,
+    *,
+    nthreads: int,
+    allow_coarse: bool,
+    cache: OperatorCache | None,
+    started: float,
+    before_shots: Callable[[], object] | None = None,
 ) -> xr.Dataset:
     """Every shot of the scene's acquisition on one model, as the ``shots.nc`` dataset.
 
-    ``started`` (a :func:`time.perf_counter` value) starts the ``stage_seconds`` it records.
+    ``started`` (a :func:`time.perf_counter` value) starts the ``stage_seconds`` it records;
+    ``before_shots`` is :func:`simulate`'s.
     """
     from pipeline.config import ConfigError
 
@@ -442,6 +456,7 @@ def model_shots(
             allow_coarse=allow_coarse,
             vmax=scene_vmax(scene),
             cache=cache,
+            before_shots=before_shots,
         )
     except DispersionError as exc:
         raise ConfigError(f"acquisition.dx: {exc}") from None
@@ -538,7 +553,11 @@ def run_batch(
     (:func:`run`). Every model is read and checked before the first shot, so bad input
     fails before any work; the files are written one by one, each complete when it appears.
 
-    Each file is written in a thread while the next realization's shots run. Its
+    Each file is written in a thread while the next realization's shots run: its write
+    starts when the next realization's model is loaded into the solver, just before its
+    first shot, so that the writer's Python work meets the Operator's C code, which runs
+    without the interpreter lock, and not the main thread's own Python work (the model's
+    coefficients, the shots' set-up), which it would slow down. Its
     ``stage_seconds`` is the batch's time from the end of the previous realization's shots
     (the first: from the batch's start) to the end of its own, so the files' values sum to
     the batch's stage time up to the last file's write (a single run's ``stage_seconds``
@@ -576,15 +595,36 @@ def run_batch(
     # a file is written in a thread while the next realization's shots run (Devito's C code
     # runs without the interpreter lock); the main thread does no NetCDF I/O meanwhile
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="shots-writer") as writer:
-        pending = None
-        for model, out in zip(models, out_paths, strict=True):
-            ds = model_shots(model, scene, nthreads=nthreads, allow_coarse=allow_coarse, cache=cache, started=started)
-            ds.attrs["seismic_batch_size"] = len(models)
-            started = time.perf_counter()
-            if pending is not None:
-                written.append(pending.result())  # raises the writer's error, if any
-            pending = writer.submit(write_shots, ds, model, scene, out)
-        written.append(pending.result())
+        pending = None  # the write under way
+        queued: list[tuple[xr.Dataset, ModelInput, str | Path]] = []  # to write once the next shots start
+
+        def start_write() -> None:
+            nonlocal pending
+            if queued:
+                ds, model, out = queued.pop()
+                pending = writer.submit(write_shots, ds, model, scene, out)
+
+        try:
+            for model, out in zip(models, out_paths, strict=True):
+                ds = model_shots(
+                    model,
+                    scene,
+                    nthreads=nthreads,
+                    allow_coarse=allow_coarse,
+                    cache=cache,
+                    started=started,
+                    before_shots=start_write,
+                )
+                ds.attrs["seismic_batch_size"] = len(models)
+                started = time.perf_counter()
+                if pending is not None:
+                    written.append(pending.result())  # raises the writer's error, if any
+                    pending = None
+                queued.append((ds, model, out))
+        finally:
+            start_write()  # the last file, or the finished ones' before an error propagates
+        if pending is not None:
+            written.append(pending.result())
     return written
 
 
