@@ -6,6 +6,8 @@ Every test states its tolerance. Velocities 2000 m/s (P), Ricker 25 Hz unless no
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 from devito import configuration
@@ -16,11 +18,12 @@ from pipeline.seismic.analytic import (
     elastic_force_velocity_2d,
     ricker,
 )
-from pipeline.seismic.opcache import OperatorCache
+from pipeline.seismic.opcache import OperatorCache, run_only_state
 from pipeline.seismic.solver import (
     DEVITO_COURANT,
     DispersionError,
     GridLayout,
+    RunArguments,
     Solver,
     check_dispersion,
     choose_dt,
@@ -462,6 +465,82 @@ def test_operator_cache_serves_a_new_solver(tmp_path, caplog):
     rebuilt, third = traces()
     assert rebuilt.operator_source == "built" and "unreadable" in caplog.text
     np.testing.assert_array_equal(first, third)
+
+
+def _scarp_model(lay: GridLayout, physics: str, step: float) -> tuple:
+    """Rock under air whose surface steps down at x = ``step`` (vacuum image tables in use)."""
+    nx, nz = lay.shape
+    x = lay.origin[0] + lay.dx * np.arange(nx)
+    depth = lay.origin[1] + lay.dx * np.arange(nz)
+    air = depth[None, :] < np.where(x < step, 4.0, 12.0)[:, None]
+    vp = np.where(air, 0.0, C)
+    vs = np.where(air, 0.0, C / np.sqrt(3.0)) if physics == "elastic" else None
+    return vp, vs, np.where(air, 0.0, 2000.0)
+
+
+@pytest.mark.parametrize("physics", ["acoustic", "elastic"])
+def test_prepared_arguments_give_the_traces_of_operator_apply(physics, monkeypatch):
+    """Shots run with the arguments prepared once (RunArguments) are bit for bit those of
+    Devito's Operator.apply, which prepares them on every call: across source and receiver
+    moves and a new model (new coefficients and, acoustic, new image tables)."""
+    lay = GridLayout.build(41, 31, 2.0, 0.0, 0.0, 10.0, "free_surface", 4)
+    dt = choose_dt(2.0, C, 4)
+    nt = 150
+    w = ricker(np.arange(nt) * dt, F0)
+    recs = np.array([[20.0, 14.0], [60.0, 20.0]])
+    comps = ("pressure",) if physics == "acoustic" else ("pressure", "vx", "vz")
+
+    def run_all() -> tuple[list, Solver]:
+        solver = Solver(physics, lay, 4, dt, nt, C, F0, len(recs), comps)
+        out = []
+        for step in (30.0, 50.0):
+            solver.set_model(*_scarp_model(lay, physics, step))
+            for src in ((24.0, 16.0), (56.0, 22.0)):
+                out.append(solver.shot(src, recs + [[0.0, 2.0 * len(out)]], w))
+        return out, solver
+
+    prepared, solver = run_all()
+    assert solver.operator_seconds > 0
+    if physics == "acoustic":
+        assert min(solver.image_nodes.values()) > 0  # the scarp is imaged through the tables
+
+    def apply(self: RunArguments) -> float:
+        summary = self.operator.apply(**self.kwargs)
+        return float(sum(entry.time for entry in summary.values()))
+
+    monkeypatch.setattr(RunArguments, "run", apply)
+    applied, _ = run_all()
+    for a, b in zip(prepared, applied, strict=True):
+        assert float(np.abs(a["pressure"]).max()) > 0
+        for comp in comps:
+            np.testing.assert_array_equal(a[comp], b[comp])
+
+
+def test_operator_cache_entry_holds_no_iet_and_no_data(tmp_path):
+    """A cache entry holds what running needs: the Operator without its IET (kept when its
+    run-time properties are not computed yet) and the Functions without their data, so the
+    whole entry is smaller than the data; the loaded solver still runs the same traces."""
+    lay = GridLayout.build(201, 151, 2.0, 0.0, 0.0, 10.0, "free_surface", 4)  # data: 3 MB
+    dt = choose_dt(2.0, C, 4)
+    cache = OperatorCache(tmp_path / "ops")
+    w = ricker(np.arange(120) * dt, F0)
+    recs = np.array([[20.0, 14.0], [60.0, 20.0]])
+    traces = []
+    for _ in range(2):
+        solver = Solver("acoustic", lay, 4, dt, 120, C, F0, len(recs), cache=cache)
+        solver.set_model(*_scarp_model(lay, "acoustic", 30.0))
+        traces.append(solver.shot((24.0, 16.0), recs, w)["pressure"])
+    assert solver.operator_source == "cache"
+    np.testing.assert_array_equal(traces[0], traces[1])
+    (entry,) = cache.directory.glob("*.pkl")
+    fields, op = pickle.loads(entry.read_bytes())
+    assert op.body is None and op.ccode is not None
+    data_bytes = sum(f.data_with_halo.nbytes for f in fields.functions())
+    assert entry.stat().st_size < data_bytes / 10
+    assert all(not f.data_with_halo.any() for f in fields.functions())  # allocated on use, zero-filled
+    fresh = Solver("acoustic", lay, 4, dt, 121, C, F0, len(recs))
+    fresh.set_model(*_scarp_model(lay, "acoustic", 30.0))
+    assert run_only_state(fresh.operator)["body"] is not None  # not prepared: the IET is kept
 
 
 @pytest.mark.parametrize(("physics", "top"), [("acoustic", "absorbing"), ("elastic", "free_surface")])

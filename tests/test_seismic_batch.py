@@ -88,6 +88,37 @@ def test_batch_refuses_bad_input_before_any_shot(tmp_path, scene_dict, models, c
     assert not any(p.exists() for p in outs)
 
 
+@pytest.mark.parametrize("fails", ["before its shots", "in its shots"])
+def test_batch_writes_finished_realizations_when_a_later_one_fails(tmp_path, scene_dict, models, monkeypatch, fails):
+    """A realization's file is written from the next one's first shot on; when the next one
+    fails, before its shots or in them, the finished file is still written whole (and the
+    failed one's is not)."""
+    scene = scene_file(tmp_path, scene_dict)
+    outs = [tmp_path / "a.nc", tmp_path / "b.nc"]
+    simulate, calls = driver.simulate, []
+
+    def failing(fdm, acq, **kwargs):
+        calls.append(fdm)
+        if len(calls) == 2 and fails == "before its shots":
+            raise ValueError("a source outside the region of interest")
+        if len(calls) == 2:
+            kwargs["before_shots"]()  # the first file's write starts, then a shot fails
+            raise FloatingPointError("pressure traces hold NaN/inf: unstable run")
+        return simulate(fdm, acq, **kwargs)
+
+    monkeypatch.setattr(driver, "simulate", failing)
+    driver._SOLVERS.clear()
+    argv = ["--batch", "--scene", str(scene), "--input", *map(str, models), "--out", *map(str, outs)]
+    if fails == "before its shots":
+        assert main(argv) == 2  # a ConfigError naming the acquisition
+    else:
+        with pytest.raises(FloatingPointError):
+            main(argv)
+    assert not outs[1].exists()
+    with xr.open_dataset(outs[0]) as ds:
+        assert ds.sizes["shot"] == 2 and float(np.abs(ds["traces"].values).max()) > 0
+
+
 def test_realizations_per_process_groups_consecutive_realizations(scene_dict):
     scene_dict["realizations"]["seeds"] = list(range(1, 6))
     assert realizations_per_process(scene_from_dict(scene_dict)) == 8  # the schema's default
