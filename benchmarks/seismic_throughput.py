@@ -25,11 +25,16 @@ and for comparison one process per realization (``per_realization_*``). Per shot
 operator time, the stage time (shots.nc ``stage_seconds``, summed over a batch's files, which
 partition its time from the entry to the last file's write, after the interpreter has
 imported the stage's modules) and the process wall time. ``stage_to_operator_ratio`` and
-``process_to_operator_ratio``: of the batched jobs.
+``process_to_operator_ratio``: of the batched jobs, the median over ``--repeat`` repetitions
+of them (default 3; each repetition's figure in ``stage_to_operator_ratio_runs``: the
+figures of one process move by 0.05-0.1 on a shared machine), against the target
+``stage_to_operator_target`` (1.2). ``operator_cache_entry_bytes``: the size of the operator
+cache's entry.
 
     python benchmarks/seismic_throughput.py [--size 400] [--steps 400] [--threads 1,2] [--chain]
     python benchmarks/seismic_throughput.py --chain --no-sweep     # the chain figures only
     python benchmarks/seismic_throughput.py --chain --no-sweep --realizations 8   # a larger group
+    python benchmarks/seismic_throughput.py --chain --no-sweep --repeat 10        # a tighter median
 """
 
 from __future__ import annotations
@@ -45,6 +50,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+
+#: The batched stage's time per shot should stay within this multiple of the operator time.
+STAGE_TO_OPERATOR_TARGET = 1.2
 
 
 def worker(physics: str, so: int, threads: int, size: int, steps: int) -> dict:
@@ -166,14 +174,24 @@ def _ratios(runs: list[dict]) -> tuple[float, float]:
     return round(stage / op, 3), round(proc / op, 3)
 
 
-def chain(model: str | None, realizations: int | None, per_process: int | None, threads: int, timeout: float) -> dict:
+def chain(
+    model: str | None,
+    realizations: int | None,
+    per_process: int | None,
+    threads: int,
+    timeout: float,
+    repeat: int = 3,
+) -> dict:
     """The stage as the workflow runs it, with a fresh operator cache.
 
     A first process fills the cache (the ``cold_cache_*`` ratios); then, with the cache warm,
     the workflow's batched jobs (``--batch`` over groups of ``per_process`` realizations, the
-    scene's ``acquisition.realizations_per_process`` by default: ``stage_to_operator_ratio``)
-    and, for comparison, one process per realization (``per_realization_*``).
+    scene's ``acquisition.realizations_per_process`` by default), ``repeat`` times
+    (``stage_to_operator_ratio``: the median), and, for comparison, one process per
+    realization (``per_realization_*``).
     """
+    import statistics
+
     sys.path.insert(0, str(ROOT))
     from pipeline.config import load_scene
     from pipeline.seismic.batching import realizations_per_process
@@ -200,19 +218,27 @@ def chain(model: str | None, realizations: int | None, per_process: int | None, 
             cmd = [*base, "--input", str(model_path), "--out", str(out), "--realization", str(k % seeds)]
             return _stage_process(cmd, [out], env, timeout, label)
 
+        load_before = round(os.getloadavg()[0], 2)
         try:
             cold = single(0, "fills the cache")
+            entry_bytes = sum(p.stat().st_size for p in (tmp / "operators").glob("*.pkl"))
             alone = [single(k, f"realization {k}") for k in range(n_real)]
-            batched = []
-            for start in range(0, n_real, per):
-                ks = list(range(start, min(start + per, n_real)))
-                outs = [tmp / f"batch{k}.nc" for k in ks]
-                cmd = [*base, "--batch", "--input", *[str(model_path)] * len(ks), "--out", *map(str, outs)]
-                cmd += ["--realization", *(str(k % seeds) for k in ks)]
-                batched.append(_stage_process(cmd, outs, env, timeout, f"realizations {ks[0]}-{ks[-1]}"))
+            repetitions = []
+            for rep in range(repeat):
+                batched = []
+                for start in range(0, n_real, per):
+                    ks = list(range(start, min(start + per, n_real)))
+                    outs = [tmp / f"batch{k}.nc" for k in ks]
+                    cmd = [*base, "--batch", "--input", *[str(model_path)] * len(ks), "--out", *map(str, outs)]
+                    cmd += ["--realization", *(str(k % seeds) for k in ks)]
+                    label = f"realizations {ks[0]}-{ks[-1]}, repetition {rep + 1}"
+                    batched.append(_stage_process(cmd, outs, env, timeout, label))
+                repetitions.append(batched)
         except (RuntimeError, subprocess.TimeoutExpired) as exc:
             return {"error": str(exc)}
-    stage, proc = _ratios(batched)
+    runs = [_ratios(batched) for batched in repetitions]
+    stage = statistics.median(r[0] for r in runs)
+    proc = statistics.median(r[1] for r in runs)
     alone_stage, alone_proc = _ratios(alone)
     return {
         "scene": str(scene_path.relative_to(ROOT)),
@@ -220,15 +246,21 @@ def chain(model: str | None, realizations: int | None, per_process: int | None, 
         "threads": threads,
         "realizations": n_real,
         "realizations_per_process": per,
+        "repetitions": repeat,
         "cold_cache": cold,
-        "batched": batched,
+        "operator_cache_entry_bytes": entry_bytes,
+        "batched": [job for batched in repetitions for job in batched],
         "per_realization": alone,
         "stage_to_operator_ratio": stage,
+        "stage_to_operator_ratio_runs": [r[0] for r in runs],
+        "stage_to_operator_target": STAGE_TO_OPERATOR_TARGET,
         "process_to_operator_ratio": proc,
+        "process_to_operator_ratio_runs": [r[1] for r in runs],
         "per_realization_stage_to_operator_ratio": alone_stage,
         "per_realization_process_to_operator_ratio": alone_proc,
         "cold_cache_stage_to_operator_ratio": _ratios([cold])[0],
         "cold_cache_process_to_operator_ratio": _ratios([cold])[1],
+        "load_average_before": load_before,
         "load_average_after": round(os.getloadavg()[0], 2),
     }
 
@@ -261,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         "--per-process", type=int, help="realizations per batched process of --chain (default: the scene's)"
     )
     parser.add_argument("--chain-threads", type=int, default=1, help="OpenMP threads of --chain")
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions of --chain's batched jobs")
     parser.add_argument(
         "--worker", nargs=5, metavar=("PHYSICS", "SO", "THREADS", "SIZE", "STEPS"), help=argparse.SUPPRESS
     )
@@ -319,7 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.chain:
         try:
-            report["chain"] = chain(args.model, args.realizations, args.per_process, args.chain_threads, args.timeout)
+            report["chain"] = chain(
+                args.model, args.realizations, args.per_process, args.chain_threads, args.timeout, max(args.repeat, 1)
+            )
         except ImportError as exc:  # the stage's I/O libraries are not installed here
             report["chain"] = {"error": f"{type(exc).__name__}: {exc}"}
     print(json.dumps(report, indent=2))
