@@ -10,8 +10,8 @@ The key is a hash of everything that shapes the generated code: the solver's par
 (physics, grid layout, space order, time steps, receivers, components, source, language,
 C-PML layout, image-table size), the Devito version, its compiler/platform settings and the
 source of the modules that write the equations and the entries (so an edited equation never
-meets a stale Operator). Entries are written to a temporary file and renamed (atomic on POSIX); a file
-that cannot be read is logged and rebuilt.
+meets a stale Operator). Entries are written to a temporary file and renamed (atomic on
+POSIX); a file that cannot be read is logged and rebuilt.
 
 An entry holds what running the Operator needs, not what building it needed: the Operator's
 IET (its lowered loop nests and stencil expressions, the input of code generation) is left
@@ -20,7 +20,8 @@ and so are the Functions' data (the solver zero-fills every Function and writes 
 a run reads before it runs: :meth:`pipeline.seismic.operators.FieldSet.allocate`).
 Unpickling rebuilds every SymPy expression the entry holds, and each Function unpickled with
 its data allocates it there, which clears SymPy's cache between the Functions: the IET and
-the data were two thirds of an entry's load time on the default scene.
+the data were about half of an entry's load time on the default scene (the rest: rebuilding
+the Functions, their dimensions and the sparse points' conditions).
 """
 
 from __future__ import annotations

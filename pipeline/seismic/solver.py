@@ -459,20 +459,21 @@ class RunArguments:
     of a shot). None of that depends on the values in the buffers, only on the buffers
     themselves, the keyword arguments and the Operator, so a solver whose shots and models
     write every field, coefficient and sparse point into the same buffers in place
-    (``.data[:] = ...``), with the same iteration range and ``dt``, can prepare them once
-    (``Operator.arguments``) and call the compiled function (``Operator.cfunction``) with
-    the same values for every shot. The values hold the buffers' addresses, so this only
-    holds while no Function's data is reallocated, which Devito never does after the first
-    allocation; the receivers' data are the buffers the generated code writes. Only a
-    process of one rank (no MPI): ``apply`` also scatters and gathers sparse data across
-    ranks.
+    (:func:`write`, :meth:`FieldSet.zero`), with the same iteration range and ``dt``, can
+    prepare them once (``Operator.arguments``) and call the compiled function
+    (``Operator.cfunction``) with the same values for every shot. The values hold the
+    buffers' addresses, so this only holds while no Function's data is reallocated, which
+    Devito never does after the first allocation; the receivers' data are the buffers the
+    generated code writes. Only a process of one rank (no MPI): ``apply`` also scatters and
+    gathers sparse data across ranks.
 
     Parameters
     ----------
     operator : devito.Operator
         A compiled Operator.
     kwargs : dict
-        Its run-time arguments (``time_m``, ``time_M``, ``dt``, ``nthreads``), as ``apply`` takes them.
+        Its run-time arguments (``time_m``, ``time_M``, ``dt``, ``nthreads``), as ``apply``
+        takes them.
 
     Raises
     ------
