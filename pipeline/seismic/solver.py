@@ -39,9 +39,11 @@ __all__ = [
     "check_discretization",
     "half_node_buoyancy",
     "validated_model",
+    "RunArguments",
     "Solver",
     "vacuum_boundary_nodes",
     "vacuum_image_entries",
+    "write",
 ]
 
 #: Courant number ``vmax dt / h`` of the critical dt of Devito's seismic models in 2D
@@ -274,6 +276,17 @@ def check_discretization(dx: float, dt: float, vmax: float, space_order: int) ->
         )
 
 
+def write(function, values) -> None:
+    """Write values into a Devito Function's data (its domain) in place, as ``.data[:] =`` does.
+
+    NumPy's copy into the Data array: Devito's ``Data.__setitem__`` maps global to local
+    indices for a domain decomposed over MPI ranks, which on one rank costs 0.1-0.2 ms a
+    call, a few per shot and per model. The values are cast to the Function's dtype the same
+    way (rounding to nearest).
+    """
+    np.copyto(function.data, values, casting="unsafe")
+
+
 def validated_model(
     shape: tuple[int, int], vmax_limit: float, vp: np.ndarray, rho: np.ndarray, vs: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, float]:
@@ -437,6 +450,73 @@ def vacuum_image_entries(air: np.ndarray, space_order: int, top_row: int) -> dic
     return {name: np.array(rows, dtype=np.int64).reshape(-1, 5) for name, rows in (("p", p_rows), ("vz", v_rows))}
 
 
+class RunArguments:
+    """An Operator's arguments prepared once, for running it again and again on new data.
+
+    Devito's ``Operator.apply`` processes its arguments on every call: defaults, checks
+    against the iteration space, and the ctypes structures that point the generated code at
+    each Function's data buffer (7 ms a call on the default scene's acoustic Operator, 5 %
+    of a shot). None of that depends on the values in the buffers, only on the buffers
+    themselves, the keyword arguments and the Operator, so a solver whose shots and models
+    write every field, coefficient and sparse point into the same buffers in place
+    (:func:`write`, :meth:`FieldSet.zero`), with the same iteration range and ``dt``, can
+    prepare them once (``Operator.arguments``) and call the compiled function
+    (``Operator.cfunction``) with the same values for every shot. The values hold the
+    buffers' addresses, so this only holds while no Function's data is reallocated, which
+    Devito never does after the first allocation; the receivers' data are the buffers the
+    generated code writes. Only a process of one rank (no MPI): ``apply`` also scatters and
+    gathers sparse data across ranks.
+
+    Parameters
+    ----------
+    operator : devito.Operator
+        A compiled Operator.
+    kwargs : dict
+        Its run-time arguments (``time_m``, ``time_M``, ``dt``, ``nthreads``), as ``apply``
+        takes them.
+
+    Raises
+    ------
+    RuntimeError
+        Devito runs with MPI.
+    """
+
+    def __init__(self, operator: Operator, kwargs: dict) -> None:
+        from devito import configuration
+        from devito.types import Timer
+
+        if configuration["mpi"]:
+            raise RuntimeError("prepared Operator arguments need a single-rank run (Devito's mpi is on)")
+        self.operator = operator
+        self.kwargs = dict(kwargs)
+        self.arguments = operator.arguments(**self.kwargs)  # keeps the ctypes structures alive
+        self.values = [self.arguments[p.name] for p in operator.parameters]
+        timers = [p for p in operator.parameters if isinstance(p, Timer)]
+        if len(timers) != 1:
+            raise RuntimeError(f"Operator {operator.name} has {len(timers)} profiling timers, not one")
+        self.sections = tuple(timers[0].sections)
+        self.timers = self.arguments[timers[0].name]._obj  # the C struct of the sections' times
+
+    def run(self) -> float:
+        """Run the compiled function once; return its time [s], the sum of its profiled sections.
+
+        Each section's C timer accumulates, so all are zeroed first (as ``apply`` does); the
+        sum is the operator time Devito's ``apply`` reports for its sections, less its
+        rounding of each section up to a microsecond.
+
+        Raises
+        ------
+        RuntimeError
+            The generated code returned an error code.
+        """
+        for name in self.sections:
+            setattr(self.timers, name, 0.0)
+        status = self.operator.cfunction(*self.values)
+        if status:
+            raise RuntimeError(f"Devito Operator {self.operator.name} failed with status {status}")
+        return float(sum(getattr(self.timers, name) for name in self.sections))
+
+
 class Solver:
     """A 2D acoustic or elastic finite-difference solver with a cached Devito Operator.
 
@@ -529,6 +609,7 @@ class Solver:
         self.operator_source = "built"
         self.model_vmax: float | None = None
         self._operator: Operator | None = None
+        self._run_arguments: RunArguments | None = None
         self._cache = cache
         self._cache_key = None
         if cache is not None:
@@ -552,6 +633,7 @@ class Solver:
                 self.grid = self.fields.grid
                 self._eqs = None
                 self.operator_source = "cache"
+                self.fields.allocate()
                 self._set_pml()
                 return
         self.grid = layout.devito_grid()
@@ -570,6 +652,7 @@ class Solver:
             pml_widths=widths,
             **extra,
         )
+        self.fields.allocate()
         self._set_pml()
 
     # -- operator -------------------------------------------------------------------------
@@ -590,8 +673,20 @@ class Solver:
             self.compile_seconds = time.perf_counter() - start
             self._operator = op
             if self._cache is not None:
+                # prepared first, so that the entry carries what running needs and no more
+                # (see OperatorCache.store)
+                self._arguments()
                 self.cache_store_seconds = self._cache.store(self._cache_key, (self.fields, op))
         return self._operator
+
+    def _arguments(self) -> RunArguments:
+        """The Operator's prepared arguments, the same for every shot and model of the solver."""
+        if self._run_arguments is None:
+            kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
+            if self.nthreads > 1:
+                kwargs["nthreads"] = self.nthreads
+            self._run_arguments = RunArguments(self.operator, kwargs)
+        return self._run_arguments
 
     def _set_pml(self) -> None:
         lay = self.layout
@@ -601,8 +696,8 @@ class Solver:
         for axis, n, lo, hi in (("x", nx, lay.npml, lay.npml), ("z", nz, z_lo, lay.npml)):
             for loc, stag in (("i", False), ("h", True)):
                 a, b = cpml_profile(n, lo, hi, lay.dx, self.dt, self.vmax, self.f0, stag, self.pml_reflection)
-                c[f"pml_a{axis}{loc}"].data[:] = a
-                c[f"pml_b{axis}{loc}"].data[:] = b
+                write(c[f"pml_a{axis}{loc}"], a)
+                write(c[f"pml_b{axis}{loc}"], b)
 
     # -- model ----------------------------------------------------------------------------
     def set_model(self, vp: np.ndarray, vs: np.ndarray | None, rho: np.ndarray) -> None:
@@ -628,10 +723,10 @@ class Solver:
         j0 = self.layout.free_surface_row
         c = self.fields.coeffs
         bx_arr, bz_arr = half_node_buoyancy(b)
-        c["c2"].data[:] = c2
+        write(c["c2"], c2)
         if self.physics == "acoustic":
-            c["bx"].data[:] = bx_arr
-            c["bz"].data[:] = bz_arr
+            write(c["bx"], bx_arr)
+            write(c["bz"], bz_arr)
             kappa = rho_s * c2
             if j0 is not None:
                 kappa[:, : j0 + 1] = 0.0
@@ -640,7 +735,7 @@ class Solver:
             # edge of the rock cells, where the driver measures source and receiver depths,
             # not one node out in the vacuum
             kappa[vacuum_boundary_nodes(air)] = 0.0
-            c["K"].data[:] = kappa
+            write(c["K"], kappa)
             self._set_images(air)
             return
         mu = np.where(air, 0.0, rho_s * vs**2)
@@ -660,7 +755,7 @@ class Solver:
             bx_arr[:, :j0] = 0.0
             bz_arr[:, :j0] = 0.0
             fluid_top = np.repeat((mu[:, j0] <= 0)[:, None].astype(float), shape[1], axis=1)
-            c["fsmask"].data[:] = fluid_top
+            write(c["fsmask"], fluid_top)
         # staircase topography: a rock node under vacuum ("top") is a free-surface node like
         # row j0 (s_zz = 0, s_xx from dvx/dx alone, no v_z above it); a rock node beside
         # vacuum ("side") is its vertical counterpart (s_xx = 0, s_zz from dvz/dz alone, no
@@ -695,15 +790,15 @@ class Solver:
         kzx = np.ones(shape)
         kzx[side] = 2.0
         kzx[:, :-1][side[:, 1:]] = 2.0
-        c["kxz"].data[:] = kxz
-        c["kzx"].data[:] = kzx
-        c["bx"].data[:] = bx_arr
-        c["bz"].data[:] = bz_arr
-        c["c11"].data[:] = c11
-        c["c13"].data[:] = c13
-        c["d13"].data[:] = d13
-        c["d33"].data[:] = d33
-        c["muxz"].data[:] = muxz
+        write(c["kxz"], kxz)
+        write(c["kzx"], kzx)
+        write(c["bx"], bx_arr)
+        write(c["bz"], bz_arr)
+        write(c["c11"], c11)
+        write(c["c13"], c13)
+        write(c["d13"], d13)
+        write(c["d33"], d33)
+        write(c["muxz"], muxz)
 
     def _set_images(self, air: np.ndarray) -> None:
         """Fill the acoustic image tables for the vacuum surfaces of a model."""
@@ -717,12 +812,10 @@ class Solver:
                 raise ValueError(f"{len(rows)} {name} image nodes exceed the solver's {self.image_capacity}")
             if len(rows) and ((rows[:, 0] == idle[0]) & (rows[:, 1] == idle[1])).any():
                 raise ValueError("the grid's bottom-left node is vacuum under a surface")
-            table = self.fields.images[name]
             full = np.empty((self.image_capacity, 5), dtype=np.int64)
             full[:] = (idle[0], idle[1], idle[0], idle[1], 1)
             full[: len(rows)] = rows
-            for col, part in enumerate(("dx", "dz", "sx", "sz", "sign")):
-                table[part].data[:] = full[:, col]
+            write(self.fields.images[name], full)
         self.image_nodes = {name: len(rows) for name, rows in entries.items()}
 
     # -- shots ----------------------------------------------------------------------------
@@ -761,18 +854,12 @@ class Solver:
         self._check_inside(np.vstack([np.asarray(source_xz, float).reshape(1, 2), rec_xz]))
         fs: FieldSet = self.fields
         fs.zero()
-        fs.src.coordinates.data[:] = np.asarray(source_xz, dtype=float).reshape(1, 2)
-        fs.src.data[:] = self.source_signal(wavelet)[:, None]
+        write(fs.src.coordinates, np.asarray(source_xz, dtype=float).reshape(1, 2))
+        write(fs.src, self.source_signal(wavelet)[:, None])
         for rec in fs.recs.values():
-            rec.coordinates.data[:] = rec_xz
-            rec.data[:] = 0.0
-        kwargs = {"time_m": 0, "time_M": self.nt - 1, "dt": np.float32(self.dt)}
-        if self.nthreads > 1:
-            kwargs["nthreads"] = self.nthreads
-        op = self.operator
-        summary = op.apply(**kwargs)
-        vanilla = getattr(summary, "globals", {}).get("vanilla")
-        self.last_operator_seconds = float(vanilla.time if vanilla else sum(e.time for e in summary.values()))
+            write(rec.coordinates, rec_xz)
+            write(rec, 0.0)
+        self.last_operator_seconds = self._arguments().run()
         self.operator_seconds += self.last_operator_seconds
         out = {comp: np.array(rec.data, dtype=float).T.copy() for comp, rec in fs.recs.items()}
         for comp, arr in out.items():
