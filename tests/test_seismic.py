@@ -7,6 +7,8 @@ Every test states its tolerance. Velocities 2000 m/s (P), Ricker 25 Hz unless no
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -71,6 +73,28 @@ def homogeneous(
 
 
 # --- acoustic accuracy -------------------------------------------------------------------
+def test_ricker_tail_has_no_subnormal_numbers():
+    """The wavelet is the same number with or without flush-to-zero (Devito's fast-math code
+    turns it on when loaded): its underflowing tail is zero, not subnormal. Checked in a fresh
+    interpreter, where subnormals survive (this process may have loaded an Operator)."""
+    code = (
+        "import numpy as np\n"
+        "from pipeline.seismic.analytic import ricker\n"
+        "t = np.arange(2500) * 1e-4\n"
+        "a = (np.pi * 40.0 * (t - 0.025)) ** 2\n"
+        "raw = (1 - 2 * a) * np.exp(-a)\n"
+        "tiny = np.finfo(np.float64).tiny\n"
+        "w = ricker(t, 40.0)\n"
+        "print(np.count_nonzero((raw != 0) & (np.abs(raw) < tiny)), np.count_nonzero((w != 0) & (np.abs(w) < tiny)),"
+        " int(np.array_equal(w[np.abs(raw) >= tiny], raw[np.abs(raw) >= tiny])))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    raw_subnormal, subnormal, normal_kept = map(int, out)
+    assert raw_subnormal > 0  # the formula does underflow into subnormals in this process
+    assert subnormal == 0
+    assert normal_kept == 1  # every normal sample is the formula's, bit for bit
+
+
 def test_acoustic_homogeneous_matches_green_function():
     """so4, dx = 2 m (16 ppw), solver's own dt: misfit to G_2D * Ricker below 0.5 %."""
     dx, so = 2.0, 4

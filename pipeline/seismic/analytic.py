@@ -52,7 +52,11 @@ def ricker(t: np.ndarray, f0: float, t0: float | None = None) -> np.ndarray:
     """
     t0 = 1.0 / f0 if t0 is None else t0
     a = (np.pi * f0 * (np.asarray(t, dtype=float) - t0)) ** 2
-    return (1.0 - 2.0 * a) * np.exp(-a)
+    w = (1.0 - 2.0 * a) * np.exp(-a)
+    # the far tail underflows to subnormal numbers, which a process that has loaded code
+    # compiled with -ffast-math (Devito's operators) flushes to zero: set them to zero here,
+    # so that the wavelet is the same number in every process
+    return np.where(np.abs(w) < np.finfo(np.float64).tiny, 0.0, w)
 
 
 def zero_dc(wavelet: np.ndarray, dt: float, f0: float) -> np.ndarray:
