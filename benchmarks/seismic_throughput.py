@@ -24,7 +24,10 @@ groups of ``--per-process`` realizations (default the scene's
 and for comparison one process per realization (``per_realization_*``). Per shot: Devito's
 operator time, the stage time (shots.nc ``stage_seconds``, summed over a batch's files, which
 partition its time from the entry to the last file's write, after the interpreter has
-imported the stage's modules) and the process wall time. ``stage_to_operator_ratio`` and
+imported the stage's modules; the libraries' own lazy imports, SymPy's and netCDF4, are
+made with them) and the process wall time. The stage processes run with Python's bytecode
+cache on (``PYTHONDONTWRITEBYTECODE`` removed from their environment), as in a user's
+installation. ``stage_to_operator_ratio`` and
 ``process_to_operator_ratio``: of the batched jobs, the median over ``--repeat`` repetitions
 of them (default 3; each repetition's figure in ``stage_to_operator_ratio_runs``: the
 figures of one process move by 0.05-0.1 on a shared machine), against the target
@@ -210,6 +213,10 @@ def chain(
             PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
             OMP_NUM_THREADS=str(threads),
         )
+        # Python's default: modules imported inside the stage's window (lazily, by the
+        # libraries) load from their bytecode cache, as in a user's installation, instead of
+        # being compiled from source in every process where the environment forbids the cache
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
         base = [sys.executable, "-m", "pipeline.seismic", "--scene", str(scene_path), "--threads", str(threads)]
         seeds = len(scene.realizations.seeds)  # provenance index of realization k: k modulo the scene's seeds
 
@@ -262,6 +269,7 @@ def chain(
         "cold_cache_process_to_operator_ratio": _ratios([cold])[1],
         "load_average_before": load_before,
         "load_average_after": round(os.getloadavg()[0], 2),
+        "python_bytecode_cache": True,  # the stage processes may write and read .pyc files
     }
 
 

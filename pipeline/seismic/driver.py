@@ -30,6 +30,9 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+# the engine that reads the models, which xarray would import at the first open (inside the
+# stage's timed window; see pipeline.seismic.solver on SymPy's lazy import)
+import netCDF4  # noqa: F401
 import numpy as np
 import xarray as xr
 

@@ -16,6 +16,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+# SymPy imports sympy.tensor.tensor lazily, at the first symbolic sum a process makes, which
+# unpickling a cached Operator's staggered Functions is: import it with Devito, so that the
+# stage's timed window (stage_seconds, after the stage's modules are imported) holds the
+# stage's own work and the process time holds every import
+import sympy.tensor.tensor  # noqa: F401
 from devito import Grid, Operator, SpaceDimension
 
 from pipeline.seismic.analytic import ricker_upper_frequency
