@@ -306,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         "--worker", nargs=5, metavar=("PHYSICS", "SO", "THREADS", "SIZE", "STEPS"), help=argparse.SUPPRESS
     )
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error(f"--repeat must be at least 1, not {args.repeat}")
     if args.worker:
         p, so, th, size, steps = args.worker
         print(json.dumps(worker(p, int(so), int(th), int(size), int(steps))))
@@ -361,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.chain:
         try:
             report["chain"] = chain(
-                args.model, args.realizations, args.per_process, args.chain_threads, args.timeout, max(args.repeat, 1)
+                args.model, args.realizations, args.per_process, args.chain_threads, args.timeout, args.repeat
             )
         except ImportError as exc:  # the stage's I/O libraries are not installed here
             report["chain"] = {"error": f"{type(exc).__name__}: {exc}"}
