@@ -599,12 +599,13 @@ def run_batch(
     # runs without the interpreter lock); the main thread does no NetCDF I/O meanwhile
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="shots-writer") as writer:
         pending = None  # the write under way
-        queued: list[tuple[xr.Dataset, ModelInput, str | Path]] = []  # to write once the next shots start
+        finished: tuple[xr.Dataset, ModelInput, str | Path] | None = None  # written once the next shots start
 
         def start_write() -> None:
-            nonlocal pending
-            if queued:
-                ds, model, out = queued.pop()
+            nonlocal pending, finished
+            if finished is not None:
+                ds, model, out = finished
+                finished = None
                 pending = writer.submit(write_shots, ds, model, scene, out)
 
         try:
@@ -623,7 +624,7 @@ def run_batch(
                 if pending is not None:
                     written.append(pending.result())  # raises the writer's error, if any
                     pending = None
-                queued.append((ds, model, out))
+                finished = (ds, model, out)
         finally:
             start_write()  # the last file, or the finished ones' before an error propagates
         if pending is not None:
