@@ -292,9 +292,13 @@ class Scene:
         return scene_from_dict(raw, source=f"{self.name} (modified)")
 
 
-class SceneLoader(yaml.SafeLoader):
+class SceneLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
     """YAML loader that reads ``7.8e9`` as a float (PyYAML's YAML 1.1 wants ``7.8e+9``) and
-    refuses a key given twice in one mapping (plain YAML keeps the last silently)."""
+    refuses a key given twice in one mapping (plain YAML keeps the last silently).
+
+    It parses with libyaml where PyYAML has it (about 10 times faster than the pure-Python
+    parser, which dominated a stage's read of its scene); the safe constructor is PyYAML's
+    either way."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: dict[Any, yaml.Mark] = {}
@@ -324,14 +328,6 @@ _FLOAT_PATTERN = re.compile(
     re.X,
 )
 SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
-
-
-class _SchemaLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-    """The schema's loader: libyaml's parser where PyYAML has it (about 10x faster on the
-    schema than the pure-Python one, which dominated a stage's scene read), same floats."""
-
-
-_SchemaLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_PATTERN, list("-+0123456789."))
 
 
 def coerce_yaml11_floats(data: Any) -> Any:
@@ -379,7 +375,7 @@ def read_yaml(path: str | Path) -> Any:
 @functools.lru_cache(maxsize=1)
 def _load_schema() -> dict[str, Any]:
     """The scene schema, read once per process (parsing it dominates a scene's validation)."""
-    schema = yaml.load(Path(SCHEMA_PATH).read_text(encoding="utf-8"), Loader=_SchemaLoader)  # noqa: S506 - safe
+    schema = yaml.load(Path(SCHEMA_PATH).read_text(encoding="utf-8"), Loader=SceneLoader)  # noqa: S506 - safe
     schema["properties"]["outputs"]["items"] = {"enum": list(PRODUCTS)}  # the registry owns the names
     return schema
 

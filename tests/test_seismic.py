@@ -491,6 +491,27 @@ def test_operator_cache_serves_a_new_solver(tmp_path, caplog):
     np.testing.assert_array_equal(first, third)
 
 
+def test_operator_cache_rebuilds_relations_as_stored(tmp_path):
+    """An entry's SymPy relations come back as they were stored, not evaluated again: the same
+    class and arguments (equal, same hash) inside other expressions too, and a relation that
+    would evaluate to True stays the relation it was."""
+    import sympy
+
+    x, y = sympy.symbols("x y", integer=True)
+    stored = {
+        "bounds": sympy.And(sympy.Ge(x, 2), sympy.Le(x, y + 4)),
+        "open": sympy.Gt(x * y, 0),
+        "kept": sympy.Ge(sympy.Integer(2), 1, evaluate=False),
+    }
+    cache = OperatorCache(tmp_path / "ops")
+    assert cache.store("relations", stored) > 0
+    loaded, _ = cache.load("relations")
+    for name, value in stored.items():
+        assert type(loaded[name]) is type(value) and loaded[name] == value and hash(loaded[name]) == hash(value), name
+    assert loaded["kept"].args == (sympy.Integer(2), sympy.Integer(1))
+    assert pickle.loads(pickle.dumps(stored["kept"])) is sympy.true  # what plain pickling does
+
+
 def _scarp_model(lay: GridLayout, physics: str, step: float) -> tuple:
     """Rock under air whose surface steps down at x = ``step`` (vacuum image tables in use)."""
     nx, nz = lay.shape

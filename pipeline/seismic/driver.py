@@ -36,6 +36,7 @@ import netCDF4  # noqa: F401
 import numpy as np
 import xarray as xr
 
+from pipeline import rockphys  # noqa: F401 - scene_vmax's law, imported with the stage
 from pipeline.seismic.analytic import ricker, ricker_upper_frequency, zero_dc
 from pipeline.seismic.model import FDModel, resample_selection
 from pipeline.seismic.opcache import OperatorCache

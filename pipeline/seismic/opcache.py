@@ -89,8 +89,21 @@ def run_only_state(operator) -> dict:
     return state
 
 
+def _unevaluated(cls: type, args: tuple) -> Any:
+    """Rebuild a SymPy relation from its arguments as it was stored, without evaluating it."""
+    return cls(*args, evaluate=False)
+
+
 class _EntryPickler(pickle.Pickler):
-    """Pickles Devito Operators with :func:`run_only_state` and Devito Functions without data."""
+    """Pickles Devito Operators with :func:`run_only_state`, Devito Functions without data,
+    and SymPy relations to be rebuilt unevaluated.
+
+    SymPy pickles an expression as its constructor and arguments, so unpickling a relation
+    (the sparse points' bounds conditions) evaluates it again: asks the assumptions system
+    whether it holds, half of an entry's load time on the default scene. A relation that was
+    stored is one that evaluated to itself; rebuilt with ``evaluate=False`` it is the same
+    expression (same class and arguments, so equal and of equal hash).
+    """
 
     def __init__(self, file: Any, protocol: int) -> None:
         super().__init__(file, protocol=protocol)
@@ -98,7 +111,11 @@ class _EntryPickler(pickle.Pickler):
 
     def reducer_override(self, obj: Any) -> Any:
         from devito import Operator
+        from sympy import Basic
+        from sympy.core.relational import Relational
 
+        if isinstance(obj, Relational) and type(obj).__reduce_ex__ is Basic.__reduce_ex__:
+            return (_unevaluated, (type(obj), obj.args))
         if isinstance(obj, Operator):
             # what default pickling does with Operator.__getnewargs_ex__ and __getstate__
             return (copyreg.__newobj_ex__, (type(obj), *obj.__getnewargs_ex__()), run_only_state(obj))

@@ -217,7 +217,15 @@ class FieldSet:
         just built as in one loaded from the operator cache (whose entries carry no data).
         """
         for f in self.functions():
-            f.data_with_halo.fill(0)
+            if getattr(f, "_data", False) is None and callable(getattr(f, "_create_data", None)):
+                # Devito's allocation without the sweep of SymPy's and Devito's caches that
+                # its first data access makes for every Function (a quarter of the cached
+                # solver's set-up on the default scene; nothing is garbage here), and the
+                # whole buffer (halo and padding) zeroed without Devito's indexing
+                f._create_data()
+                f._data.fill(0)
+            else:
+                f.data_with_halo.fill(0)
 
 
 def _coef(grid: Grid, name: str, staggered) -> Function:

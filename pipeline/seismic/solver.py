@@ -15,12 +15,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 # SymPy imports sympy.tensor.tensor lazily, at the first symbolic sum a process makes, which
-# unpickling a cached Operator's staggered Functions is: import it with Devito, so that the
+# unpickling a cached Operator's staggered Functions is, and Devito its data-distribution
+# helpers at the first indexing of a Function's data: import them with Devito, so that the
 # stage's timed window (stage_seconds, after the stage's modules are imported) holds the
 # stage's own work and the process time holds every import
+import devito.data.distributed  # noqa: F401
+import numpy as np
 import sympy.tensor.tensor  # noqa: F401
 from devito import Grid, Operator, SpaceDimension
 
