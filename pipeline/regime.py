@@ -32,11 +32,14 @@ Commands::
     python -m pipeline.regime map --study config/regime/regime_map_ramp.yaml --out docs/regime_map_ramp.csv
     python -m pipeline.regime figure --table docs/regime_map_ramp.csv --out docs/figures/regime_map_ramp.png
     python -m pipeline.regime friction --scene A.yaml --scene B.yaml --seeds 8 --out summary.json
+    python -m pipeline.regime friction ... --seeds 8 --first-seed 9 --out more.json
+    python -m pipeline.regime friction-pool summary.json more.json --out pooled.json
 
 ``map`` runs every (Pi, mu_d, seed) point through the stages pack, fault and grid (in this
 process, cached per scene and seed under ``--workdir``, so an interrupted map resumes) and
 writes one row per run. ``friction`` runs scenes over many seeds and compares their dips at
-every snapshot throw (mean, standard error, Welch's t-test).
+every snapshot throw (mean, standard error, Welch's t-test); ``friction-pool`` joins summaries
+of the same scenes over other seeds into one, the statistics recomputed over every seed.
 """
 
 from __future__ import annotations
@@ -671,7 +674,7 @@ def _figure(args: argparse.Namespace) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Command-line parser (subcommands ``map``, ``figure``, ``friction``)."""
+    """Command-line parser (subcommands ``map``, ``figure``, ``friction``, ``friction-pool``)."""
     parser = argparse.ArgumentParser(prog="pipeline.regime", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("map", help="run the regime map and write its table")
@@ -693,7 +696,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m pipeline.regime {map,figure,friction} ...``."""
+    """Entry point: ``python -m pipeline.regime {map,figure,friction,friction-pool} ...``."""
     return stage_entry(lambda args: args.func(args), build_parser(), argv)
 
 

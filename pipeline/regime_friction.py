@@ -8,7 +8,9 @@ counted and left out of the statistics, never given a dip.
 
 Optionally (``--layered``) a layered scene is run for a few seeds through rock physics, for
 the paper's figure 4 Vp panels. ``--estimate`` prints the cost estimate (particles,
-particle-steps, seconds at a stated particle-step rate) and runs nothing.
+particle-steps, seconds at a stated particle-step rate) and runs nothing. ``friction-pool``
+pools summaries of the same scenes over other seeds (runs made with ``--first-seed``) into one,
+with the statistics and the test recomputed over every seed.
 
 Runs are independent processes (``--jobs``; on a GPU they share the device) and cached under
 ``--workdir`` per scene and seed: a call cut off by a time limit resumes where it stopped.
@@ -141,22 +143,112 @@ def run_scenes(
 
 def dip_statistics(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Per-throw dip and subsidence statistics of one scene's runs."""
-    from pipeline.regime import mean_se
-
     throws = runs[0]["throws"]
     out: dict[str, Any] = {"throws": throws, "seeds": [r["seed"] for r in runs]}
-    for key in ("dip", "dip_lower", "dip_upper", "width", "subsidence", "broken_fraction", "opening"):
-        values = np.array([r[key] for r in runs], float)  # (run, throw)
-        stats = [mean_se(values[:, t]) for t in range(len(throws))]
-        out[key] = {
-            "values": [[None if not math.isfinite(v) else v for v in row] for row in values.tolist()],
-            "mean": [s[0] for s in stats],
-            "se": [s[1] for s in stats],
-            "n": [s[2] for s in stats],
-        }
-    out["no_fault"] = [int(sum(not math.isfinite(r["dip"][t]) for r in runs)) for t in range(len(throws))]
+    for key in MEASURED:
+        out[key] = value_statistics([r[key] for r in runs], len(throws))
+    out["no_fault"] = no_fault_counts(out["dip"]["values"], len(throws))
     out["regimes"] = {reg: sum(r["regime"] == reg for r in runs) for reg in {r["regime"] for r in runs}}
     return out
+
+
+#: The per-throw measures of a run that a summary gives per seed and as mean +- standard error.
+MEASURED = ("dip", "dip_lower", "dip_upper", "width", "subsidence", "broken_fraction", "opening")
+
+
+def value_statistics(rows: list[list[float | None]], n_throws: int) -> dict[str, list]:
+    """One measure's values (run, throw; None or NaN where none) with mean, se and n per throw."""
+    from pipeline.regime import mean_se
+
+    values = np.array([[math.nan if v is None else v for v in row] for row in rows], float).reshape(-1, n_throws)
+    stats = [mean_se(values[:, t]) for t in range(n_throws)]
+    return {
+        "values": [[None if not math.isfinite(v) else v for v in row] for row in values.tolist()],
+        "mean": [s[0] for s in stats],
+        "se": [s[1] for s in stats],
+        "n": [s[2] for s in stats],
+    }
+
+
+def no_fault_counts(dips: list[list[float | None]], n_throws: int) -> list[int]:
+    """Runs without a fault band (no dip) at each throw."""
+    return [int(sum(row[t] is None or not math.isfinite(row[t]) for row in dips)) for t in range(n_throws)]
+
+
+#: What every pooled summary of one scene must agree on (the same experiment).
+_SAME_EXPERIMENT = ("friction_dynamic", "pi", "tensile_strength", "particles", "steps", "throws")
+
+
+def _pool_scene(name: str, parts: list[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
+    first_path, first = parts[0]
+    for path, part in parts[1:]:
+        for key in _SAME_EXPERIMENT:
+            if key in first and part.get(key) != first[key]:
+                raise ConfigError(f"{path}: scenes.{name}.{key} is {part.get(key)!r}, {first_path} has {first[key]!r}")
+    seeds = [seed for _, part in parts for seed in part["seeds"]]
+    repeated = sorted({seed for seed in seeds if seeds.count(seed) > 1})
+    if repeated:
+        raise ConfigError(f"scenes.{name}: seeds {repeated} are in more than one summary (counted once only)")
+    n_throws = len(first["throws"])
+    out: dict[str, Any] = {key: first[key] for key in _SAME_EXPERIMENT if key in first}
+    out["seeds"] = seeds
+    if all("dem_wall_time" in part for _, part in parts):
+        out["dem_wall_time"] = [t for _, part in parts for t in part["dem_wall_time"]]
+    for key in MEASURED:
+        out[key] = value_statistics([row for _, part in parts for row in part[key]["values"]], n_throws)
+    out["no_fault"] = no_fault_counts(out["dip"]["values"], n_throws)
+    regimes: dict[str, int] = {}
+    for _, part in parts:
+        for reg, count in part["regimes"].items():
+            regimes[reg] = regimes.get(reg, 0) + count
+    out["regimes"] = regimes
+    return out
+
+
+def pool_summaries(summaries: list[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
+    """One summary of the runs of several ``friction`` summaries of the same experiment.
+
+    The same scenes, overrides and throws, other seeds (``--first-seed``): the statistics and
+    Welch's test are recomputed over every seed, as one call over all of them would give.
+
+    Parameters
+    ----------
+    summaries : list of (str, dict)
+        Each summary's file name (for errors) and content.
+
+    Raises
+    ------
+    ConfigError
+        Summaries of different experiments, or a seed in two of them; naming the file.
+    """
+    if len(summaries) < 2:
+        raise ConfigError("friction-pool: give two or more summaries")
+    first_path, first = summaries[0]
+    for path, summary in summaries[1:]:
+        for key in ("overrides", "welch"):
+            a, b = summary[key], first[key]
+            if key == "welch":
+                a, b = (a["a"], a["b"]), (b["a"], b["b"])
+            if a != b:
+                raise ConfigError(f"{path}: {key} {a!r} differs from {first_path}'s {b!r}")
+        if set(summary["scenes"]) != set(first["scenes"]):
+            raise ConfigError(f"{path}: scenes {sorted(summary['scenes'])}, {first_path} has {sorted(first['scenes'])}")
+    pooled: dict[str, Any] = {
+        "device": ", ".join(sorted({s["device"] for _, s in summaries})),
+        "overrides": first["overrides"],
+        "wall_time": sum(s["wall_time"] for _, s in summaries),
+        "pooled_from": [path for path, _ in summaries],
+        "plan": [s["plan"] for _, s in summaries],
+        "scenes": {
+            name: _pool_scene(name, [(path, s["scenes"][name]) for path, s in summaries]) for name in first["scenes"]
+        },
+    }
+    a, b = first["welch"]["a"], first["welch"]["b"]
+    pooled["welch"] = {"a": a, "b": b, "by_throw": compare(pooled["scenes"][a], pooled["scenes"][b])}
+    layered = [(path, s["layered"]) for path, s in summaries if "layered" in s]
+    if layered:
+        pooled["layered"] = {"name": layered[0][1]["name"], **_pool_scene(layered[0][1]["name"], layered)}
+    return pooled
 
 
 def welch(a: list[float | None], b: list[float | None]) -> dict[str, float]:
@@ -303,11 +395,30 @@ def _friction(args: argparse.Namespace) -> None:
     if layered is not None:
         summary["layered"] = {"name": layered.name, **dip_statistics(results[-1])}
     write_json(summary, out)
+    print_welch(summary)
+
+
+def print_welch(summary: dict[str, Any]) -> None:
+    """The summary's dip comparison, one line per throw."""
     for row in summary["welch"]["by_throw"]:
         print(
             f"throw {row['throw']:g} m: dip({summary['welch']['a']}) - dip({summary['welch']['b']}) = "
             f"{row['difference']:.2f} deg, p = {row['p']:.3g} (n = {row['n_a']}, {row['n_b']})"
         )
+
+
+def _friction_pool(args: argparse.Namespace) -> None:
+    summaries = []
+    for path in args.summaries:
+        try:
+            summaries.append((path, json.loads(Path(path).read_text(encoding="utf-8"))))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: cannot read a friction summary: {exc}") from None
+        if not all(key in summaries[-1][1] for key in ("scenes", "welch", "overrides")):
+            raise ConfigError(f"{path}: not a friction summary (no scenes, welch or overrides)")
+    pooled = pool_summaries(summaries)
+    write_json(pooled, Path(args.out))
+    print_welch(pooled)
 
 
 def add_friction_parser(sub: argparse._SubParsersAction) -> None:
@@ -329,3 +440,9 @@ def add_friction_parser(sub: argparse._SubParsersAction) -> None:
         "--rate-estimate", type=float, default=3.5e9, help="particle-steps per second assumed by the estimate"
     )
     p.set_defaults(func=_friction)
+    p = sub.add_parser(
+        "friction-pool", help="pool friction summaries of the same scenes over other seeds (--first-seed)"
+    )
+    p.add_argument("summaries", nargs="+", help="JSON summaries of `friction` (two or more)")
+    p.add_argument("--out", required=True, help="pooled JSON summary")
+    p.set_defaults(func=_friction_pool)

@@ -130,6 +130,61 @@ def test_dip_statistics_count_runs_without_a_fault():
     assert rows[1]["difference"] == pytest.approx(72.0 - 81.0)
 
 
+def _summary(runs_a: list[dict], runs_b: list[dict], overrides: dict | None = None) -> dict:
+    scenes = {"weak": dip_statistics(runs_a), "strong": dip_statistics(runs_b)}
+    for name, runs in (("weak", runs_a), ("strong", runs_b)):
+        scenes[name].update(friction_dynamic=runs[0]["friction_dynamic"], particles=100, steps=1000)
+        scenes[name]["dem_wall_time"] = [1.0] * len(runs)
+    return {
+        "device": "cpu",
+        "overrides": overrides or {},
+        "wall_time": 2.0,
+        "plan": {},
+        "scenes": scenes,
+        "welch": {"a": "weak", "b": "strong", "by_throw": compare(scenes["weak"], scenes["strong"])},
+    }
+
+
+def test_pooled_summaries_equal_one_summary_of_every_seed(tmp_path):
+    """friction-pool over two seed ranges gives the statistics and the test of all the seeds in
+    one summary; summaries of other experiments or of the same seeds are refused."""
+    import json
+
+    from pipeline.regime import main
+    from pipeline.regime_friction import pool_summaries
+
+    rng = np.random.default_rng(3)
+    weak = [_run(k, 0.1, list(75.0 + rng.normal(0, 2, 3))) for k in range(1, 9)]
+    strong = [_run(k, 0.3, list(80.0 + rng.normal(0, 2, 3))) for k in range(1, 9)]
+    weak[5]["dip"][0] = math.nan  # a run without a band at the first throw
+    whole = _summary(weak, strong)
+    first, second = _summary(weak[:3], strong[:3]), _summary(weak[3:], strong[3:])
+    pooled = pool_summaries([("first.json", first), ("second.json", second)])
+    for name in ("weak", "strong"):
+        for key in ("seeds", "dip", "width", "no_fault", "regimes", "dem_wall_time"):
+            assert pooled["scenes"][name][key] == whole["scenes"][name][key], key  # the same numbers, same code
+    assert pooled["scenes"]["weak"]["no_fault"] == [1, 0, 0]
+    for got, want in zip(pooled["welch"]["by_throw"], whole["welch"]["by_throw"], strict=True):
+        assert got == pytest.approx(want, rel=1e-12)
+    assert pooled["wall_time"] == 4.0 and pooled["pooled_from"] == ["first.json", "second.json"]
+
+    paths = []
+    for k, summary in enumerate((first, second)):
+        paths.append(tmp_path / f"s{k}.json")
+        paths[-1].write_text(json.dumps(summary))
+    assert main(["friction-pool", *map(str, paths), "--out", str(tmp_path / "pooled.json")]) == 0
+    assert json.loads((tmp_path / "pooled.json").read_text())["scenes"]["weak"]["seeds"] == list(range(1, 9))
+    with pytest.raises(ConfigError, match=r"seeds \[1, 2, 3\] are in more than one summary"):
+        pool_summaries([("a.json", first), ("b.json", first)])
+    other = _summary(weak[3:], strong[3:], overrides={"particles.diameter_min": 7.5})
+    with pytest.raises(ConfigError, match="b.json: overrides"):
+        pool_summaries([("a.json", first), ("b.json", other)])
+    coarse = _summary(weak[3:], strong[3:])
+    coarse["scenes"]["weak"]["particles"] = 50
+    with pytest.raises(ConfigError, match="b.json: scenes.weak.particles"):
+        pool_summaries([("a.json", first), ("b.json", coarse)])
+
+
 def test_map_table_summary_and_figure(tmp_path):
     runs = []
     for pi, regime_name, sub in ((0.3, "shear_fault", 1.0), (10.0, "cantilever", 0.4)):
