@@ -36,7 +36,6 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pipeline.fault import kernels as K  # noqa: E402
 from pipeline.fault.boundaries import fault_boundaries  # noqa: E402
 from pipeline.fault.engine import ContactMaterial, DEMEngine  # noqa: E402
 from pipeline.fault.lattice import hex_lattice  # noqa: E402
@@ -198,37 +197,15 @@ def bench(
 
 
 def cpu_kernel_breakdown(eng: DEMEngine, steps: int) -> dict:
-    """Seconds per step of each kernel group on a CPU (launches are synchronous there).
-
-    Replays the engine's recorded launches (``DEMEngine._run_batch``'s CPU path) one kernel
-    at a time: the integration, the neighbour rebuild (only when its flag is set, as the
-    engine does) and the force gather; also how many rebuilds the steps needed.
-    """
-    eng._run_batch(1, True)  # records the launches of a moving step
-    cmds = eng._cpu_cmds[True]
-    integ, rebuild, forces = cmds[0], cmds[1:4], cmds[4]
-    flags = eng._a["flags"].numpy()  # host memory on a CPU: the kernels write it in place
-    seconds = {"integrate": 0.0, "rebuild": 0.0, "forces": 0.0}
-    rebuilds = 0
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        integ.launch()
-        t1 = time.perf_counter()
-        if flags[K.FLAG_REBUILD] != 0:
-            rebuilds += 1
-            for cmd in rebuild:
-                cmd.launch()
-        t2 = time.perf_counter()
-        forces.launch()
-        t3 = time.perf_counter()
-        seconds["integrate"] += t1 - t0
-        seconds["rebuild"] += t2 - t1
-        seconds["forces"] += t3 - t2
-    eng.steps_done += steps
-    return {
-        "cpu_kernel_seconds_per_step": {k: v / steps for k, v in seconds.items()},
-        "cpu_kernel_rebuilds": rebuilds,
-    }
+    """Seconds per step of each kernel group on a CPU over ``steps`` further moving steps
+    (:meth:`DEMEngine.record_kernel_times`: the integration, the neighbour rebuild in the
+    steps that needed one, the force gather), and how many rebuilds the steps needed."""
+    times = eng.record_kernel_times()
+    try:
+        eng.run(steps, moving=True)
+    finally:
+        eng.kernel_times = None
+    return {"cpu_kernel_seconds_per_step": times.per_step(), "cpu_kernel_rebuilds": times.rebuilds}
 
 
 def state_digest(eng: DEMEngine) -> str:

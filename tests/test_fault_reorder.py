@@ -66,3 +66,22 @@ def test_reordered_run_is_bit_identical_and_resumes_from_its_state():
         eng.run(200)
     assert np.array_equal(plain.positions(), fresh.positions())
     assert plain.contact_history() == fresh.contact_history()
+
+
+def test_kernel_timing_leaves_the_steps_bit_identical():
+    """Timing the CPU kernel groups (the throughput benchmark's breakdown) runs the same
+    launches: the state is bitwise that of untimed steps, every step is counted, and the
+    rebuilds counted are the steps whose flag asked for one."""
+    plain, timed = pile(0), pile(0)
+    times = timed.record_kernel_times()
+    for eng in (plain, timed):
+        eng.run(400)
+    a, b = snapshot(plain), snapshot(timed)
+    assert all(np.array_equal(u, v) for u, v in zip(a[:3], b[:3], strict=True)) and a[3] == b[3]
+    assert times.steps == 400 and 0 < times.rebuilds < 400
+    per_step = times.per_step()
+    assert per_step["forces"] > 0 and per_step["integrate"] > 0 and per_step["rebuild"] > 0
+    timed.kernel_times = None
+    for eng in (plain, timed):
+        eng.run(100)
+    assert times.steps == 400 and np.array_equal(plain.positions(), timed.positions())

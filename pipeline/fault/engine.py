@@ -21,6 +21,7 @@ own stiffnesses and the boundary friction.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -49,6 +50,26 @@ def _morton(ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
         return v
 
     return spread(ix) | (spread(iz) << np.uint64(1))
+
+
+@dataclass
+class KernelTimes:
+    """Wall seconds of each kernel group over the CPU steps run while recording.
+
+    On a CPU, Warp's launches are synchronous, so the time around a launch is its kernel's;
+    GPU launches are asynchronous and not timed here (use a profiler there).
+    """
+
+    integrate: float = 0.0
+    rebuild: float = 0.0  # the three neighbour-rebuild kernels, in the steps that needed them
+    forces: float = 0.0
+    steps: int = 0
+    rebuilds: int = 0
+
+    def per_step(self) -> dict[str, float]:
+        """Seconds per step of each group (0 before any step)."""
+        n = max(self.steps, 1)
+        return {"integrate": self.integrate / n, "rebuild": self.rebuild / n, "forces": self.forces / n}
 
 
 class DEMError(RuntimeError):
@@ -365,6 +386,7 @@ class DEMEngine:
         self._launches: dict[str, wp.Launch] | None = None
         self._graphs: dict[tuple, object] = {}
         self._cpu_cmds: dict[bool, list] = {}
+        self.kernel_times: KernelTimes | None = None  # see record_kernel_times
         self.steps_done = 0
         # first rebuild and force evaluation: F^0 at rest
         self._set_flag(K.FLAG_REBUILD, 1)
@@ -675,12 +697,51 @@ class DEMEngine:
             self._cpu_cmds[bool(moving)] = cmds
         flags = self._a["flags"].numpy()
         integ, rebuild, forces = cmds[0], cmds[1:4], cmds[4]
+        if self.kernel_times is not None:
+            self._run_cpu_timed(m, integ, rebuild, forces, flags)
+            return
         for _ in range(m):
             integ.launch()
             if flags[K.FLAG_REBUILD] != 0:
                 for cmd in rebuild:
                     cmd.launch()
             forces.launch()
+
+    def _run_cpu_timed(self, m: int, integ, rebuild: list, forces, flags: np.ndarray) -> None:
+        """The CPU steps of :meth:`_run_batch`, each kernel group timed into ``kernel_times``."""
+        times = self.kernel_times
+        clock = time.perf_counter
+        for _ in range(m):
+            t0 = clock()
+            integ.launch()
+            t1 = clock()
+            if flags[K.FLAG_REBUILD] != 0:
+                times.rebuilds += 1
+                for cmd in rebuild:
+                    cmd.launch()
+            t2 = clock()
+            forces.launch()
+            t3 = clock()
+            times.integrate += t1 - t0
+            times.rebuild += t2 - t1
+            times.forces += t3 - t2
+        times.steps += m
+
+    def record_kernel_times(self) -> KernelTimes:
+        """Start timing the kernel groups of every later CPU step (``kernel_times``).
+
+        The steps are the same launches, in the same order, so the state is bitwise that of
+        untimed steps; ``kernel_times = None`` stops the timing.
+
+        Raises
+        ------
+        ValueError
+            On a GPU (asynchronous launches in CUDA graphs: not timed here).
+        """
+        if self.device.is_cuda:
+            raise ValueError("kernel times are recorded on a CPU only (GPU launches are asynchronous)")
+        self.kernel_times = KernelTimes()
+        return self.kernel_times
 
     def _run_safe(self, m: int, moving: bool, items: list) -> None:
         """A graph of m full steps, the (mostly idle) rebuild kernels in every step."""
