@@ -221,6 +221,10 @@ class DEMEngine:
         are bit-identical with and without it.
     """
 
+    #: kernel timing of the CPU steps, off unless :meth:`record_kernel_times` starts it (a class
+    #: default: a :class:`pipeline.fault.batch.BatchEngine` does not run ``__init__``)
+    kernel_times: KernelTimes | None = None
+
     def __init__(
         self,
         x: np.ndarray,
@@ -386,7 +390,6 @@ class DEMEngine:
         self._launches: dict[str, wp.Launch] | None = None
         self._graphs: dict[tuple, object] = {}
         self._cpu_cmds: dict[bool, list] = {}
-        self.kernel_times: KernelTimes | None = None  # see record_kernel_times
         self.steps_done = 0
         # first rebuild and force evaluation: F^0 at rest
         self._set_flag(K.FLAG_REBUILD, 1)
