@@ -133,6 +133,7 @@ class Dem:
     bonds: bool
     friction: bool
     wall_friction: float
+    rotation: bool = False
 
 
 @dataclass(frozen=True)
@@ -471,6 +472,11 @@ def _semantic_checks(raw: dict[str, Any]) -> None:
         p["diameter_max"] < min(d["width"], d["height"]),
         "particles.diameter_max",
         f"{p['diameter_max']} m does not fit the domain {d['width']} x {d['height']} m",
+    )
+    _check(
+        raw["dem"]["friction"] or not raw["dem"]["rotation"],
+        "dem.rotation",
+        "true needs dem.friction: true (without tangential forces nothing turns a disc)",
     )
     for name, m in raw["materials"].items():
         _check(

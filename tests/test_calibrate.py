@@ -150,29 +150,39 @@ def _small_scene(scene_dict: dict, bonds: bool) -> object:
     return scene_from_dict(scene_dict)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="measured (2-core CPU, seed 1): peaks 6.9, 10.5, 17.8 MPa at sigma_3 0.30, 0.60, 1.21 MPa, so "
-    "phi 58 deg and c 0.47 MPa; a 16-diameter specimen (520 discs) gives c 0.72 MPa, so size is not the cause. "
-    "The discs do not rotate (the paper's model) and the assembly locks: after 3-4 % axial strain the axial "
-    "stress rises linearly to 44-49 MPa at every sigma_3 (lateral strain twice the axial), and ten times the "
-    "contact stiffness gives sigma_1 / sigma_3 of 145, 77 and 42 instead of 23, 17 and 15: the strength grows "
-    "with K (3-6 times for 10 times K), not with the confinement: no Mohr-Coulomb envelope through the origin "
-    "exists at these strains",
-)
-def test_cohesionless_envelope_passes_through_the_origin(scene_dict):
-    """No bonds: |c| below 5 % of the largest confining pressure; friction angle positive."""
+def _cohesionless(scene_dict: dict, rotation: bool) -> tuple:
+    """A cohesionless specimen of the default scene's discs, loaded strictly quasi-statically."""
     from pipeline.calibrate.measure import confining_pressures, measure_specimen
 
+    scene_dict["dem"]["rotation"] = rotation
     scene = _small_scene(scene_dict, bonds=False)
-    st = LabSettings(seeds=(1,), width_diameters=8.0, inertial_number=5e-3)
-    res = measure_specimen(scene, "rock", st, seed=1)
-    s3 = confining_pressures(scene, "rock", st)
+    st = LabSettings(seeds=(1,), width_diameters=8.0, inertial_number=1e-3)
+    return measure_specimen(scene, "rock", st, seed=1), confining_pressures(scene, "rock", st)
+
+
+@pytest.mark.slow
+def test_cohesionless_envelope_passes_through_the_origin(scene_dict):
+    """Rotating discs, no bonds: |c| below 5 % of the largest confining pressure, a peak at every
+    confinement, a friction angle of a granular packing. Measured (2-core CPU, seed 1): peaks
+    0.73, 1.47, 3.00 MPa at sigma_3 0.30, 0.60, 1.21 MPa (sigma_1 / sigma_3 2.43-2.49),
+    c -0.01 MPa (-0.8 %), phi 25.5 deg; at inertial number 5e-3 rate effects give c 0.23 MPa."""
+    res, s3 = _cohesionless(scene_dict, rotation=True)
+    assert res.peak_reached.all()
     assert abs(res.cohesion) < 0.05 * s3.max()
     assert 5.0 < res.friction_angle < 45.0
-    assert np.all(res.inertial_number <= 5e-3 * (1 + 1e-9))
+    assert np.all(res.inertial_number <= 1e-3 * (1 + 1e-9))
+
+
+@pytest.mark.slow
+def test_non_rotating_discs_lock_without_an_envelope_through_the_origin(scene_dict):
+    """The paper's model (discs that only translate), the same specimen and loading: the
+    assembly locks and hardens instead of failing (no peak at the lower confinements), with an
+    intercept of tens of percent of the largest confinement and a friction angle above 50
+    degrees. Measured: c 0.57 MPa (47 %), phi 56 deg, peaks at 6-17 MPa."""
+    res, s3 = _cohesionless(scene_dict, rotation=False)
+    assert not res.peak_reached.all()
+    assert res.cohesion > 0.2 * s3.max()
+    assert res.friction_angle > 45.0
 
 
 @pytest.mark.slow

@@ -138,6 +138,7 @@ def check_batch_engine_matches_alone(
         assert probe.steps_done == eng.steps_done
         assert np.array_equal(probe.positions(), eng.positions())
         assert np.array_equal(probe.velocities(), eng.velocities())
+        assert np.array_equal(probe.angular_velocities(), eng.angular_velocities())
         assert np.array_equal(probe.broken_bonds(), eng.broken_bonds())
         assert probe.elastic_energy() == eng.elastic_energy()
         if not active[r]:
@@ -149,6 +150,17 @@ def check_batch_engine_matches_alone(
 def test_batch_engine_with_a_frozen_realization_and_reordering_matches_alone(batch_case):
     scene, _, packings = batch_case
     check_batch_engine_matches_alone(scene, packings, "cpu")
+
+
+def test_batch_of_rotating_discs_matches_alone(batch_case):
+    """dem.rotation: the spins and torques are batched, frozen and reordered with the rest."""
+    scene, _, packings = batch_case
+    rotating = scene.replace(**{"dem.rotation": True})
+    check_batch_engine_matches_alone(rotating, packings, "cpu")
+    eng = driver.build_engine(rotating, driver.read_packing(packings[0], rotating))
+    eng.form_bonds()
+    eng.run(500)
+    assert np.abs(eng.angular_velocities()).max() > 0  # the discs do turn
 
 
 @pytest.mark.slow

@@ -93,6 +93,7 @@ def cache_key(scene: Scene, material: str, settings: LabSettings) -> str:
         "bonds": scene.dem.bonds,
         "bond_range": scene.bond_range,
         "friction_on": scene.dem.friction,
+        "rotation": scene.dem.rotation,
         "skin": scene.numerics.skin,
         "neighbour_capacity": scene.numerics.neighbour_capacity,
         "settings": settings.key(),

@@ -128,6 +128,7 @@ class SpecimenMaterial:
     bond_range: float
     bonds: bool = True
     friction: bool = True
+    rotation: bool = False
 
 
 @dataclass
@@ -243,6 +244,7 @@ class RockLab:
             bond_range=m.bond_range if m.bonds else 0.0,
             bonds=m.bonds,
             friction=m.friction,
+            rotation=m.rotation,
             skin=self.skin,
             neighbour_capacity=self.capacity,
             device=self.device,

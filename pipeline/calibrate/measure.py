@@ -65,7 +65,9 @@ def specimen_material(scene: Scene, material: str) -> SpecimenMaterial:
     contact = ContactMaterial(
         m.stiffness_repulsion, m.stiffness_attraction, m.stiffness_tangential, m.friction_static, m.friction_dynamic
     )
-    return SpecimenMaterial(contact, m.particle_density, scene.bond_range, scene.dem.bonds, scene.dem.friction)
+    return SpecimenMaterial(
+        contact, m.particle_density, scene.bond_range, scene.dem.bonds, scene.dem.friction, scene.dem.rotation
+    )
 
 
 def confining_pressures(scene: Scene, material: str, settings: LabSettings) -> np.ndarray:

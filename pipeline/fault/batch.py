@@ -38,12 +38,27 @@ from pipeline.fault import kernels as K
 from pipeline.fault.engine import DEMEngine, DEMError
 
 #: particle arrays (internal order) concatenated as they are
-_PARTICLE_KEYS = ("x", "v", "f", "x_ref", "radius", "inv_mass", "weight", "material", "broken", "wall_mask")
+_PARTICLE_KEYS = (
+    "x",
+    "v",
+    "f",
+    "omega",
+    "torque",
+    "x_ref",
+    "radius",
+    "inv_mass",
+    "inv_inertia",
+    "weight",
+    "material",
+    "broken",
+    "wall_mask",
+)
 #: engine settings every realization of a batch must share (the batch takes them over)
 _SHARED = (
     "precision",
     "bonds_on",
     "friction_on",
+    "rotation",
     "gravity",
     "damping",
     "damping_compiled",
@@ -125,6 +140,7 @@ class BatchEngine(DEMEngine):
             self.slot_major,
             self.n_mat == 1,
             batched=True,
+            rotation=self.rotation,
         )
         self.step_infos = [e.step_info for e in engines]
         self.taus = np.array([e.tau for e in engines], np.float64)
@@ -264,7 +280,7 @@ class BatchEngine(DEMEngine):
         if not np.all(self.rid_np[lo:hi] == r):
             raise DEMError("internal error: realization blocks are not contiguous")
         state: dict[str, np.ndarray] = {}
-        for key in ("x", "v", "f", "x_ref", "broken", "wall_mask", "nbr_count"):
+        for key in ("x", "v", "f", "x_ref", "broken", "wall_mask", "nbr_count", "omega", "torque"):
             state[key] = a[key].numpy()[lo:hi].copy()
         for key in self._SLOT_ARRAYS:
             blk = np.ascontiguousarray(self._slots(key)[:, lo:hi])

@@ -146,6 +146,7 @@ def build_engine(scene: Scene, packing: xr.Dataset, device: str = "cpu") -> DEME
             bond_range=scene.bond_range if scene.dem.bonds else 0.0,
             bonds=scene.dem.bonds,
             friction=scene.dem.friction,
+            rotation=scene.dem.rotation,
             dt_safety=num.dt_safety,
             mass_scaling=num.mass_scaling,
             precision=num.precision,

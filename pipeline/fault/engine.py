@@ -219,6 +219,13 @@ class DEMEngine:
         Re-sort the particles in memory along a space-filling curve of their current cells
         (:meth:`reorder`) every this many steps, at a batch boundary (0: never). The results
         are bit-identical with and without it.
+    rotation : bool
+        The discs rotate (uniform discs, I = M R^2 / 2): the tangential forces exert torques
+        about the centres (lever arms to the contact point, which divides the centre line in
+        the ratio of the radii; for a segment, the distance to it), the slip at a contact
+        includes the surfaces' spin, and the damping acts on the spin at the same rate nu / M
+        as on the translation. Off (the paper's model, Hardy and Finch 2005): the discs only
+        translate. Needs friction.
     """
 
     #: kernel timing of the CPU steps, off unless :meth:`record_kernel_times` starts it (a class
@@ -254,6 +261,7 @@ class DEMEngine:
         fast_graphs: bool = False,
         variable_damping: bool = False,
         reorder_every: int = 0,
+        rotation: bool = False,
     ) -> None:
         wp.init()
         self.device = wp.get_device(device)
@@ -276,6 +284,9 @@ class DEMEngine:
         self.damping = float(damping)
         self.damping_compiled = damping != 0.0 or bool(variable_damping)
         self.slot_major = self.device.is_cuda
+        self.rotation = bool(rotation)
+        if self.rotation and not self.friction_on:
+            raise DEMError("rotation needs friction: without tangential forces nothing turns a disc")
         self.kern = K.make_kernels(
             precision,
             gravity != 0.0,
@@ -284,6 +295,7 @@ class DEMEngine:
             damping != 0.0 or bool(variable_damping),
             self.slot_major,
             len(materials) == 1,
+            rotation=self.rotation,
         )
         #: realizations held (a :class:`pipeline.fault.batch.BatchEngine` holds several)
         self.n_real = 1
@@ -339,6 +351,10 @@ class DEMEngine:
         arr("x_ref", pos.astype(self.np_real), vec)
         arr("radius", radius.astype(self.np_real), real)
         arr("inv_mass", (1.0 / self.inertial_mass).astype(self.np_real), real)
+        # spin (read only with rotation): a uniform disc, I = M R^2 / 2 with the inertial mass
+        arr("omega", np.zeros(n, self.np_real), real)
+        arr("torque", np.zeros(n, self.np_real), real)
+        arr("inv_inertia", (2.0 / (self.inertial_mass * radius * radius)).astype(self.np_real), real)
         arr("weight", (mass * self.gravity).astype(self.np_real), real)
         arr("material", material, wp.int32)
         arr("order", self.perm.astype(np.int32), wp.int32)  # internal -> input index (the slot sort key)
@@ -472,6 +488,9 @@ class DEMEngine:
             a["v"],
             a["f"],
             a["inv_mass"],
+            a["omega"],
+            a["torque"],
+            a["inv_inertia"],
             a["x_ref"],
             a["rid"],
             a["active"],
@@ -534,12 +553,14 @@ class DEMEngine:
         forces = [
             *self._contact_inputs(),
             a["v"],
+            a["omega"],
             a["broken"],
             a["wall_u"],
             a["flags"],
             a["active"],
             a["tau_r"],
             a["f"],
+            a["torque"],
             self.cap,
             n,
         ]
@@ -655,7 +676,7 @@ class DEMEngine:
             return
         inv = np.empty(n, np.int64)
         inv[new] = np.arange(n)
-        for key in ("x", "v", "f", "x_ref", "radius", "inv_mass", "weight", "material", "broken", "wall_mask", "rid"):
+        for key in self._PER_PARTICLE:
             a[key].assign(a[key].numpy()[new])
         cnt = a["nbr_count"].numpy()
         nbr = self._slots("nbr")[:, new]
@@ -798,7 +819,39 @@ class DEMEngine:
             self._graphs[key] = graph
         return graph
 
-    _BACKUP = ("x", "v", "f", "hist", "bond", "broken", "wall_hist", "wall_p0", "wall_p1", "wall_u", "clock", "slip")
+    _BACKUP = (
+        "x",
+        "v",
+        "f",
+        "omega",
+        "torque",
+        "hist",
+        "bond",
+        "broken",
+        "wall_hist",
+        "wall_p0",
+        "wall_p1",
+        "wall_u",
+        "clock",
+        "slip",
+    )
+    #: Per-particle arrays, moved with their particle by :meth:`reorder`.
+    _PER_PARTICLE = (
+        "x",
+        "v",
+        "f",
+        "omega",
+        "torque",
+        "x_ref",
+        "radius",
+        "inv_mass",
+        "inv_inertia",
+        "weight",
+        "material",
+        "broken",
+        "wall_mask",
+        "rid",
+    )
 
     def set_damping(self, nu: float) -> None:
         """Change the damping coefficient nu [kg/s per metre] from the next step on."""
@@ -887,6 +940,33 @@ class DEMEngine:
         half = vel - 0.5 * self.tau * f / self.inertial_mass[:, None]
         self._a["v"].assign(half.astype(self.np_real))
 
+    def moments_of_inertia(self) -> np.ndarray:
+        """Inertial moments I = M R^2 / 2 of the discs (uniform discs, inertial masses) [kg m^2/m]."""
+        return self._external(0.5 * self.inertial_mass * self.radius_np**2)
+
+    def angular_velocities(self) -> np.ndarray:
+        """Full-step spins omega^n = omega^{n-1/2} + tau/2 T^n / I, counter-clockwise [rad/s]
+        (zero without rotation)."""
+        omega = self._a["omega"].numpy().astype(np.float64)
+        torque = self._a["torque"].numpy().astype(np.float64)
+        inertia = 0.5 * self.inertial_mass * self.radius_np**2
+        return self._external(omega + 0.5 * self.tau * torque / inertia)
+
+    def set_angular_velocities(self, omega: np.ndarray) -> None:
+        """Set the full-step spins (stored as the half step behind the current torques).
+
+        Raises
+        ------
+        DEMError
+            The engine was built without rotation.
+        """
+        if not self.rotation:
+            raise DEMError("the discs do not rotate (built with rotation=False)")
+        omega = np.asarray(omega, np.float64).reshape(self.n)[self.perm]
+        torque = self._a["torque"].numpy().astype(np.float64)
+        inertia = 0.5 * self.inertial_mass * self.radius_np**2
+        self._a["omega"].assign((omega - 0.5 * self.tau * torque / inertia).astype(self.np_real))
+
     def set_positions(self, pos: np.ndarray) -> None:
         """Move the discs (tests); forces are re-evaluated with a rebuild."""
         pos = np.asarray(pos, np.float64).reshape(self.n, 2)[self.perm]
@@ -958,9 +1038,13 @@ class DEMEngine:
         return out
 
     def kinetic_energy(self) -> float:
-        """Kinetic energy 0.5 sum M v^2 with the inertial masses [J/m]."""
+        """Kinetic energy 0.5 sum (M v^2 + I omega^2) with the inertial masses [J/m]."""
         v = self._velocities_internal()
-        return float(0.5 * np.sum(self._external(self.inertial_mass * np.sum(v * v, axis=1))))
+        e = self.inertial_mass * np.sum(v * v, axis=1)
+        if self.rotation:
+            omega = self._a["omega"].numpy().astype(np.float64)
+            e = e + 0.5 * self.inertial_mass * self.radius_np**2 * omega * omega
+        return float(0.5 * np.sum(self._external(e)))
 
     def _contact_state(self) -> dict[str, np.ndarray]:
         """Per-particle contact diagnostics of the current state, in input order (the
@@ -1040,7 +1124,7 @@ class DEMEngine:
         inv = np.empty(self.n, np.int64)
         inv[self.perm] = np.arange(self.n)
         new = inv[perm]  # new internal -> current internal
-        for key in ("radius", "inv_mass", "weight", "material", "rid"):
+        for key in ("radius", "inv_mass", "inv_inertia", "weight", "material", "rid"):
             self._a[key].assign(self._a[key].numpy()[new])
         self.perm = perm.astype(self.perm.dtype)
         self._a["order"].assign(self.perm.astype(np.int32))
@@ -1049,9 +1133,13 @@ class DEMEngine:
         self.inertial_mass = self.inertial_mass[new]
         self.material_np = self.material_np[new]
 
+    @property
+    def _state_keys(self) -> tuple[str, ...]:
+        return self._STATE + (("omega", "torque") if self.rotation else ())
+
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything needed to continue bit-identically (for checkpoints)."""
-        state = {key: self._a[key].numpy().copy() for key in self._STATE}
+        state = {key: self._a[key].numpy().copy() for key in self._state_keys}
         for key in self._SLOT_ARRAYS:  # canonical (cap, n) layout: portable across devices
             state[key] = np.ascontiguousarray(self._slots(key)).ravel()
         state["steps_done"] = np.array(self.steps_done, np.int64)
@@ -1062,7 +1150,9 @@ class DEMEngine:
         """Restore a state from :meth:`get_state`."""
         if "perm" in state and not np.array_equal(np.asarray(state["perm"]), self.perm):
             self._adopt_order(np.asarray(state["perm"]))
-        for key in self._STATE:
+        for key in self._state_keys:
+            if key not in state:
+                raise DEMError(f"checkpoint has no array '{key}' (saved without rotation?)")
             src = np.asarray(state[key])
             if key in self._SLOT_ARRAYS and not self.slot_major:
                 src = np.ascontiguousarray(src.reshape(self.cap, self.n).T).ravel()

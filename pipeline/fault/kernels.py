@@ -341,6 +341,7 @@ def make_kernels(
     slot_major: bool = True,
     single_material: bool = False,
     batched: bool = False,
+    rotation: bool = False,
 ) -> KernelSet:
     """Generate the DEM kernels for one precision and set of switched-on physics.
 
@@ -361,6 +362,10 @@ def make_kernels(
         realization and cell, so realizations never meet), its own boundary segments
         (``rid * n_wall + k``), time step, clock and slip, and whether it is still being
         advanced (``active``). Off: the realization is 0 and ``rid`` is never read.
+    rotation : bool
+        The discs rotate: each has an angular velocity ``omega`` driven by the torque of its
+        tangential contact forces, and the tangential slip at a contact includes the
+        surfaces' rotation. Off (the paper's model): ``omega`` and ``torque`` are never read.
 
     Returns
     -------
@@ -381,6 +386,7 @@ def make_kernels(
     SLOT_MAJOR = bool(slot_major)
     SINGLE_MATERIAL = bool(single_material)
     BATCHED = bool(batched)
+    ROTATION = bool(rotation)
 
     @wp.func
     def slot(i: int, k: int, n: int, cap: int) -> int:
@@ -423,6 +429,9 @@ def make_kernels(
         v: wp.array(dtype=vec),
         f: wp.array(dtype=vec),
         inv_mass: wp.array(dtype=real),
+        omega: wp.array(dtype=real),
+        torque: wp.array(dtype=real),
+        inv_inertia: wp.array(dtype=real),
         x_ref: wp.array(dtype=vec),
         rid: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
@@ -460,6 +469,8 @@ def make_kernels(
             xi = x[i] + vi * tau
             v[i] = vi
             x[i] = xi
+            if ROTATION:
+                omega[i] = omega[i] + torque[i] * (tau * inv_inertia[i])
             d = xi - x_ref[i]
             dd = wp.dot(d, d)
             if dd > real(0.25) * half_skin * half_skin:
@@ -678,12 +689,14 @@ def make_kernels(
         rid: wp.array(dtype=wp.int32),
         n_wall: int,
         v: wp.array(dtype=vec),
+        omega: wp.array(dtype=real),
         broken: wp.array(dtype=wp.int32),
         wall_u: wp.array(dtype=vec),
         flags: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
         tau_r: wp.array(dtype=real),
         f: wp.array(dtype=vec),
+        torque: wp.array(dtype=real),
         cap: int,
         n: int,
     ):
@@ -702,6 +715,10 @@ def make_kernels(
         ri = radius[i]
         mi = material[i]
         fi = vec(real(0.0), real(0.0))
+        ti = real(0.0)  # torque [N m / m], with rotation
+        wi = real(0.0)
+        if ROTATION:
+            wi = omega[i]
         nbroken = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         own = law[pair_index(mi, mi, n_mat)]  # one material: the only row, loaded once
         cnt = nbr_count[i]
@@ -726,11 +743,22 @@ def make_kernels(
                 fi = fi + h * fn
                 if FRICTION:
                     t = perp(h)
-                    inc = wp.dot(vi - v[j], t) * tau
+                    slip_rate = wp.dot(vi - v[j], t)
+                    arm = real(0.0)
+                    if ROTATION:
+                        # the contact point divides the centre line in the ratio of the radii:
+                        # lever arms dist ri / rsum and dist rj / rsum add up to dist, so the
+                        # pair's torques and moments cancel (angular momentum is conserved)
+                        arm = dist * ri / rsum
+                        slip_rate = slip_rate - (wi * arm + omega[j] * (dist - arm))
+                    inc = slip_rate * tau
                     dt = tangential_spring(real(hist[idx]), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
                     stored = wp.float32(dt)
                     hist[idx] = stored
-                    fi = fi + t * tangential_force(pl.k_tan, real(stored))
+                    ft = tangential_force(pl.k_tan, real(stored))
+                    fi = fi + t * ft
+                    if ROTATION:  # lever arm -arm h, force ft t: torque -arm ft (h x t = 1)
+                        ti = ti - arm * ft
             else:
                 if FRICTION:
                     hist[idx] = wp.float32(0.0)
@@ -754,13 +782,19 @@ def make_kernels(
                         if FRICTION:
                             t = perp(h)
                             widx = k * n + i
-                            inc = wp.dot(vi - wall_u[wb + k], t) * tau
+                            slip_rate = wp.dot(vi - wall_u[wb + k], t)
+                            if ROTATION:  # the contact point on the segment, dist from the centre
+                                slip_rate = slip_rate - wi * dist
+                            inc = slip_rate * tau
                             dt = tangential_spring(
                                 real(wall_hist[widx]), inc, wp.abs(fn), pl.k_tan, params.wall_mu_s, params.wall_mu_d
                             )
                             stored = wp.float32(dt)
                             wall_hist[widx] = stored
-                            fi = fi + t * tangential_force(pl.k_tan, real(stored))
+                            ft = tangential_force(pl.k_tan, real(stored))
+                            fi = fi + t * ft
+                            if ROTATION:
+                                ti = ti - dist * ft
                     else:
                         if FRICTION:
                             wall_hist[k * n + i] = wp.float32(0.0)
@@ -769,6 +803,10 @@ def make_kernels(
         if GRAVITY:
             fi = fi - vec(real(0.0), weight[i])
         f[i] = fi
+        if ROTATION:
+            if DAMPING:  # the translational damping rate nu / M on the spin too: I / M = R^2 / 2
+                ti = ti - wi * (params.damping * real(0.5) * ri * ri)
+            torque[i] = ti
 
     @wp.kernel
     def form_bonds(

@@ -130,6 +130,7 @@ properties:
       bond_range_factor: {$ref: "#/$defs/nonnegative", maximum: 10.0, default: 0.05}
       bonds: {type: boolean, default: true}
       friction: {type: boolean, default: true}
+      rotation: {type: boolean, default: false}
       wall_friction: {$ref: "#/$defs/friction", default: 0.3}
   numerics:
     type: object
