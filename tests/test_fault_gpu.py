@@ -20,7 +20,7 @@ from pipeline.fault import driver
 from pipeline.fault.engine import ContactMaterial, DEMEngine
 from pipeline.fault.lattice import lattice_packing
 from pipeline.io import write_dataset
-from tests.test_fault_run import DATA_VARS, THROWS, X0, H, W, small_scene
+from tests.test_fault_run import DATA_VARS, HANGING_WALL_TOLERANCE, THROWS, X0, H, W, small_scene
 
 pytestmark = pytest.mark.gpu
 
@@ -79,7 +79,7 @@ def test_cuda_run_is_deterministic(tmp_path, scene_dict):
     x0, z0 = da["x"].values[0], da["z"].values[0]
     hanging = x0 > X0 + z0 / math.tan(dip) + 15.0
     dz = da["z"].values[-1] - z0
-    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.05)
+    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=HANGING_WALL_TOLERANCE)
     assert da["broken_bonds_total"].values[-1] > 5
     keep = os.environ.get("FAULT_GPU_OUT")  # keep the file to compare with a CPU run elsewhere
     if keep:
@@ -167,6 +167,8 @@ def test_loading_ramp_inside_cuda_graphs_follows_the_formula(fast_graphs):
     from pipeline.fault.boundaries import ramp_slip
     from tests.test_fault_ramp import RATE, lone_disc_engine
 
+    if not wp.is_cpu_available():  # a GPU-only Warp build (no CPU compiler) cannot run the reference
+        pytest.skip("this Warp build cannot compile CPU kernels")
     gpu = lone_disc_engine(ramp_time=0.05, device="cuda", batch=50, fast_graphs=fast_graphs)
     cpu = lone_disc_engine(ramp_time=0.05, device="cpu", batch=50)
     n, ds = gpu.ramp_steps, RATE * gpu.tau

@@ -28,6 +28,11 @@ from pipeline.io import write_dataset
 
 ROOT = Path(__file__).resolve().parent.parent
 W, H, X0, THROWS, K_SOFT = 120.0, 30.0, 45.0, (2.0, 4.0), 7.8e7
+#: How far the hanging wall of the reduced scene may lag its base at the last throw: with the
+#: Coulomb cap reset to the dynamic limit, a crack sliding slowly re-sticks after each reset
+#: (its mean friction lies between mu_d and mu_s), and this 30 m block hangs on the crack
+#: 0.3 m behind the base at 4 m of throw (measured 3.70 m on the CPU, 3.697 m on an H200)
+HANGING_WALL_TOLERANCE = 0.10
 
 
 def small_scene(scene_dict: dict, **numerics) -> dict:
@@ -170,10 +175,7 @@ def test_small_normal_fault_run(case, tmp_path):
     hanging = x0 > trace + 15.0
     footwall = x0 < X0 - 15.0
     assert hanging.sum() > 100 and footwall.sum() > 100
-    # 10 %: with the Coulomb cap reset to the dynamic limit, a crack sliding slowly re-sticks
-    # after each reset (its mean friction lies between mu_d and mu_s), and this 30 m block
-    # hangs on the crack 0.3 m behind the base at 4 m of throw (measured 3.70 m)
-    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=0.10)
+    assert np.mean(dz[hanging]) == pytest.approx(-THROWS[-1], rel=HANGING_WALL_TOLERANCE)
     assert np.abs(np.mean(dz[footwall])) < 0.05 * THROWS[-1]
     broken = ds["broken_bonds"].values[-1] > 0
     assert ds["broken_bonds_total"].values[0] == 0 and ds["broken_bonds_total"].values[-1] > 5

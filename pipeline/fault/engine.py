@@ -813,6 +813,9 @@ class DEMEngine:
     def _graph(self, key: tuple, record) -> object:
         graph = self._graphs.get(key)
         if graph is None:
+            # kernels made after the module was last loaded (a batch's variant) would reload it
+            # at their first launch, inside the capture, where unloading is not permitted
+            wp.load_module(K, device=self.device)
             with wp.ScopedCapture(device=self.device) as capture:
                 record()
             graph = capture.graph
