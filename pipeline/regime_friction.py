@@ -176,7 +176,9 @@ def no_fault_counts(dips: list[list[float | None]], n_throws: int) -> list[int]:
 
 
 #: What every pooled summary of one scene must agree on (the same experiment).
-_SAME_EXPERIMENT = ("friction_dynamic", "pi", "tensile_strength", "particles", "steps", "throws")
+_SAME_EXPERIMENT = ("friction_dynamic", "pi", "tensile_strength", "throws")
+#: Figures of a summary's first run (they differ from packing to packing): kept per summary.
+_FIRST_RUN = ("particles", "steps")
 
 
 def _pool_scene(name: str, parts: list[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
@@ -191,6 +193,10 @@ def _pool_scene(name: str, parts: list[tuple[str, dict[str, Any]]]) -> dict[str,
         raise ConfigError(f"scenes.{name}: seeds {repeated} are in more than one summary (counted once only)")
     n_throws = len(first["throws"])
     out: dict[str, Any] = {key: first[key] for key in _SAME_EXPERIMENT if key in first}
+    for key in _FIRST_RUN:
+        if key in first:
+            out[key] = first[key]
+            out[f"{key}_by_summary"] = [part.get(key) for _, part in parts]
     out["seeds"] = seeds
     if all("dem_wall_time" in part for _, part in parts):
         out["dem_wall_time"] = [t for _, part in parts for t in part["dem_wall_time"]]

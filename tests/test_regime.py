@@ -179,10 +179,14 @@ def test_pooled_summaries_equal_one_summary_of_every_seed(tmp_path):
     other = _summary(weak[3:], strong[3:], overrides={"particles.diameter_min": 7.5})
     with pytest.raises(ConfigError, match="b.json: overrides"):
         pool_summaries([("a.json", first), ("b.json", other)])
-    coarse = _summary(weak[3:], strong[3:])
-    coarse["scenes"]["weak"]["particles"] = 50
-    with pytest.raises(ConfigError, match="b.json: scenes.weak.particles"):
-        pool_summaries([("a.json", first), ("b.json", coarse)])
+    stronger = _summary(weak[3:], strong[3:])
+    stronger["scenes"]["weak"]["friction_dynamic"] = 0.2
+    with pytest.raises(ConfigError, match="b.json: scenes.weak.friction_dynamic"):
+        pool_summaries([("a.json", first), ("b.json", stronger)])
+    other_packings = _summary(weak[3:], strong[3:])
+    other_packings["scenes"]["weak"]["particles"] = 103  # another seed's packing: not refused
+    pooled = pool_summaries([("a.json", first), ("b.json", other_packings)])
+    assert pooled["scenes"]["weak"]["particles_by_summary"] == [100, 103]
 
 
 def test_map_table_summary_and_figure(tmp_path):
