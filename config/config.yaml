@@ -51,6 +51,7 @@ dem:
   bonds: true
   friction: true
   wall_friction: 0.3             # friction of the rigid boundary segments
+  rotation: false                # true: the discs rotate (the paper's do not; README "Rotating discs")
 numerics:
   dt_safety: 0.1                 # C in tau = C * min sqrt(M/K)
   mass_scaling: 1.0              # multiply particle masses (speed for accuracy)
