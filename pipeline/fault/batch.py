@@ -37,22 +37,9 @@ import warp as wp
 from pipeline.fault import kernels as K
 from pipeline.fault.engine import DEMEngine, DEMError
 
-#: particle arrays (internal order) concatenated as they are
-_PARTICLE_KEYS = (
-    "x",
-    "v",
-    "f",
-    "omega",
-    "torque",
-    "x_ref",
-    "radius",
-    "inv_mass",
-    "inv_inertia",
-    "weight",
-    "material",
-    "broken",
-    "wall_mask",
-)
+#: particle arrays (internal order) concatenated as they are: the engine's per-particle arrays
+#: but the realization index, which the batch makes itself
+_PARTICLE_KEYS = tuple(key for key in DEMEngine._PER_PARTICLE if key != "rid")
 #: engine settings every realization of a batch must share (the batch takes them over)
 _SHARED = (
     "precision",
