@@ -790,11 +790,11 @@ class DEMEngine:
             flags[K.FLAG_REBUILD] = flags[K.FLAG_SOFT] = flags[K.FLAG_STALE] = 0
             a["flags"].assign(flags)
         if "backup_x" not in a:
-            for key in self._BACKUP:
+            for key in self._backup_keys:
                 a["backup_" + key] = wp.empty_like(a[key])
 
         def record() -> None:
-            for key in self._BACKUP:
+            for key in self._backup_keys:
                 wp.copy(a["backup_" + key], a[key])
             for _ in range(m):
                 self._launch([integ, forces])
@@ -802,7 +802,7 @@ class DEMEngine:
         wp.capture_launch(self._graph(("fast", m, bool(moving)), record))
         flags = self._flags()
         if flags[K.FLAG_STALE]:
-            for key in self._BACKUP:
+            for key in self._backup_keys:
                 wp.copy(a[key], a["backup_" + key])
             flags[K.FLAG_REBUILD] = flags[K.FLAG_STALE] = flags[K.FLAG_SOFT] = flags[K.FLAG_BAD] = 0
             a["flags"].assign(flags)
@@ -822,22 +822,14 @@ class DEMEngine:
             self._graphs[key] = graph
         return graph
 
-    _BACKUP = (
-        "x",
-        "v",
-        "f",
-        "omega",
-        "torque",
-        "hist",
-        "bond",
-        "broken",
-        "wall_hist",
-        "wall_p0",
-        "wall_p1",
-        "wall_u",
-        "clock",
-        "slip",
-    )
+    #: State arrays a fast batch leaves alone (its lists were rebuilt just before; the flags
+    #: are read and reset around it): the rest of the state is its rollback backup.
+    _FAST_BATCH_UNCHANGED = ("x_ref", "nbr", "nbr_count", "wall_mask", "flags")
+
+    @property
+    def _backup_keys(self) -> tuple[str, ...]:
+        return tuple(key for key in self._state_keys if key not in self._FAST_BATCH_UNCHANGED)
+
     #: Per-particle arrays, moved with their particle by :meth:`reorder`.
     _PER_PARTICLE = (
         "x",
@@ -943,17 +935,20 @@ class DEMEngine:
         half = vel - 0.5 * self.tau * f / self.inertial_mass[:, None]
         self._a["v"].assign(half.astype(self.np_real))
 
+    def _inertia(self) -> np.ndarray:
+        """I = M R^2 / 2 of each disc, internal order (uniform discs, inertial masses)."""
+        return 0.5 * self.inertial_mass * self.radius_np**2
+
     def moments_of_inertia(self) -> np.ndarray:
         """Inertial moments I = M R^2 / 2 of the discs (uniform discs, inertial masses) [kg m^2/m]."""
-        return self._external(0.5 * self.inertial_mass * self.radius_np**2)
+        return self._external(self._inertia())
 
     def angular_velocities(self) -> np.ndarray:
         """Full-step spins omega^n = omega^{n-1/2} + tau/2 T^n / I, counter-clockwise [rad/s]
         (zero without rotation)."""
         omega = self._a["omega"].numpy().astype(np.float64)
         torque = self._a["torque"].numpy().astype(np.float64)
-        inertia = 0.5 * self.inertial_mass * self.radius_np**2
-        return self._external(omega + 0.5 * self.tau * torque / inertia)
+        return self._external(omega + 0.5 * self.tau * torque / self._inertia())
 
     def set_angular_velocities(self, omega: np.ndarray) -> None:
         """Set the full-step spins (stored as the half step behind the current torques).
@@ -967,8 +962,7 @@ class DEMEngine:
             raise DEMError("the discs do not rotate (built with rotation=False)")
         omega = np.asarray(omega, np.float64).reshape(self.n)[self.perm]
         torque = self._a["torque"].numpy().astype(np.float64)
-        inertia = 0.5 * self.inertial_mass * self.radius_np**2
-        self._a["omega"].assign((omega - 0.5 * self.tau * torque / inertia).astype(self.np_real))
+        self._a["omega"].assign((omega - 0.5 * self.tau * torque / self._inertia()).astype(self.np_real))
 
     def set_positions(self, pos: np.ndarray) -> None:
         """Move the discs (tests); forces are re-evaluated with a rebuild."""
@@ -1046,7 +1040,7 @@ class DEMEngine:
         e = self.inertial_mass * np.sum(v * v, axis=1)
         if self.rotation:
             omega = self._a["omega"].numpy().astype(np.float64)
-            e = e + 0.5 * self.inertial_mass * self.radius_np**2 * omega * omega
+            e = e + self._inertia() * omega * omega
         return float(0.5 * np.sum(self._external(e)))
 
     def _contact_state(self) -> dict[str, np.ndarray]:
@@ -1127,8 +1121,9 @@ class DEMEngine:
         inv = np.empty(self.n, np.int64)
         inv[self.perm] = np.arange(self.n)
         new = inv[perm]  # new internal -> current internal
-        for key in ("radius", "inv_mass", "inv_inertia", "weight", "material", "rid"):
-            self._a[key].assign(self._a[key].numpy()[new])
+        for key in self._PER_PARTICLE:  # the state's own arrays are set from the checkpoint
+            if key not in self._state_keys:
+                self._a[key].assign(self._a[key].numpy()[new])
         self.perm = perm.astype(self.perm.dtype)
         self._a["order"].assign(self.perm.astype(np.int32))
         self.radius_np = self.radius_np[new]
