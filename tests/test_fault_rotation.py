@@ -145,3 +145,14 @@ def test_rotating_run_resumes_from_its_state_and_reorders_bit_for_bit():
     assert np.array_equal(plain.angular_velocities(), fresh.angular_velocities())
     with pytest.raises(DEMError, match="no array 'omega'"):
         fresh.set_state({k: v for k, v in state.items() if k != "omega"})
+
+
+def test_kinetic_energy_counts_translation_and_spin_at_the_same_step():
+    """The rotational part uses the full-step spins, as the translational the full-step
+    velocities: KE = 0.5 sum (M v^2 + I omega^2) of the public velocities and spins."""
+    eng = cloud(rotation=True)
+    eng.run(300)  # torques are non-zero: the half-step spin differs from the full step
+    mass = RHO * math.pi * eng.radius_np[np.argsort(eng.perm)] ** 2
+    v, omega = eng.velocities(), eng.angular_velocities()
+    expected = 0.5 * (np.sum(mass * np.sum(v * v, axis=1)) + np.sum(eng.moments_of_inertia() * omega**2))
+    assert eng.kinetic_energy() == pytest.approx(expected, rel=1e-12)

@@ -943,12 +943,15 @@ class DEMEngine:
         """Inertial moments I = M R^2 / 2 of the discs (uniform discs, inertial masses) [kg m^2/m]."""
         return self._external(self._inertia())
 
+    def _spins_internal(self) -> np.ndarray:
+        omega = self._a["omega"].numpy().astype(np.float64)
+        torque = self._a["torque"].numpy().astype(np.float64)
+        return omega + 0.5 * self.tau * torque / self._inertia()
+
     def angular_velocities(self) -> np.ndarray:
         """Full-step spins omega^n = omega^{n-1/2} + tau/2 T^n / I, counter-clockwise [rad/s]
         (zero without rotation)."""
-        omega = self._a["omega"].numpy().astype(np.float64)
-        torque = self._a["torque"].numpy().astype(np.float64)
-        return self._external(omega + 0.5 * self.tau * torque / self._inertia())
+        return self._external(self._spins_internal())
 
     def set_angular_velocities(self, omega: np.ndarray) -> None:
         """Set the full-step spins (stored as the half step behind the current torques).
@@ -1035,11 +1038,12 @@ class DEMEngine:
         return out
 
     def kinetic_energy(self) -> float:
-        """Kinetic energy 0.5 sum (M v^2 + I omega^2) with the inertial masses [J/m]."""
+        """Kinetic energy 0.5 sum (M v^2 + I omega^2) with the inertial masses, both at the
+        full step [J/m]."""
         v = self._velocities_internal()
         e = self.inertial_mass * np.sum(v * v, axis=1)
         if self.rotation:
-            omega = self._a["omega"].numpy().astype(np.float64)
+            omega = self._spins_internal()
             e = e + self._inertia() * omega * omega
         return float(0.5 * np.sum(self._external(e)))
 
