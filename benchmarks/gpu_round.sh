@@ -17,6 +17,10 @@ for what in "$@"; do
     tests) part gpu_tests 240 python3 -m pytest -m gpu tests/test_fault_gpu.py tests/test_fault_batch_gpu.py -q -p no:cacheprovider ;;
     throughput) part dem_throughput 240 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 0 1 ;;
+    profile) part dem_profile 200 python3 benchmarks/dem_kernel_profile.py --device cuda \
+      --particles 1e4 1e5 3e5 1e6 --rebuild-blocks 0 528 ;;
+    blocks) part dem_blocks 240 python3 benchmarks/dem_throughput.py --device cuda \
+      --particles 3e5 1e6 --rebuild-blocks 0 264 528 1056 ;;
     cpu) part dem_cpu 120 python3 benchmarks/dem_throughput.py --device cpu --particles 1e5 ;;
     batch) part dem_batch 200 python3 benchmarks/dem_batch.py --device cuda --batch-sizes 1 4 16 64 256 --fast-graphs 1 ;;
     warp) part warp_example 60 python3 benchmarks/warp_example_dem.py --device cuda \

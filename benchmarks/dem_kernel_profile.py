@@ -1,0 +1,124 @@
+"""Where a DEM step's time goes on a GPU: device time of each kernel, per step.
+
+Builds the throughput benchmark's bonded lattice (benchmarks/dem_throughput.py), settles it,
+then launches the faulting steps one kernel at a time (no CUDA graph) under Warp's activity
+timer (``wp.timing_begin``: CUDA events around every launch) and sums each kernel's device
+time. The rebuild kernels run every step and return at once unless a rebuild is due; their
+launches are split into idle ones and rebuilds (a rebuild is a step whose ``build_lists``
+launch took more than three times the median one). Prints one JSON object per particle
+count::
+
+    python benchmarks/dem_kernel_profile.py --device cuda --particles 1e5 3e5 1e6
+
+Fields: per kernel the launches, total device milliseconds and microseconds per step, for
+the rebuild kernels also the median idle launch and the mean rebuild launch; the sum over
+kernels per step, the wall time per step of the same steps captured in a CUDA graph (what the
+engine runs), and the gap between the two (launch and scheduling cost the kernel times do
+not show).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import warp as wp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from dem_throughput import build  # noqa: E402
+
+REBUILD_KERNELS = ("clear", "bin", "build")
+
+
+def kernel_name(result_name: str) -> str:
+    """The engine's short name of a timed kernel (``forward kernel forces_1a2b`` -> ``forces``)."""
+    name = result_name.removeprefix("forward kernel ")
+    for short, key in (
+        ("integrate", "integrate"),
+        ("clear", "clear_cells"),
+        ("bin", "bin_particles"),
+        ("build", "build_lists"),
+        ("forces", "forces"),
+    ):
+        if key in name:  # a closure's kernel name carries its qualification and hash
+            return short
+    return name
+
+
+def profile(n_target: int, device: str, steps: int, rebuild_blocks: int) -> dict:
+    """Kernel device times of ``steps`` faulting steps of an ``n_target``-disc lattice."""
+    eng = build(n_target, device, rebuild_blocks=rebuild_blocks)
+    eng.run(500, moving=False)
+    eng.form_bonds()
+    eng.run(500, moving=True)  # warm-up (kernels loaded, caches)
+    items = eng._make_launches(moving=True)
+    wp.synchronize_device(eng.device)
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    for _ in range(steps):
+        eng._launch(items)
+    results = wp.timing_end()
+    eng.steps_done += steps
+    launches: dict[str, list[float]] = {}
+    for res in results:
+        launches.setdefault(kernel_name(res.name), []).append(res.elapsed)
+    build_ms = launches.get("build", [])
+    threshold = 3.0 * statistics.median(build_ms) if build_ms else 0.0
+    rebuild_steps = [k for k, ms in enumerate(build_ms) if ms > threshold]
+    kernels = {}
+    for name, ms in launches.items():
+        entry = {"launches": len(ms), "milliseconds": sum(ms), "microseconds_per_step": 1e3 * sum(ms) / steps}
+        if name in REBUILD_KERNELS and len(ms) == steps:
+            busy = set(rebuild_steps)
+            idle = [t for k, t in enumerate(ms) if k not in busy]
+            rebuilt = [t for k, t in enumerate(ms) if k in busy]
+            entry["idle_median_microseconds"] = 1e3 * statistics.median(idle) if idle else 0.0
+            entry["rebuild_mean_microseconds"] = 1e3 * statistics.mean(rebuilt) if rebuilt else 0.0
+        kernels[name] = entry
+    kernel_us = sum(k["microseconds_per_step"] for k in kernels.values())
+    # the same number of steps as the engine runs them: CUDA graphs of eng.batch steps
+    wp.synchronize_device(eng.device)
+    t0 = time.perf_counter()
+    eng.run(steps, moving=True)
+    wp.synchronize_device(eng.device)
+    graph_us = 1e6 * (time.perf_counter() - t0) / steps
+    return {
+        "benchmark": "dem_kernel_profile",
+        "device_name": eng.device.name if eng.device.is_cuda else "cpu",
+        "warp": wp.__version__,
+        "particles": int(eng.n),
+        "steps": steps,
+        "rebuild_blocks": rebuild_blocks,
+        "rebuilds": len(rebuild_steps),
+        "kernels": kernels,
+        "kernel_microseconds_per_step": kernel_us,
+        "graph_microseconds_per_step": graph_us,
+        "graph_gap_microseconds_per_step": graph_us - kernel_us,
+        "graph_particle_steps_per_second": eng.n / (graph_us * 1e-6),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Profile each requested particle count; JSON lines on stdout."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cuda")
+    parser.add_argument("--particles", nargs="+", type=float, default=[1e5])
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--rebuild-blocks", type=int, nargs="+", default=[0])
+    args = parser.parse_args(argv)
+    wp.config.quiet = True
+    wp.init()
+    if not wp.get_device(args.device).is_cuda:
+        parser.error("the kernel profile times CUDA activity: pass a CUDA --device")
+    for n in args.particles:
+        for blocks in args.rebuild_blocks:
+            print(json.dumps(profile(int(n), args.device, args.steps, blocks)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
