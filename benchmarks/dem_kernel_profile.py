@@ -44,23 +44,23 @@ def kernel_name(result_name: str) -> str:
         ("bin", "bin_particles"),
         ("build", "build_lists"),
         ("forces", "forces"),
+        ("step", "step"),  # fused: forces, then the next kick-drift
     ):
         if key in name:  # a closure's kernel name carries its qualification and hash
             return short
     return name
 
 
-def profile(n_target: int, device: str, steps: int, rebuild_blocks: int) -> dict:
+def profile(n_target: int, device: str, steps: int, rebuild_blocks: int, fused: bool = True) -> dict:
     """Kernel device times of ``steps`` faulting steps of an ``n_target``-disc lattice."""
-    eng = build(n_target, device, rebuild_blocks=rebuild_blocks)
+    eng = build(n_target, device, rebuild_blocks=rebuild_blocks, fused_steps=fused)
     eng.run(500, moving=False)
     eng.form_bonds()
     eng.run(500, moving=True)  # warm-up (kernels loaded, caches)
-    items = eng._make_launches(moving=True)
+    plan = eng._plan(True, eng.fused_steps)  # the engine's own launches, one by one
     wp.synchronize_device(eng.device)
     wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    for _ in range(steps):
-        eng._launch(items)
+    eng._steps(plan, steps, eng._always)
     results = wp.timing_end()
     eng.steps_done += steps
     launches: dict[str, list[float]] = {}
@@ -93,6 +93,7 @@ def profile(n_target: int, device: str, steps: int, rebuild_blocks: int) -> dict
         "particles": int(eng.n),
         "steps": steps,
         "rebuild_blocks": rebuild_blocks,
+        "fused_steps": fused,
         "rebuilds": len(rebuild_steps),
         "kernels": kernels,
         "kernel_microseconds_per_step": kernel_us,
@@ -109,14 +110,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--particles", nargs="+", type=float, default=[1e5])
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--rebuild-blocks", type=int, nargs="+", default=[0])
+    parser.add_argument(
+        "--fused", type=int, nargs="+", default=[1], help="1: fused steps (the default); 0: separate kernels"
+    )
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
     if not wp.get_device(args.device).is_cuda:
         parser.error("the kernel profile times CUDA activity: pass a CUDA --device")
     for n in args.particles:
-        for blocks in args.rebuild_blocks:
-            print(json.dumps(profile(int(n), args.device, args.steps, blocks)), flush=True)
+        for fused in args.fused:
+            for blocks in args.rebuild_blocks:
+                print(json.dumps(profile(int(n), args.device, args.steps, blocks, bool(fused))), flush=True)
     return 0
 
 

@@ -17,7 +17,7 @@ write per particle, neighbours' data counted once), measured copy bandwidth of t
 SHA-256 of the final state; on a CPU also the seconds per step of each kernel group
 (``cpu_kernel_seconds_per_step``: integrate, rebuild, forces) over as many further steps.
 After each particle count a summary line says whether all
-variants (fast graphs on/off, reordering on/off, block sizes) ended in the bitwise same
+variants (fused steps on/off, fast graphs on/off, reordering on/off, block sizes) ended in the bitwise same
 state, as they must.
 """
 
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import itertools
 import json
 import math
 import sys
@@ -88,6 +89,7 @@ def build(
     block_dim: int = 256,
     rebuild_blocks: int = 0,
     fast_graphs: bool = False,
+    fused_steps: bool = True,
 ) -> DEMEngine:
     """A bonded lattice of about ``n_target`` discs in a 4:1 box with fault boundaries."""
     cell = 2 * math.sqrt(3.0) * radius * radius
@@ -121,6 +123,7 @@ def build(
         block_dim=block_dim,
         rebuild_blocks=rebuild_blocks,
         fast_graphs=fast_graphs,
+        fused_steps=fused_steps,
     )
     return eng
 
@@ -128,8 +131,12 @@ def build(
 def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> float:
     """Estimated DRAM bytes per particle and step (see module docstring)."""
     v2 = 2 * real_bytes
-    integrate = 3 * v2 + real_bytes + v2 + 2 * v2  # read x v f inv_mass x_ref, write x v
-    own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4 + v2  # x v radius weight material count mask, write f
+    if eng.fused_steps:  # the kick-drift reads x and v in the force pass, and no force is stored
+        integrate = real_bytes + v2 + 2 * v2  # read inv_mass x_ref, write x v
+        own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4  # x v radius weight material count mask
+    else:
+        integrate = 3 * v2 + real_bytes + v2 + 2 * v2  # read x v f inv_mass x_ref, write x v
+        own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4 + v2  # x v radius weight material count mask, write f
     neighbours = 2 * v2 + real_bytes + 4  # x_j v_j r_j mat_j (once per particle)
     per_slot = 4 + 4 + 1 + 4 + 1  # nbr, hist, bond read; hist, bond write
     return integrate + own + neighbours + slots * per_slot
@@ -144,8 +151,16 @@ def bench(
     rebuild_blocks: int = 0,
     fast_graphs: bool = False,
     reorder: bool = False,
+    fused: bool = True,
 ) -> dict:
-    eng = build(n_target, device, block_dim=block_dim, rebuild_blocks=rebuild_blocks, fast_graphs=fast_graphs)
+    eng = build(
+        n_target,
+        device,
+        block_dim=block_dim,
+        rebuild_blocks=rebuild_blocks,
+        fast_graphs=fast_graphs,
+        fused_steps=fused,
+    )
     eng.run(500, moving=False)
     eng.form_bonds()
     is_cuda = eng.device.is_cuda
@@ -188,6 +203,7 @@ def bench(
         "block_dim": block_dim,
         "rebuild_blocks": rebuild_blocks,
         "fast_graphs": bool(fast_graphs),
+        "fused_steps": bool(fused),
         "rollbacks": eng.rollbacks,
         "reorder": bool(reorder),
         "reorder_seconds": reorder_seconds,
@@ -238,6 +254,13 @@ def main(argv: list[str] | None = None) -> int:
         help="1: CUDA graphs without per-step rebuild kernels (rollback if needed); 0: with",
     )
     parser.add_argument(
+        "--fused",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="1: fused steps (forces and the next kick-drift in one kernel, the default); 0: separate kernels",
+    )
+    parser.add_argument(
         "--reorder",
         type=int,
         nargs="+",
@@ -251,15 +274,19 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({"device": args.device, "copy_bandwidth_bytes_per_second": bw, "warp": wp.__version__}))
     for n in args.particles:
         digests: dict[str, list] = {}
-        for fast in args.fast_graphs:
-            for reorder in args.reorder:
-                for block_dim in args.block_dim:
-                    for blocks in args.rebuild_blocks:
-                        res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast), bool(reorder))
-                        digests.setdefault(res["state_sha256"], []).append(
-                            {"fast_graphs": bool(fast), "reorder": bool(reorder), "block_dim": block_dim}
-                        )
-                        print(json.dumps(res), flush=True)
+        variants = itertools.product(args.fused, args.fast_graphs, args.reorder, args.block_dim, args.rebuild_blocks)
+        for fused, fast, reorder, block_dim, blocks in variants:
+            res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast), bool(reorder), bool(fused))
+            digests.setdefault(res["state_sha256"], []).append(
+                {
+                    "fused_steps": bool(fused),
+                    "fast_graphs": bool(fast),
+                    "reorder": bool(reorder),
+                    "block_dim": block_dim,
+                    "rebuild_blocks": blocks,
+                }
+            )
+            print(json.dumps(res), flush=True)
         # every variant ran the same steps from the same start: one final state expected
         summary = {"particles_target": int(n), "variants": sum(len(v) for v in digests.values())}
         summary["all_final_states_bitwise_equal"] = len(digests) == 1

@@ -14,11 +14,13 @@ part() {  # part NAME SECONDS COMMAND...
 for what in "$@"; do
   case $what in
     card) nvidia-smi --query-gpu=name,memory.total,clocks.max.mem --format=csv >"$OUT/card.txt" 2>&1 ;;
-    tests) part gpu_tests 240 python3 -m pytest -m gpu tests/test_fault_gpu.py tests/test_fault_batch_gpu.py -q -p no:cacheprovider ;;
+    tests) part gpu_tests 200 python3 -m pytest -m gpu tests/test_fault_gpu.py tests/test_fault_batch_gpu.py -q -p no:cacheprovider ;;
     throughput) part dem_throughput 240 python3 benchmarks/dem_throughput.py --device cuda \
-      --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 0 1 ;;
+      --particles 1e4 1e5 3e5 1e6 --fused 0 1 --reorder 1 ;;
+    fast) part dem_fast 200 python3 benchmarks/dem_throughput.py --device cuda \
+      --particles 1e4 1e5 3e5 --fast-graphs 0 1 --reorder 0 1 ;;
     profile) part dem_profile 200 python3 benchmarks/dem_kernel_profile.py --device cuda \
-      --particles 1e4 1e5 3e5 1e6 --rebuild-blocks 0 528 ;;
+      --particles 1e5 1e6 --fused 0 1 --rebuild-blocks 0 528 ;;
     blocks) part dem_blocks 240 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 3e5 1e6 --rebuild-blocks 0 264 528 1056 ;;
     cpu) part dem_cpu 120 python3 benchmarks/dem_throughput.py --device cpu --particles 1e5 ;;

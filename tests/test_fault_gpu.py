@@ -182,3 +182,16 @@ def test_loading_ramp_inside_cuda_graphs_follows_the_formula(fast_graphs):
     assert c[-1] > n  # past the end of the ramp
     assert np.allclose(slips, ramp_slip(c, ds, n), rtol=1e-13, atol=1e-18)
     assert np.allclose(gpu._a["wall_u"].numpy(), cpu._a["wall_u"].numpy(), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("fast_graphs", [False, True])
+@pytest.mark.parametrize("rotation", [False, True])
+def test_fused_steps_on_cuda_give_the_bits_of_separate_kernels(fast_graphs, rotation):
+    """The fused step kernel (the default on CUDA) inside CUDA graphs, with and without the
+    rebuild kernels in every step, against the separate kernels on the same card."""
+    from tests.test_fault_fused import faulting_block, run_both
+
+    fused = faulting_block(True, rotation, device="cuda", fast_graphs=fast_graphs)
+    separate = faulting_block(False, rotation, device="cuda")
+    run_both(fused, separate)
+    assert fused.broken_bonds().sum() > 0

@@ -116,6 +116,7 @@ class BatchEngine(DEMEngine):
         self.block_dim = int(e0.block_dim if block_dim is None else block_dim)
         self.rebuild_blocks = int(e0.rebuild_blocks if rebuild_blocks is None else rebuild_blocks)
         self.fast_graphs = bool(e0.fast_graphs if fast_graphs is None else fast_graphs)
+        self.fused_steps = e0.fused_steps
         self.reorder_every = int(e0.reorder_every if reorder_every is None else reorder_every)
         self.reorders = self.rollbacks = self._cooldown = 0
         self.kern = K.make_kernels(

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,6 +70,22 @@ class KernelTimes:
         """Seconds per step of each group (0 before any step)."""
         n = max(self.steps, 1)
         return {"integrate": self.integrate / n, "rebuild": self.rebuild / n, "forces": self.forces / n}
+
+
+@dataclass(frozen=True)
+class _StepPlan:
+    """The launches of a batch of steps (:meth:`DEMEngine._steps`), as zero-argument callables.
+
+    ``rebuild`` and ``forces`` hold one entry per state buffer (one unless fused), ``step`` the
+    fused steps from buffer 0 and from buffer 1 (None: unfused), ``copy_back`` moves buffer 1
+    into buffer 0.
+    """
+
+    integrate: Callable[[], None]
+    rebuild: tuple[list[Callable[[], None]], ...]
+    forces: tuple[Callable[[], None], ...]
+    step: tuple[Callable[[], None], Callable[[], None]] | None
+    copy_back: Callable[[], None]
 
 
 class DEMError(RuntimeError):
@@ -212,6 +228,13 @@ class DEMEngine:
         rolled back and re-run with the rebuild kernels in every step. Forces do not depend
         on when the (complete) lists were rebuilt, so both paths give the same bits.
         Off by default until measured and verified on a GPU (tests/test_fault_gpu.py).
+    fused_steps : bool, optional
+        Evaluate the forces of each step and the kick-drift of the next in one kernel (one
+        pass over the particles instead of two; positions, velocities and segments then
+        alternate between two buffers). The same arithmetic as the separate kernels, so the
+        same bits (tests/test_fault_fused.py); off runs the separate kernels. Default: on
+        on CUDA, where the pass it saves is memory traffic, off on a CPU, where the separate
+        kernels measured faster (benchmarks/dem_throughput.py ``--fused 0 1``).
     variable_damping : bool
         Compile the damping term in even if ``damping`` is 0, so that :meth:`set_damping`
         can change nu between phases (settling with more damping than faulting).
@@ -259,6 +282,7 @@ class DEMEngine:
         block_dim: int = 256,
         rebuild_blocks: int = 0,
         fast_graphs: bool = False,
+        fused_steps: bool | None = None,
         variable_damping: bool = False,
         reorder_every: int = 0,
         rotation: bool = False,
@@ -322,6 +346,7 @@ class DEMEngine:
         self.block_dim = int(block_dim)
         self.rebuild_blocks = int(rebuild_blocks)
         self.fast_graphs = bool(fast_graphs)
+        self.fused_steps = self.device.is_cuda if fused_steps is None else bool(fused_steps)
         self.reorder_every = int(reorder_every)
         self.reorders = 0
         self.rollbacks = 0
@@ -405,7 +430,7 @@ class DEMEngine:
         self._setup_cells(pos, max_slip)
         self._launches: dict[str, wp.Launch] | None = None
         self._graphs: dict[tuple, object] = {}
-        self._cpu_cmds: dict[bool, list] = {}
+        self._cpu_cmds: dict[tuple, _StepPlan] = {}
         self.steps_done = 0
         # first rebuild and force evaluation: F^0 at rest
         self._set_flag(K.FLAG_REBUILD, 1)
@@ -478,55 +503,124 @@ class DEMEngine:
         self._a["cell_items"] = wp.zeros(cells * self.cell_cap, dtype=wp.int32, device=self.device)
 
     # ---------------------------------------------------------------- launches
-    def _make_launches(self, moving: bool) -> list[tuple[str, wp.Kernel, int, list]]:
+    #: arrays the fused steps read from one buffer and write to the other (``key + "_alt"``)
+    _BUFFERED = ("x", "v", "omega", "wall_p0", "wall_p1", "wall_u")
+    #: the rebuild-request flag of a step whose state is in buffer 0 or 1
+    _REBUILD_SLOT = (K.FLAG_REBUILD, K.FLAG_REBUILD_ALT)
+
+    def _buffer(self, b: int) -> dict[str, wp.array]:
+        """The arrays of state buffer b (0: the engine's own, 1: the fused steps' second)."""
+        a = self._a
+        if b == 0:
+            return {key: a[key] for key in self._BUFFERED}
+        for key in self._BUFFERED:
+            alt = a.get(key + "_alt")
+            if alt is None or alt.shape != a[key].shape:
+                a[key + "_alt"] = wp.empty_like(a[key])
+        return {key: a[key + "_alt"] for key in self._BUFFERED}
+
+    def _integrate_launch(self, moving: bool) -> tuple[str, wp.Kernel, int, list]:
+        """The kick-drift of the engine's own buffer, in place from the stored forces."""
         a, k, real = self._a, self.kern, self.kern.real
         n = self.n
-        bnd = self.boundaries
-        step_limit = real(0.1 * float(self.radius_np.min()))
-        integrate = [
-            a["x"],
-            a["v"],
-            a["f"],
-            a["inv_mass"],
-            a["omega"],
-            a["torque"],
-            a["inv_inertia"],
-            a["x_ref"],
-            a["rid"],
-            a["active"],
-            a["tau_r"],
+        return (
+            "integrate",
+            k.integrate,
+            n + self.n_real,
+            [
+                a["x"],
+                a["v"],
+                a["f"],
+                a["inv_mass"],
+                a["omega"],
+                a["torque"],
+                a["inv_inertia"],
+                a["x_ref"],
+                a["rid"],
+                a["active"],
+                a["tau_r"],
+                *self._kick_parameters(moving),
+                a["wall_p0"],
+                a["wall_p1"],
+                a["wall_u"],
+                real(self.boundaries.speed_per_slip),
+                self.n_wall,
+                a["clock"],
+                a["slip"],
+                a["flags"],
+                self._REBUILD_SLOT[0],
+                n,
+            ],
+        )
+
+    def _kick_parameters(self, moving: bool) -> list:
+        """Kick-drift arguments after the time steps: skin, step limit, loading, segments."""
+        a, real = self._a, self.kern.real
+        return [
             real(0.5 * self.skin),
-            step_limit,
+            real(0.1 * float(self.radius_np.min())),
             int(moving),
             a["ds_r"],
             a["ramp_r"],
-            real(bnd.rate),
+            real(self.boundaries.rate),
             a["wall_a0"],
             a["wall_b0"],
             a["wall_a1"],
             a["wall_b1"],
             a["wall_w"],
-            a["wall_p0"],
-            a["wall_p1"],
-            a["wall_u"],
-            real(bnd.speed_per_slip),
-            self.n_wall,
+        ]
+
+    def _step_launch(self, moving: bool, b: int) -> tuple[str, wp.Kernel, int, list]:
+        """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""
+        a, real = self._a, self.kern.real
+        src, dst = self._buffer(b), self._buffer(1 - b)
+        n = self.n
+        args = [
+            *self._contact_inputs(b),
+            src["v"],
+            src["omega"],
+            a["broken"],
+            src["wall_u"],
+            a["flags"],
+            a["active"],
+            a["tau_r"],
+            a["inv_mass"],
+            a["inv_inertia"],
+            a["x_ref"],
+            *self._kick_parameters(moving),
+            real(self.boundaries.speed_per_slip),
             a["clock"],
             a["slip"],
-            a["flags"],
+            dst["x"],
+            dst["v"],
+            dst["omega"],
+            dst["wall_p0"],
+            dst["wall_p1"],
+            dst["wall_u"],
+            self._REBUILD_SLOT[b],
+            self._REBUILD_SLOT[1 - b],
+            self.cap,
             n,
         ]
-        return [("integrate", k.integrate, n + self.n_real, integrate)] + self._rebuild_force_launches()
+        return ("step", self.kern.step, n + self.n_real, args)
 
-    def _rebuild_force_launches(self) -> list[tuple[str, wp.Kernel, int, list]]:
+    def _make_launches(self, moving: bool) -> list[tuple[str, wp.Kernel, int, list]]:
+        """One unfused step on the engine's own buffer: kick-drift, rebuild, forces."""
+        return [self._integrate_launch(moving)] + self._rebuild_force_launches()
+
+    def _rebuild_force_launches(self, b: int = 0) -> list[tuple[str, wp.Kernel, int, list]]:
+        """The three rebuild kernels and the force kernel of a step whose state is in buffer b."""
         a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
+        buf = self._buffer(b)
+        slot = self._REBUILD_SLOT[b]
         n = self.n
         origin = vec(float(self.origin[0]), float(self.origin[1]))
         inv_cell = real(1.0 / self.cell_size)
         cells = [origin, inv_cell, self.ncx, self.ncz, self.cell_cap, a["cell_count"], a["cell_items"]]
         build = [
             a["flags"],
-            a["x"],
+            slot,
+            buf["x"],
             a["radius"],
             real(self.reach),
             *cells,
@@ -540,8 +634,8 @@ class DEMEngine:
             a["s_hist"],
             a["s_bond"],
             a["x_ref"],
-            a["wall_p0"],
-            a["wall_p1"],
+            buf["wall_p0"],
+            buf["wall_p1"],
             a["wall_mask"],
             a["wall_hist"],
             real(self.skin),
@@ -551,33 +645,36 @@ class DEMEngine:
             n,
         ]
         forces = [
-            *self._contact_inputs(),
-            a["v"],
-            a["omega"],
+            *self._contact_inputs(b),
+            buf["v"],
+            buf["omega"],
             a["broken"],
-            a["wall_u"],
+            buf["wall_u"],
             a["flags"],
             a["active"],
             a["tau_r"],
             a["f"],
             a["torque"],
+            slot,
             self.cap,
             n,
         ]
+        binning = [a["flags"], slot, buf["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]
         return [
-            ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], a["cell_count"]]),
-            ("bin", k.bin_particles, n, [a["flags"], a["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]),
+            ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], slot, a["cell_count"]]),
+            ("bin", k.bin_particles, n, binning),
             ("build", k.build_lists, n + self.n_real, build),
             ("forces", k.forces, n, forces),
         ]
 
-    def _contact_inputs(self) -> list:
-        """The leading arguments of the contact kernels (``forces``, ``contact_state``):
-        positions, radii, materials, weights, neighbour slots with their history and bonds,
-        the contact law and the boundary segments' state."""
+    def _contact_inputs(self, b: int = 0) -> list:
+        """The leading arguments of the contact kernels (``forces``, ``step``,
+        ``contact_state``): positions (of buffer b), radii, materials, weights, neighbour slots
+        with their history and bonds, the contact law and the boundary segments' state."""
         a = self._a
+        buf = self._buffer(b)
         return [
-            a["x"],
+            buf["x"],
             a["radius"],
             a["material"],
             a["weight"],
@@ -589,8 +686,8 @@ class DEMEngine:
             self.n_mat,
             self.contact_params,
             a["wall_mask"],
-            a["wall_p0"],
-            a["wall_p1"],
+            buf["wall_p0"],
+            buf["wall_p1"],
             a["wall_flag"],
             a["wall_hist"],
             a["rid"],
@@ -604,6 +701,58 @@ class DEMEngine:
 
     def _rebuild_and_forces(self) -> None:
         self._launch(self._rebuild_force_launches())
+
+    def _copy_back(self) -> None:
+        """Buffer 1 into buffer 0 (a batch that ends in the second buffer)."""
+        for key in self._BUFFERED:
+            wp.copy(self._a[key], self._a[key + "_alt"])
+
+    def _plan(self, moving: bool, fused: bool, record: bool = False) -> _StepPlan:
+        """The launches of a batch as zero-argument callables (recorded commands on a CPU)."""
+
+        def call(item: tuple) -> Callable[[], None]:
+            if record:
+                return wp.launch(item[1], dim=item[2], inputs=item[3], device=self.device, record_cmd=True).launch
+            return lambda: self._launch([item])
+
+        def group(items: list) -> list[Callable[[], None]]:
+            return [call(item) for item in items]
+
+        per_buffer = [self._rebuild_force_launches(b) for b in ((0, 1) if fused else (0,))]
+        return _StepPlan(
+            integrate=call(self._integrate_launch(moving)),
+            rebuild=tuple(group(items[:3]) for items in per_buffer),
+            forces=tuple(call(items[3]) for items in per_buffer),
+            step=tuple(call(self._step_launch(moving, b)) for b in (0, 1)) if fused else None,
+            copy_back=self._copy_back,
+        )
+
+    def _steps(self, plan: _StepPlan, m: int, rebuild: Callable[[list, int], None]) -> None:
+        """m steps of ``plan``: kick-drift, ``rebuild(kernels, flag slot)``, forces, in order;
+        fused, the forces of each step but the last and the next kick-drift are one launch."""
+        buf = 0
+        plan.integrate()
+        rebuild(plan.rebuild[buf], self._REBUILD_SLOT[buf])
+        for _ in range(m - 1):
+            if plan.step is not None:
+                plan.step[buf]()
+                buf = 1 - buf
+            else:
+                plan.forces[0]()
+                plan.integrate()
+            rebuild(plan.rebuild[buf], self._REBUILD_SLOT[buf])
+        plan.forces[buf]()
+        if buf == 1:
+            plan.copy_back()
+
+    @staticmethod
+    def _always(kernels: list, slot: int) -> None:
+        for launch in kernels:
+            launch()
+
+    @staticmethod
+    def _never(kernels: list, slot: int) -> None:
+        return None
 
     # ------------------------------------------------------------------ flags
     def _flags(self) -> np.ndarray:
@@ -702,60 +851,66 @@ class DEMEngine:
         self._a[name].assign(data.astype(self._a[name].numpy().dtype))
 
     def _run_batch(self, m: int, moving: bool) -> None:
-        items = self._make_launches(moving)
+        fused = self.fused_steps and self.kernel_times is None
         if self.device.is_cuda:
             if self.fast_graphs and self._cooldown == 0:
-                self._run_fast(m, moving, items)
+                self._run_fast(m, moving)
             else:
                 self._cooldown = max(self._cooldown - 1, 0)
-                self._run_safe(m, moving, items)
+                self._run_safe(m, moving)
             return
         # CPU: the flag array is host memory; skip the rebuild launches when none is due.
         # Launches are recorded once and replayed (no argument packing per step).
-        cmds = self._cpu_cmds.get(bool(moving))
-        if cmds is None:
-            cmds = [
-                wp.launch(kernel, dim=dim, inputs=args, device=self.device, record_cmd=True)
-                for _name, kernel, dim, args in items
-            ]
-            self._cpu_cmds[bool(moving)] = cmds
+        key = (bool(moving), fused)
+        plan = self._cpu_cmds.get(key)
+        if plan is None:
+            plan = self._cpu_cmds[key] = self._plan(moving, fused, record=True)
         flags = self._a["flags"].numpy()
-        integ, rebuild, forces = cmds[0], cmds[1:4], cmds[4]
         if self.kernel_times is not None:
-            self._run_cpu_timed(m, integ, rebuild, forces, flags)
-            return
-        for _ in range(m):
-            integ.launch()
-            if flags[K.FLAG_REBUILD] != 0:
-                for cmd in rebuild:
-                    cmd.launch()
-            forces.launch()
+            plan = self._timed(plan, flags)
 
-    def _run_cpu_timed(self, m: int, integ, rebuild: list, forces, flags: np.ndarray) -> None:
-        """The CPU steps of :meth:`_run_batch`, each kernel group timed into ``kernel_times``."""
+        def rebuild_if_due(kernels: list, slot: int) -> None:
+            if flags[slot] != 0:
+                for launch in kernels:
+                    launch()
+
+        self._steps(plan, m, rebuild_if_due)
+        if self.kernel_times is not None:
+            self.kernel_times.steps += m
+
+    def _timed(self, plan: _StepPlan, flags: np.ndarray) -> _StepPlan:
+        """An unfused ``plan`` whose kernel groups add their wall time to ``kernel_times``."""
         times = self.kernel_times
         clock = time.perf_counter
-        for _ in range(m):
-            t0 = clock()
-            integ.launch()
-            t1 = clock()
+
+        def timed(launch: Callable[[], None], group: str) -> Callable[[], None]:
+            def run() -> None:
+                t0 = clock()
+                launch()
+                setattr(times, group, getattr(times, group) + clock() - t0)
+
+            return run
+
+        def rebuild() -> None:
             if flags[K.FLAG_REBUILD] != 0:
                 times.rebuilds += 1
-                for cmd in rebuild:
-                    cmd.launch()
-            t2 = clock()
-            forces.launch()
-            t3 = clock()
-            times.integrate += t1 - t0
-            times.rebuild += t2 - t1
-            times.forces += t3 - t2
-        times.steps += m
+                for launch in plan.rebuild[0]:
+                    launch()
+
+        return _StepPlan(
+            integrate=timed(plan.integrate, "integrate"),
+            rebuild=([timed(rebuild, "rebuild")],),
+            forces=(timed(plan.forces[0], "forces"),),
+            step=None,
+            copy_back=plan.copy_back,
+        )
 
     def record_kernel_times(self) -> KernelTimes:
         """Start timing the kernel groups of every later CPU step (``kernel_times``).
 
-        The steps are the same launches, in the same order, so the state is bitwise that of
-        untimed steps; ``kernel_times = None`` stops the timing.
+        The timed steps run the unfused kernels (kick-drift, rebuild, forces) in the same
+        order, which give the same bits as the fused steps (tests/test_fault_fused.py), so the
+        state is bitwise that of untimed steps; ``kernel_times = None`` stops the timing.
 
         Raises
         ------
@@ -767,25 +922,23 @@ class DEMEngine:
         self.kernel_times = KernelTimes()
         return self.kernel_times
 
-    def _run_safe(self, m: int, moving: bool, items: list) -> None:
+    def _run_safe(self, m: int, moving: bool) -> None:
         """A graph of m full steps, the (mostly idle) rebuild kernels in every step."""
 
         def record() -> None:
-            for _ in range(m):
-                self._launch(items)
+            self._steps(self._plan(moving, self.fused_steps), m, self._always)
 
-        wp.capture_launch(self._graph(("safe", m, bool(moving)), record))
+        wp.capture_launch(self._graph(("safe", m, bool(moving), self.fused_steps), record))
 
-    def _run_fast(self, m: int, moving: bool, items: list) -> None:
-        """A graph of m [integrate, forces] steps on lists rebuilt just before; rollback to
-        :meth:`_run_safe` if anything moved more than half the skin within the batch."""
+    def _run_fast(self, m: int, moving: bool) -> None:
+        """A graph of m steps without the rebuild kernels, on lists rebuilt just before;
+        rollback to :meth:`_run_safe` if anything moved more than half the skin within the batch."""
         a = self._a
-        integ, rebuild, forces = items[0], items[1:4], items[4]
         flags = self._flags()
         if flags[K.FLAG_REBUILD] or flags[K.FLAG_SOFT] or flags[K.FLAG_STALE]:
             flags[K.FLAG_REBUILD] = 1
             a["flags"].assign(flags)
-            self._launch(rebuild)
+            self._launch(self._rebuild_force_launches()[:3])
             flags = self._flags()
             flags[K.FLAG_REBUILD] = flags[K.FLAG_SOFT] = flags[K.FLAG_STALE] = 0
             a["flags"].assign(flags)
@@ -796,19 +949,19 @@ class DEMEngine:
         def record() -> None:
             for key in self._backup_keys:
                 wp.copy(a["backup_" + key], a[key])
-            for _ in range(m):
-                self._launch([integ, forces])
+            self._steps(self._plan(moving, self.fused_steps), m, self._never)
 
-        wp.capture_launch(self._graph(("fast", m, bool(moving)), record))
+        wp.capture_launch(self._graph(("fast", m, bool(moving), self.fused_steps), record))
         flags = self._flags()
         if flags[K.FLAG_STALE]:
             for key in self._backup_keys:
                 wp.copy(a[key], a["backup_" + key])
-            flags[K.FLAG_REBUILD] = flags[K.FLAG_STALE] = flags[K.FLAG_SOFT] = flags[K.FLAG_BAD] = 0
+            for slot in (*self._REBUILD_SLOT, K.FLAG_STALE, K.FLAG_SOFT, K.FLAG_BAD):
+                flags[slot] = 0
             a["flags"].assign(flags)
             self.rollbacks += 1
             self._cooldown = 20
-            self._run_safe(m, moving, items)
+            self._run_safe(m, moving)
 
     def _graph(self, key: tuple, record) -> object:
         graph = self._graphs.get(key)

@@ -78,7 +78,15 @@ Layout and conventions
 * ``flags`` (int32): [0] rebuild requested, [1] neighbour slots needed beyond capacity,
   [2] cell slots needed beyond capacity, [3] non-finite or runaway particle (1-based index),
   [4] moved more than half the skin since the last rebuild (kept until the host clears it),
-  [5] moved more than a quarter of the skin (same).
+  [5] moved more than a quarter of the skin (same), [6] rebuild requested in a step whose
+  positions are in the second buffer. The rebuild request of a step is set by its kick-drift,
+  read by its rebuild kernels and cleared by its force kernel; the slot is a launch argument,
+  alternating between [0] and [6] in fused steps, so that the kernel which clears one step's
+  request can set the next one's without a race.
+* Fused steps (``step``): the force evaluation of step n and the kick-drift of step n + 1
+  in one kernel, reading positions, velocities, spins and segments from one buffer and
+  writing the other; the same arithmetic as ``forces`` followed by ``integrate``, so the two
+  give the same bits, with one pass over the particles and no force stored and read back.
 """
 
 import functools
@@ -96,7 +104,8 @@ FLAG_CELL_OVERFLOW = 2
 FLAG_BAD = 3
 FLAG_STALE = 4  # some particle/segment moved > skin/2 since the last rebuild (host resets)
 FLAG_SOFT = 5  # ... moved > skin/4: rebuild at the next batch boundary (host resets)
-N_FLAGS = 6
+FLAG_REBUILD_ALT = 6  # rebuild requested, in the steps that read the second buffer (fused steps)
+N_FLAGS = 7
 
 # wall flag bits: a vertex shared by two segments belongs to one of them only
 WALL_SKIP_START = 1
@@ -326,6 +335,7 @@ class KernelSet:
     bin_particles: wp.Kernel
     build_lists: wp.Kernel
     forces: wp.Kernel
+    step: wp.Kernel
     form_bonds: wp.Kernel
     contact_state: wp.Kernel
     copy_kernel: wp.Kernel
@@ -423,6 +433,95 @@ def make_kernels(
             return bond[idx]
         return wp.int8(BOND_NONE)
 
+    @wp.func
+    def kick_drift(
+        i: int,
+        tau: Any,
+        fi: Any,
+        ti: Any,
+        x_in: wp.array(dtype=vec),
+        v_in: wp.array(dtype=vec),
+        omega_in: wp.array(dtype=real),
+        x_out: wp.array(dtype=vec),
+        v_out: wp.array(dtype=vec),
+        omega_out: wp.array(dtype=real),
+        inv_mass: wp.array(dtype=real),
+        inv_inertia: wp.array(dtype=real),
+        x_ref: wp.array(dtype=vec),
+        half_skin: Any,
+        step_limit: Any,
+        flags: wp.array(dtype=wp.int32),
+        rebuild_slot: int,
+    ):
+        """Kick-drift of particle i with force fi and torque ti (eq. 5, leap-frog form); flags
+        a rebuild in ``rebuild_slot`` once it moved half the skin since the last one."""
+        vi = v_in[i] + fi * (tau * inv_mass[i])
+        xi = x_in[i] + vi * tau
+        v_out[i] = vi
+        x_out[i] = xi
+        if ROTATION:
+            omega_out[i] = omega_in[i] + ti * (tau * inv_inertia[i])
+        d = xi - x_ref[i]
+        dd = wp.dot(d, d)
+        if dd > real(0.25) * half_skin * half_skin:
+            wp.atomic_max(flags, FLAG_SOFT, 1)
+            if dd > half_skin * half_skin:
+                wp.atomic_max(flags, rebuild_slot, 1)
+                wp.atomic_max(flags, FLAG_STALE, 1)
+        step2 = wp.dot(vi, vi) * (tau * tau)
+        if not (step2 <= step_limit * step_limit):  # also catches NaN
+            wp.atomic_max(flags, FLAG_BAD, i + 1)
+
+    @wp.func
+    def advance_clock(
+        r: int,
+        tau: Any,
+        half_skin: Any,
+        moving: int,
+        ds_r: wp.array(dtype=real),
+        ramp_r: wp.array(dtype=real),
+        rate: Any,
+        wall_a0: wp.array(dtype=vec),
+        wall_b0: wp.array(dtype=vec),
+        wall_a1: wp.array(dtype=vec),
+        wall_b1: wp.array(dtype=vec),
+        wall_w: wp.array(dtype=vec),
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_u: wp.array(dtype=vec),
+        wall_bmax: Any,
+        n_wall: int,
+        clock: wp.array(dtype=wp.int64),
+        slip: wp.array(dtype=real),
+        flags: wp.array(dtype=wp.int32),
+        rebuild_slot: int,
+    ):
+        """Realization r's clock and boundary slip one step on (when ``moving``), its segments
+        placed at the new slip; flags a rebuild once a segment moved half the skin."""
+        s = slip[2 * r]
+        u = rate
+        if moving != 0:
+            c = clock[r] + wp.int64(1)
+            clock[r] = c
+            n_ramp = ramp_r[r]
+            s = ramp_slip(real(c), n_ramp, ds_r[r])
+            slip[2 * r] = s
+            if real(c - wp.int64(1)) < n_ramp:  # the material speed of this step's motion
+                u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, ds_r[r])) / tau
+        else:
+            u = real(0.0)
+        for k0 in range(n_wall):
+            k = r * n_wall + k0
+            wall_p0[k] = wall_a0[k] + wall_b0[k] * s
+            wall_p1[k] = wall_a1[k] + wall_b1[k] * s
+            wall_u[k] = wall_w[k] * u
+        wall_move = wp.abs(s - slip[2 * r + 1]) * wall_bmax
+        if wall_move > real(0.5) * half_skin:
+            wp.atomic_max(flags, FLAG_SOFT, 1)
+            if wall_move > half_skin:
+                wp.atomic_max(flags, rebuild_slot, 1)
+                wp.atomic_max(flags, FLAG_STALE, 1)
+
     @wp.kernel
     def integrate(
         x: wp.array(dtype=vec),
@@ -455,65 +554,72 @@ def make_kernels(
         clock: wp.array(dtype=wp.int64),
         slip: wp.array(dtype=real),
         flags: wp.array(dtype=wp.int32),
+        rebuild_slot: int,
         n: int,
     ):
-        # threads 0..n-1: particles; threads n..n+R-1: the clock and segments of realization
-        # i - n. A realization that is not active is left exactly as it is.
+        # threads 0..n-1: particles, in place from the stored forces; threads n..n+R-1: the
+        # clock and segments of realization i - n. A realization that is not active is left
+        # exactly as it is.
         i = wp.tid()
         if i < n:
             r = realization(rid, i)
             if not is_active(live, r):
                 return
-            tau = tau_r[r]
-            vi = v[i] + f[i] * (tau * inv_mass[i])
-            xi = x[i] + vi * tau
-            v[i] = vi
-            x[i] = xi
+            ti = real(0.0)
             if ROTATION:
-                omega[i] = omega[i] + torque[i] * (tau * inv_inertia[i])
-            d = xi - x_ref[i]
-            dd = wp.dot(d, d)
-            if dd > real(0.25) * half_skin * half_skin:
-                wp.atomic_max(flags, FLAG_SOFT, 1)
-                if dd > half_skin * half_skin:
-                    wp.atomic_max(flags, FLAG_REBUILD, 1)
-                    wp.atomic_max(flags, FLAG_STALE, 1)
-            step2 = wp.dot(vi, vi) * (tau * tau)
-            if not (step2 <= step_limit * step_limit):  # also catches NaN
-                wp.atomic_max(flags, FLAG_BAD, i + 1)
+                ti = torque[i]
+            kick_drift(
+                i,
+                tau_r[r],
+                f[i],
+                ti,
+                x,
+                v,
+                omega,
+                x,
+                v,
+                omega,
+                inv_mass,
+                inv_inertia,
+                x_ref,
+                half_skin,
+                step_limit,
+                flags,
+                rebuild_slot,
+            )
         else:
-            # one extra thread per realization advances its clock and moves its segments
             r = i - n
             if not is_active(live, r):
                 return
-            s = slip[2 * r]
-            u = rate
-            if moving != 0:
-                c = clock[r] + wp.int64(1)
-                clock[r] = c
-                n_ramp = ramp_r[r]
-                s = ramp_slip(real(c), n_ramp, ds_r[r])
-                slip[2 * r] = s
-                if real(c - wp.int64(1)) < n_ramp:  # the material speed of this step's motion
-                    u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, ds_r[r])) / tau_r[r]
-            else:
-                u = real(0.0)
-            for k0 in range(n_wall):
-                k = r * n_wall + k0
-                wall_p0[k] = wall_a0[k] + wall_b0[k] * s
-                wall_p1[k] = wall_a1[k] + wall_b1[k] * s
-                wall_u[k] = wall_w[k] * u
-            wall_move = wp.abs(s - slip[2 * r + 1]) * wall_bmax
-            if wall_move > real(0.5) * half_skin:
-                wp.atomic_max(flags, FLAG_SOFT, 1)
-                if wall_move > half_skin:
-                    wp.atomic_max(flags, FLAG_REBUILD, 1)
-                    wp.atomic_max(flags, FLAG_STALE, 1)
+            advance_clock(
+                r,
+                tau_r[r],
+                half_skin,
+                moving,
+                ds_r,
+                ramp_r,
+                rate,
+                wall_a0,
+                wall_b0,
+                wall_a1,
+                wall_b1,
+                wall_w,
+                wall_p0,
+                wall_p1,
+                wall_u,
+                wall_bmax,
+                n_wall,
+                clock,
+                slip,
+                flags,
+                rebuild_slot,
+            )
 
     @wp.kernel
-    def clear_cells(flags: wp.array(dtype=wp.int32), cell_count: wp.array(dtype=wp.int32)):
+    def clear_cells(flags: wp.array(dtype=wp.int32), rebuild_slot: int, cell_count: wp.array(dtype=wp.int32)):
+        # the rebuild kernels read the flag of their step's slot (see :func:`make_kernels`)
         c = wp.tid()
-        if flags[FLAG_REBUILD] != 0:
+        if flags[rebuild_slot] != 0:
             cell_count[c] = 0
 
     @wp.func
@@ -525,6 +631,7 @@ def make_kernels(
     @wp.kernel
     def bin_particles(
         flags: wp.array(dtype=wp.int32),
+        rebuild_slot: int,
         x: wp.array(dtype=vec),
         rid: wp.array(dtype=wp.int32),
         origin: vec,
@@ -536,7 +643,7 @@ def make_kernels(
         cell_items: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
-        if flags[FLAG_REBUILD] != 0:  # no early return: safe in grid-stride launches
+        if flags[rebuild_slot] != 0:  # no early return: safe in grid-stride launches
             c = cell_of(x[i], origin, inv_cell, ncx, ncz)
             cell = (realization(rid, i) * ncz + c[1]) * ncx + c[0]
             slot = wp.atomic_add(cell_count, cell, 1)
@@ -548,6 +655,7 @@ def make_kernels(
     @wp.kernel
     def build_lists(
         flags: wp.array(dtype=wp.int32),
+        rebuild_slot: int,
         x: wp.array(dtype=vec),
         radius: wp.array(dtype=real),
         reach: real,
@@ -580,7 +688,7 @@ def make_kernels(
     ):
         # threads 0..n-1: particles; n..n+R-1: realization i - n records its slip
         i = wp.tid()
-        rebuild = flags[FLAG_REBUILD] != 0
+        rebuild = flags[rebuild_slot] != 0
         if rebuild and i >= n:
             r = i - n
             slip[2 * r + 1] = slip[2 * r]
@@ -666,10 +774,11 @@ def make_kernels(
                     wall_hist[k * n + i] = wp.float32(0.0)
             wall_mask[i] = mask
 
-    # the contact kernels (forces, contact_state) take the same leading arguments, the
-    # contact state (the engine's ``_contact_inputs``), then their own
-    @wp.kernel
-    def forces(
+    @wp.func
+    def contact_forces(
+        i: int,
+        r: int,
+        tau: Any,
         x: wp.array(dtype=vec),
         radius: wp.array(dtype=real),
         material: wp.array(dtype=wp.int32),
@@ -686,29 +795,16 @@ def make_kernels(
         wall_p1: wp.array(dtype=vec),
         wall_flag: wp.array(dtype=wp.int32),
         wall_hist: wp.array(dtype=wp.float32),
-        rid: wp.array(dtype=wp.int32),
         n_wall: int,
         v: wp.array(dtype=vec),
         omega: wp.array(dtype=real),
         broken: wp.array(dtype=wp.int32),
         wall_u: wp.array(dtype=vec),
-        flags: wp.array(dtype=wp.int32),
-        live: wp.array(dtype=wp.int32),
-        tau_r: wp.array(dtype=real),
-        f: wp.array(dtype=vec),
-        torque: wp.array(dtype=real),
         cap: int,
         n: int,
     ):
-        i = wp.tid()
-        if i == 0:  # nothing in this kernel reads the flag
-            flags[FLAG_REBUILD] = 0
-        r = realization(rid, i)
-        if not is_active(live, r):
-            return  # a realization at rest in a batch: its state stays exactly as it is
-        tau = params.tau
-        if BATCHED:
-            tau = tau_r[r]
+        """The contact force and torque on particle i of realization r (eqs. 1-4: pairs, then
+        segments, then damping and gravity), updating its contact history and bonds."""
         wb = r * n_wall
         xi = x[i]
         vi = v[i]
@@ -802,11 +898,241 @@ def make_kernels(
             fi = fi - vi * params.damping
         if GRAVITY:
             fi = fi - vec(real(0.0), weight[i])
-        f[i] = fi
         if ROTATION:
             if DAMPING:  # the translational damping rate nu / M on the spin too: I / M = R^2 / 2
                 ti = ti - wi * (params.damping * real(0.5) * ri * ri)
+        return fi, ti
+
+    # the contact kernels (forces, step, contact_state) take the same leading arguments, the
+    # contact state (the engine's ``_contact_inputs``), then their own
+    @wp.kernel
+    def forces(
+        x: wp.array(dtype=vec),
+        radius: wp.array(dtype=real),
+        material: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=real),
+        nbr: wp.array(dtype=wp.int32),
+        nbr_count: wp.array(dtype=wp.int32),
+        hist: wp.array(dtype=wp.float32),
+        bond: wp.array(dtype=wp.int8),
+        law: wp.array(dtype=law_t),
+        n_mat: int,
+        params: params_t,
+        wall_mask: wp.array(dtype=wp.int32),
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_flag: wp.array(dtype=wp.int32),
+        wall_hist: wp.array(dtype=wp.float32),
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
+        v: wp.array(dtype=vec),
+        omega: wp.array(dtype=real),
+        broken: wp.array(dtype=wp.int32),
+        wall_u: wp.array(dtype=vec),
+        flags: wp.array(dtype=wp.int32),
+        live: wp.array(dtype=wp.int32),
+        tau_r: wp.array(dtype=real),
+        f: wp.array(dtype=vec),
+        torque: wp.array(dtype=real),
+        rebuild_slot: int,
+        cap: int,
+        n: int,
+    ):
+        i = wp.tid()
+        if i == 0:  # the step's rebuild is done: its flag is cleared (nothing here reads it)
+            flags[rebuild_slot] = 0
+        r = realization(rid, i)
+        if not is_active(live, r):
+            return  # a realization at rest in a batch: its state stays exactly as it is
+        tau = params.tau
+        if BATCHED:
+            tau = tau_r[r]
+        fi, ti = contact_forces(
+            i,
+            r,
+            tau,
+            x,
+            radius,
+            material,
+            weight,
+            nbr,
+            nbr_count,
+            hist,
+            bond,
+            law,
+            n_mat,
+            params,
+            wall_mask,
+            wall_p0,
+            wall_p1,
+            wall_flag,
+            wall_hist,
+            n_wall,
+            v,
+            omega,
+            broken,
+            wall_u,
+            cap,
+            n,
+        )
+        f[i] = fi
+        if ROTATION:
             torque[i] = ti
+
+    @wp.kernel
+    def step(
+        x: wp.array(dtype=vec),
+        radius: wp.array(dtype=real),
+        material: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=real),
+        nbr: wp.array(dtype=wp.int32),
+        nbr_count: wp.array(dtype=wp.int32),
+        hist: wp.array(dtype=wp.float32),
+        bond: wp.array(dtype=wp.int8),
+        law: wp.array(dtype=law_t),
+        n_mat: int,
+        params: params_t,
+        wall_mask: wp.array(dtype=wp.int32),
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_flag: wp.array(dtype=wp.int32),
+        wall_hist: wp.array(dtype=wp.float32),
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
+        v: wp.array(dtype=vec),
+        omega: wp.array(dtype=real),
+        broken: wp.array(dtype=wp.int32),
+        wall_u: wp.array(dtype=vec),
+        flags: wp.array(dtype=wp.int32),
+        live: wp.array(dtype=wp.int32),
+        tau_r: wp.array(dtype=real),
+        inv_mass: wp.array(dtype=real),
+        inv_inertia: wp.array(dtype=real),
+        x_ref: wp.array(dtype=vec),
+        half_skin: real,
+        step_limit: real,
+        moving: int,
+        ds_r: wp.array(dtype=real),
+        ramp_r: wp.array(dtype=real),
+        rate: real,
+        wall_a0: wp.array(dtype=vec),
+        wall_b0: wp.array(dtype=vec),
+        wall_a1: wp.array(dtype=vec),
+        wall_b1: wp.array(dtype=vec),
+        wall_w: wp.array(dtype=vec),
+        wall_bmax: real,
+        clock: wp.array(dtype=wp.int64),
+        slip: wp.array(dtype=real),
+        x_out: wp.array(dtype=vec),
+        v_out: wp.array(dtype=vec),
+        omega_out: wp.array(dtype=real),
+        wall_p0_out: wp.array(dtype=vec),
+        wall_p1_out: wp.array(dtype=vec),
+        wall_u_out: wp.array(dtype=vec),
+        read_slot: int,
+        write_slot: int,
+        cap: int,
+        n: int,
+    ):
+        # the forces of one step and the kick-drift of the next, in one pass: the same
+        # arithmetic as ``forces`` then ``integrate`` (bit for bit), without storing the force
+        # and reading it back. Positions, velocities, spins and segments are read from one
+        # buffer and written to the other (every thread reads its neighbours' old values);
+        # the next step's rebuild flag goes to ``write_slot``. Threads n..n+R-1 advance the
+        # realizations' clocks. A realization that is not active is copied unchanged.
+        i = wp.tid()
+        if i < n:
+            if i == 0:  # this step's rebuild is done
+                flags[read_slot] = 0
+            r = realization(rid, i)
+            if not is_active(live, r):
+                x_out[i] = x[i]
+                v_out[i] = v[i]
+                if ROTATION:
+                    omega_out[i] = omega[i]
+                return
+            tau = params.tau
+            if BATCHED:
+                tau = tau_r[r]
+            fi, ti = contact_forces(
+                i,
+                r,
+                tau,
+                x,
+                radius,
+                material,
+                weight,
+                nbr,
+                nbr_count,
+                hist,
+                bond,
+                law,
+                n_mat,
+                params,
+                wall_mask,
+                wall_p0,
+                wall_p1,
+                wall_flag,
+                wall_hist,
+                n_wall,
+                v,
+                omega,
+                broken,
+                wall_u,
+                cap,
+                n,
+            )
+            kick_drift(
+                i,
+                tau_r[r],
+                fi,
+                ti,
+                x,
+                v,
+                omega,
+                x_out,
+                v_out,
+                omega_out,
+                inv_mass,
+                inv_inertia,
+                x_ref,
+                half_skin,
+                step_limit,
+                flags,
+                write_slot,
+            )
+        else:
+            r = i - n
+            if not is_active(live, r):
+                for k0 in range(n_wall):
+                    k = r * n_wall + k0
+                    wall_p0_out[k] = wall_p0[k]
+                    wall_p1_out[k] = wall_p1[k]
+                    wall_u_out[k] = wall_u[k]
+                return
+            advance_clock(
+                r,
+                tau_r[r],
+                half_skin,
+                moving,
+                ds_r,
+                ramp_r,
+                rate,
+                wall_a0,
+                wall_b0,
+                wall_a1,
+                wall_b1,
+                wall_w,
+                wall_p0_out,
+                wall_p1_out,
+                wall_u_out,
+                wall_bmax,
+                n_wall,
+                clock,
+                slip,
+                flags,
+                write_slot,
+            )
 
     @wp.kernel
     def form_bonds(
@@ -931,6 +1257,7 @@ def make_kernels(
         bin_particles=bin_particles,
         build_lists=build_lists,
         forces=forces,
+        step=step,
         form_bonds=form_bonds,
         contact_state=contact_state,
         copy_kernel=copy_kernel,

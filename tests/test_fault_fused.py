@@ -1,0 +1,127 @@
+"""Fused steps (the forces of one step and the kick-drift of the next in one kernel) give the
+bits of the separate kernels.
+
+docs/design.md §4.1: the ``step`` kernel reads positions, velocities, spins and segments
+from one buffer and writes the other; the rebuild request alternates between two flag slots.
+Every test runs the same assembly fused and unfused and compares the whole state, bit for
+bit, over batches that end in either buffer, with neighbour rebuilds in both.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.fault import kernels as K
+from pipeline.fault.batch import BatchEngine
+from pipeline.fault.boundaries import fault_boundaries
+from pipeline.fault.engine import ContactMaterial, DEMEngine
+from pipeline.fault.lattice import hex_lattice
+
+R, RHO, K_SOFT = 1.0, 2500.0, 7.8e7  # soft: bonds break, discs slide and rebuilds are frequent
+WIDTH, HEIGHT = 24.0, 10.0
+
+
+def faulting_block(
+    fused: bool,
+    rotation: bool = False,
+    seed: int = 3,
+    batch: int = 37,
+    device: str = "cpu",
+    fast_graphs: bool = False,
+) -> DEMEngine:
+    """A bonded lattice between normal-fault boundaries, shaken so that it breaks and slides."""
+    x, z = hex_lattice(WIDTH, HEIGHT, R)
+    n = x.size
+    rng = np.random.default_rng(seed)
+    radius = R * (1.0 - 0.05 * rng.random(n))
+    eng = DEMEngine(
+        x,
+        z,
+        radius,
+        RHO * math.pi * radius**2,
+        np.zeros(n, np.int32),
+        [ContactMaterial(K_SOFT, K_SOFT, K_SOFT, 0.8, 0.3)],
+        fault_boundaries(WIDTH, HEIGHT, 0.4 * WIDTH, 60.0, "right", "normal", rate=2.0, friction=0.3),
+        gravity=9.81,
+        damping=100.0,
+        bond_range=0.05 * R,
+        skin=0.05 * R,  # a thin skin: a rebuild every few steps
+        max_slip=5.0,
+        batch=batch,
+        fused_steps=fused,
+        rotation=rotation,
+        device=device,
+        fast_graphs=fast_graphs,
+    )
+    eng.form_bonds()
+    eng.set_velocities(rng.normal(0.0, 3.0, size=(n, 2)))
+    return eng
+
+
+def assert_same_state(a: DEMEngine, b: DEMEngine) -> None:
+    sa, sb = a.get_state(), b.get_state()
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        assert np.array_equal(sa[key], sb[key]), key
+
+
+def run_both(fused: DEMEngine, separate: DEMEngine) -> None:
+    """Settle and fault both engines the same steps, then compare their states."""
+    for eng in (fused, separate):
+        eng.run(120, moving=False)  # batches of 37, 37, 37, 9 steps: both buffers at the end
+        eng.run(700, moving=True)
+    assert_same_state(fused, separate)
+
+
+@pytest.mark.parametrize("rotation", [False, True])
+def test_fused_steps_give_the_bits_of_separate_kernels(rotation):
+    fused, separate = faulting_block(True, rotation), faulting_block(False, rotation)
+    run_both(fused, separate)
+    assert fused.broken_bonds().sum() > 0 and fused.slip > 0
+    assert sum(v != 0 for v in fused.contact_history().values()) > 10
+    if rotation:
+        assert np.abs(fused.angular_velocities()).max() > 0
+    # batches of one step (no fused launch at all) and of two (one) continue the same bits
+    for steps, eng_batch in ((1, 1), (2, 2), (5, 2)):
+        for eng in (fused, separate):
+            eng.batch = eng_batch
+            eng.run(steps, moving=True)
+        assert_same_state(fused, separate)
+    assert fused.elastic_energy() == separate.elastic_energy()
+    assert fused.kinetic_energy() == separate.kinetic_energy()
+
+
+def test_fused_steps_rebuild_in_both_buffers_and_clear_both_flags():
+    """With a thin skin the lists are rebuilt in steps of either buffer; between batches both
+    rebuild-request slots are clear, so a checkpoint never carries a request of the second."""
+    eng = faulting_block(True)
+    before = eng._a["x_ref"].numpy().copy()
+    rebuilt = 0
+    for _ in range(20):
+        eng.run(2, moving=True)  # each batch: kick-drift in buffer 0, one fused step into buffer 1
+        flags = eng._flags()
+        assert flags[K.FLAG_REBUILD] == 0 and flags[K.FLAG_REBUILD_ALT] == 0
+        x_ref = eng._a["x_ref"].numpy()
+        rebuilt += not np.array_equal(x_ref, before)
+        before = x_ref.copy()
+    assert rebuilt > 5
+
+
+def test_fused_batch_with_a_frozen_realization_gives_the_bits_of_separate_kernels():
+    """In a batch, the fused kernel copies a frozen realization's state to the other buffer
+    unchanged (its particles and its segments)."""
+    runs = {}
+    for fused in (True, False):
+        engines = [faulting_block(fused, seed=s) for s in (3, 4)]
+        batch = BatchEngine(engines)
+        batch.set_active([True, False])
+        start = batch.realization_state(1)
+        batch.run(300)
+        frozen = batch.realization_state(1)
+        for key in ("x", "v", "wall_p0", "wall_p1", "wall_u", "clock", "slip"):
+            assert np.array_equal(frozen[key], start[key]), key
+        runs[fused] = batch
+    assert_same_state(runs[True], runs[False])
