@@ -14,13 +14,14 @@ Fields: per kernel the launches, total device milliseconds and microseconds per 
 the rebuild kernels also the median idle launch and the mean rebuild launch; the sum over
 kernels per step, the wall time per step of the same steps captured in a CUDA graph (what the
 engine runs), and the gap between the two (launch and scheduling cost the kernel times do
-not show).
+not show). A last line gives each compiled kernel's registers and spill memory per thread.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import statistics
 import sys
 import time
@@ -103,6 +104,46 @@ def profile(n_target: int, device: str, steps: int, rebuild_blocks: int, fused: 
     }
 
 
+def kernel_resources(device: str) -> list[dict]:
+    """Registers and local (spill) memory per thread of each DEM kernel Warp compiled for
+    ``device``, read back from the kernel cache with CuPy (the driver's JIT for PTX, as Warp's
+    own load), and the resident warps per SM (of 64) those registers allow at 256 threads a
+    block. Empty where CuPy is missing."""
+    try:
+        import cupy
+    except ImportError:
+        return []
+    arch = wp.get_device(device).arch
+    rows = []
+    for path in sorted(Path(wp.config.kernel_cache_dir).glob("*kernels*/module_codegen.sm*")):
+        if path.suffix not in (".ptx", ".cubin"):
+            continue
+        names = sorted(set(re.findall(rb"(\w+_cuda_kernel_forward)", path.read_bytes())))
+        try:
+            module = cupy.RawModule(path=str(path))
+        except Exception as exc:  # a module of another architecture
+            rows.append({"module": path.parent.name, "error": str(exc)[:200]})
+            continue
+        for name in names:
+            function = module.get_function(name.decode())
+            regs = cupy.cuda.driver.funcGetAttribute(4, function.ptr)  # CU_FUNC_ATTRIBUTE_NUM_REGS
+            local = cupy.cuda.driver.funcGetAttribute(3, function.ptr)  # ..._LOCAL_SIZE_BYTES
+            # registers are allocated per warp in units of 256 (32 threads x 8)
+            per_warp = -(-regs * 32 // 256) * 256
+            warps = min(64, (65536 // (per_warp * 8)) * 8) if regs else 64
+            rows.append(
+                {
+                    "module": path.parent.name,
+                    "kernel": kernel_name(name.decode()),
+                    "registers": regs,
+                    "local_bytes": local,
+                    "resident_warps_per_sm": warps,
+                    "arch": arch,
+                }
+            )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     """Profile each requested particle count; JSON lines on stdout."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -122,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         for fused in args.fused:
             for blocks in args.rebuild_blocks:
                 print(json.dumps(profile(int(n), args.device, args.steps, blocks, bool(fused))), flush=True)
+    print(json.dumps({"benchmark": "dem_kernel_resources", "kernels": kernel_resources(args.device)}), flush=True)
     return 0
 
 
