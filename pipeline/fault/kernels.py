@@ -778,7 +778,7 @@ def make_kernels(
     def contact_forces(
         i: int,
         r: int,
-        tau: Any,
+        tau_r: wp.array(dtype=real),
         x: wp.array(dtype=vec),
         radius: wp.array(dtype=real),
         material: wp.array(dtype=wp.int32),
@@ -805,6 +805,9 @@ def make_kernels(
     ):
         """The contact force and torque on particle i of realization r (eqs. 1-4: pairs, then
         segments, then damping and gravity), updating its contact history and bonds."""
+        tau = params.tau
+        if BATCHED:
+            tau = tau_r[r]
         wb = r * n_wall
         xi = x[i]
         vi = v[i]
@@ -944,13 +947,10 @@ def make_kernels(
         r = realization(rid, i)
         if not is_active(live, r):
             return  # a realization at rest in a batch: its state stays exactly as it is
-        tau = params.tau
-        if BATCHED:
-            tau = tau_r[r]
         fi, ti = contact_forces(
             i,
             r,
-            tau,
+            tau_r,
             x,
             radius,
             material,
@@ -1051,13 +1051,10 @@ def make_kernels(
                 if ROTATION:
                     omega_out[i] = omega[i]
                 return
-            tau = params.tau
-            if BATCHED:
-                tau = tau_r[r]
             fi, ti = contact_forces(
                 i,
                 r,
-                tau,
+                tau_r,
                 x,
                 radius,
                 material,
