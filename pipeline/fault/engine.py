@@ -599,6 +599,8 @@ class DEMEngine:
             dst["wall_u"],
             self._REBUILD_SLOT[b],
             self._REBUILD_SLOT[1 - b],
+            a["cell_count"],
+            self.ncx * self.ncz * self.n_real,
             self.cap,
             n,
         ]
@@ -656,6 +658,8 @@ class DEMEngine:
             a["f"],
             a["torque"],
             slot,
+            a["cell_count"],
+            self.ncx * self.ncz * self.n_real,
             self.cap,
             n,
         ]
@@ -721,7 +725,9 @@ class DEMEngine:
         per_buffer = [self._rebuild_force_launches(b) for b in ((0, 1) if fused else (0,))]
         return _StepPlan(
             integrate=call(self._integrate_launch(moving)),
-            rebuild=tuple(group(items[:3]) for items in per_buffer),
+            # bin and build: the force kernel before them left the cells empty (``clear`` is
+            # for the rebuilds the host starts, whatever ran before)
+            rebuild=tuple(group(items[1:3]) for items in per_buffer),
             forces=tuple(call(items[3]) for items in per_buffer),
             step=tuple(call(self._step_launch(moving, b)) for b in (0, 1)) if fused else None,
             copy_back=self._copy_back,

@@ -775,6 +775,14 @@ def make_kernels(
             wall_mask[i] = mask
 
     @wp.func
+    def empty_cells(cell_count: wp.array(dtype=wp.int32), n_cells: int, i: int, n: int):
+        """Thread i of n empties its share of the cell counts. The force kernels do it every
+        step, after the step's rebuild (if any) has read the cells, so the next rebuild finds
+        them empty without a kernel of its own to clear them."""
+        for c in range(i, n_cells, n):
+            cell_count[c] = 0
+
+    @wp.func
     def contact_forces(
         i: int,
         r: int,
@@ -938,12 +946,15 @@ def make_kernels(
         f: wp.array(dtype=vec),
         torque: wp.array(dtype=real),
         rebuild_slot: int,
+        cell_count: wp.array(dtype=wp.int32),
+        n_cells: int,
         cap: int,
         n: int,
     ):
         i = wp.tid()
         if i == 0:  # the step's rebuild is done: its flag is cleared (nothing here reads it)
             flags[rebuild_slot] = 0
+        empty_cells(cell_count, n_cells, i, n)
         r = realization(rid, i)
         if not is_active(live, r):
             return  # a realization at rest in a batch: its state stays exactly as it is
@@ -1031,6 +1042,8 @@ def make_kernels(
         wall_u_out: wp.array(dtype=vec),
         read_slot: int,
         write_slot: int,
+        cell_count: wp.array(dtype=wp.int32),
+        n_cells: int,
         cap: int,
         n: int,
     ):
@@ -1044,6 +1057,7 @@ def make_kernels(
         if i < n:
             if i == 0:  # this step's rebuild is done
                 flags[read_slot] = 0
+            empty_cells(cell_count, n_cells, i, n)
             r = realization(rid, i)
             if not is_active(live, r):
                 x_out[i] = x[i]
