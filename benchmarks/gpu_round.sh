@@ -17,6 +17,10 @@ for what in "$@"; do
     tests) part gpu_tests 200 python3 -m pytest -m gpu tests/test_fault_gpu.py tests/test_fault_batch_gpu.py -q -p no:cacheprovider ;;
     throughput) part dem_throughput 240 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --fused 0 1 --reorder 1 ;;
+    # the same throughput runs of an earlier commit (its pipeline/ and benchmarks/ unpacked in
+    # results/baseline by `git archive REV pipeline benchmarks | tar -x -C results/baseline`)
+    baseline) part dem_baseline 200 env -C results/baseline python3 benchmarks/dem_throughput.py --device cuda \
+      --particles 1e4 1e5 3e5 1e6 --reorder 1 ;;
     fast) part dem_fast 200 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 --fast-graphs 0 1 --reorder 0 1 ;;
     profile) part dem_profile 200 python3 benchmarks/dem_kernel_profile.py --device cuda \

@@ -125,3 +125,19 @@ def test_fused_batch_with_a_frozen_realization_gives_the_bits_of_separate_kernel
             assert np.array_equal(frozen[key], start[key]), key
         runs[fused] = batch
     assert_same_state(runs[True], runs[False])
+
+
+def test_a_state_saved_before_the_second_rebuild_slot_resumes_to_the_same_bits():
+    """Checkpoints of the previous layout hold six flags; the seventh (the second buffer's
+    rebuild request) is clear between batches, so such a state continues bit for bit."""
+    eng = faulting_block(True)
+    eng.run(100, moving=True)
+    state = eng.get_state()
+    assert state["flags"].shape == (K.N_FLAGS,) and state["flags"][K.FLAG_REBUILD_ALT] == 0
+    old = dict(state, flags=state["flags"][: K.FLAG_REBUILD_ALT])
+    resumed = [faulting_block(True), faulting_block(True)]
+    resumed[0].set_state(state)
+    resumed[1].set_state(old)
+    for other in resumed:
+        other.run(200, moving=True)
+    assert_same_state(resumed[0], resumed[1])

@@ -1315,6 +1315,10 @@ class DEMEngine:
             if key not in state:
                 raise DEMError(f"checkpoint has no array '{key}' (saved without rotation?)")
             src = np.asarray(state[key])
+            if key == "flags" and src.shape == (K.FLAG_REBUILD_ALT,):
+                # saved before the second rebuild-request slot existed: it is always clear
+                # between batches (the slot is written and cleared within a batch)
+                src = np.append(src, np.int32(0))
             if key in self._SLOT_ARRAYS and not self.slot_major:
                 src = np.ascontiguousarray(src.reshape(self.cap, self.n).T).ravel()
             dst = self._a[key]
