@@ -89,7 +89,7 @@ def build(
     block_dim: int = 256,
     rebuild_blocks: int = 0,
     fast_graphs: bool = False,
-    fused_steps: bool = True,
+    fused_steps: bool | None = None,
 ) -> DEMEngine:
     """A bonded lattice of about ``n_target`` discs in a 4:1 box with fault boundaries."""
     cell = 2 * math.sqrt(3.0) * radius * radius
@@ -151,7 +151,7 @@ def bench(
     rebuild_blocks: int = 0,
     fast_graphs: bool = False,
     reorder: bool = False,
-    fused: bool = True,
+    fused: bool | None = None,
 ) -> dict:
     eng = build(
         n_target,
@@ -203,7 +203,7 @@ def bench(
         "block_dim": block_dim,
         "rebuild_blocks": rebuild_blocks,
         "fast_graphs": bool(fast_graphs),
-        "fused_steps": bool(fused),
+        "fused_steps": eng.fused_steps,
         "rollbacks": eng.rollbacks,
         "reorder": bool(reorder),
         "reorder_seconds": reorder_seconds,
@@ -257,8 +257,9 @@ def main(argv: list[str] | None = None) -> int:
         "--fused",
         type=int,
         nargs="+",
-        default=[1],
-        help="1: fused steps (forces and the next kick-drift in one kernel, the default); 0: separate kernels",
+        default=[None],
+        help="1: fused steps (forces and the next kick-drift in one kernel); 0: separate kernels "
+        "(default: the engine's, fused on CUDA only)",
     )
     parser.add_argument(
         "--reorder",
@@ -276,10 +277,11 @@ def main(argv: list[str] | None = None) -> int:
         digests: dict[str, list] = {}
         variants = itertools.product(args.fused, args.fast_graphs, args.reorder, args.block_dim, args.rebuild_blocks)
         for fused, fast, reorder, block_dim, blocks in variants:
-            res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast), bool(reorder), bool(fused))
+            fused = None if fused is None else bool(fused)
+            res = bench(int(n), args.device, args.steps, bw, block_dim, blocks, bool(fast), bool(reorder), fused)
             digests.setdefault(res["state_sha256"], []).append(
                 {
-                    "fused_steps": bool(fused),
+                    "fused_steps": res["fused_steps"],
                     "fast_graphs": bool(fast),
                     "reorder": bool(reorder),
                     "block_dim": block_dim,
