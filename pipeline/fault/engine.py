@@ -233,8 +233,9 @@ class DEMEngine:
         pass over the particles instead of two; positions, velocities and segments then
         alternate between two buffers). The same arithmetic as the separate kernels, so the
         same bits (tests/test_fault_fused.py); off runs the separate kernels. Default: on
-        on CUDA, where the pass it saves is memory traffic, off on a CPU, where the separate
-        kernels measured faster (benchmarks/dem_throughput.py ``--fused 0 1``).
+        on CUDA, where the pass it saves is memory traffic at no cost in occupancy (README,
+        "On a GPU"), off on a CPU, where the separate kernels measured faster
+        (benchmarks/dem_throughput.py ``--fused 0 1``).
     variable_damping : bool
         Compile the damping term in even if ``damping`` is 0, so that :meth:`set_damping`
         can change nu between phases (settling with more damping than faulting).
