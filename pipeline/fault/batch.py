@@ -197,7 +197,6 @@ class BatchEngine(DEMEngine):
         self.ncx = max(int(np.ceil((hi[0] - lo[0]) / self.cell_size)), 1)
         self.ncz = max(int(np.ceil((hi[1] - lo[1]) / self.cell_size)), 1)
         self._alloc_cells()
-        self._launches = None
         self._graphs = {}
         self._cpu_cmds = {}
         self.steps_done = 0

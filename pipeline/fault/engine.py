@@ -429,7 +429,6 @@ class DEMEngine:
 
         self.contact_params = self._make_contact_params()
         self._setup_cells(pos, max_slip)
-        self._launches: dict[str, wp.Launch] | None = None
         self._graphs: dict[tuple, object] = {}
         self._cpu_cmds: dict[tuple, _StepPlan] = {}
         self.steps_done = 0
@@ -606,10 +605,6 @@ class DEMEngine:
             n,
         ]
         return ("step", self.kern.step, n + self.n_real, args)
-
-    def _make_launches(self, moving: bool) -> list[tuple[str, wp.Kernel, int, list]]:
-        """One unfused step on the engine's own buffer: kick-drift, rebuild, forces."""
-        return [self._integrate_launch(moving)] + self._rebuild_force_launches()
 
     def _rebuild_force_launches(self, b: int = 0) -> list[tuple[str, wp.Kernel, int, list]]:
         """The three rebuild kernels and the force kernel of a step whose state is in buffer b."""
@@ -874,7 +869,7 @@ class DEMEngine:
             plan = self._cpu_cmds[key] = self._plan(moving, fused, record=True)
         flags = self._a["flags"].numpy()
         if self.kernel_times is not None:
-            plan = self._timed(plan, flags)
+            plan = self._timed(plan)
 
         def rebuild_if_due(kernels: list, slot: int) -> None:
             if flags[slot] != 0:
@@ -885,8 +880,9 @@ class DEMEngine:
         if self.kernel_times is not None:
             self.kernel_times.steps += m
 
-    def _timed(self, plan: _StepPlan, flags: np.ndarray) -> _StepPlan:
-        """An unfused ``plan`` whose kernel groups add their wall time to ``kernel_times``."""
+    def _timed(self, plan: _StepPlan) -> _StepPlan:
+        """An unfused ``plan`` whose kernel groups add their wall time to ``kernel_times``
+        (the rebuild group is called only in the steps that need one, so each call counts)."""
         times = self.kernel_times
         clock = time.perf_counter
 
@@ -899,10 +895,9 @@ class DEMEngine:
             return run
 
         def rebuild() -> None:
-            if flags[K.FLAG_REBUILD] != 0:
-                times.rebuilds += 1
-                for launch in plan.rebuild[0]:
-                    launch()
+            times.rebuilds += 1
+            for launch in plan.rebuild[0]:
+                launch()
 
         return _StepPlan(
             integrate=timed(plan.integrate, "integrate"),
