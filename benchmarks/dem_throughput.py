@@ -131,12 +131,10 @@ def build(
 def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> float:
     """Estimated DRAM bytes per particle and step (see module docstring)."""
     v2 = 2 * real_bytes
-    if eng.fused_steps:  # the kick-drift reads x and v in the force pass, and no force is stored
-        integrate = real_bytes + v2 + 2 * v2  # read inv_mass x_ref, write x v
-        own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4  # x v radius weight material count mask
-    else:
-        integrate = 3 * v2 + real_bytes + v2 + 2 * v2  # read x v f inv_mass x_ref, write x v
-        own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4 + v2  # x v radius weight material count mask, write f
+    integrate = real_bytes + v2 + 2 * v2  # read inv_mass x_ref, write x v
+    own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4  # x v radius weight material count mask
+    if not eng.fused_steps:  # separate kernels: the force is written, then read with x and v again
+        integrate += 3 * v2 + v2
     neighbours = 2 * v2 + real_bytes + 4  # x_j v_j r_j mat_j (once per particle)
     per_slot = 4 + 4 + 1 + 4 + 1  # nbr, hist, bond read; hist, bond write
     return integrate + own + neighbours + slots * per_slot
