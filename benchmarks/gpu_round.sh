@@ -22,7 +22,9 @@ for what in "$@"; do
     baseline) part dem_baseline 200 env -C results/baseline python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --reorder 1 ;;
     fast) part dem_fast 150 python3 benchmarks/dem_throughput.py --device cuda \
-      --particles 1e4 3e5 --fast-graphs 0 1 --reorder 1 ;;
+      --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 1 ;;
+    blockdim) part dem_blockdim 150 python3 benchmarks/dem_throughput.py --device cuda \
+      --particles 1e5 3e5 1e6 --block-dim 128 256 --fused 0 1 --reorder 1 ;;
     profile) part dem_profile 200 python3 benchmarks/dem_kernel_profile.py --device cuda \
       --particles 1e5 1e6 --fused 0 1 --rebuild-blocks 0 528 ;;
     blocks) part dem_blocks 240 python3 benchmarks/dem_throughput.py --device cuda \

@@ -188,10 +188,12 @@ def test_loading_ramp_inside_cuda_graphs_follows_the_formula(fast_graphs):
 @pytest.mark.parametrize("rotation", [False, True])
 def test_fused_steps_on_cuda_give_the_bits_of_separate_kernels(fast_graphs, rotation):
     """The fused step kernel (the default on CUDA) inside CUDA graphs, with and without the
-    rebuild kernels in every step, against the separate kernels on the same card."""
+    rebuild kernels in every step, against the separate kernels on the same card in the same
+    graph mode (fast graphs rebuild at other steps than full ones, so their lists and
+    reference positions differ; their positions are compared in the rollback test above)."""
     from tests.test_fault_fused import faulting_block, run_both
 
     fused = faulting_block(True, rotation, device="cuda", fast_graphs=fast_graphs)
-    separate = faulting_block(False, rotation, device="cuda")
+    separate = faulting_block(False, rotation, device="cuda", fast_graphs=fast_graphs)
     run_both(fused, separate)
     assert fused.broken_bonds().sum() > 0
