@@ -45,6 +45,7 @@ def kernel_name(result_name: str) -> str:
         ("bin", "bin_particles"),
         ("build", "build_lists"),
         ("forces", "forces"),
+        ("boundary", "boundary"),  # the segment contacts (and, fused, the next step's clock)
         ("step", "step"),  # fused: forces, then the next kick-drift
     ):
         if key in name:  # a closure's kernel name carries its qualification and hash

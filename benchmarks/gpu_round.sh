@@ -13,13 +13,15 @@ part() {  # part NAME SECONDS COMMAND...
 }
 for what in "$@"; do
   case $what in
-    card) nvidia-smi --query-gpu=name,memory.total,clocks.max.mem --format=csv >"$OUT/card.txt" 2>&1 ;;
+    card) nvidia-smi --query-gpu=name,memory.total,clocks.max.mem --format=csv >>"$OUT/summary.txt" 2>&1 ;;
     tests) part gpu_tests 200 python3 -m pytest -m gpu tests/test_fault_gpu.py tests/test_fault_batch_gpu.py -q -p no:cacheprovider ;;
     throughput) part dem_throughput 240 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --fused 0 1 --reorder 1 ;;
-    # the same throughput runs of an earlier commit (its pipeline/ and benchmarks/ unpacked in
-    # results/baseline by `git archive REV pipeline benchmarks | tar -x -C results/baseline`)
+    # the same throughput runs of earlier commits (their pipeline/ and benchmarks/ unpacked in
+    # results/baseline or results/previous by `git archive REV pipeline benchmarks | tar -x -C DIR`)
     baseline) part dem_baseline 200 env -C results/baseline python3 benchmarks/dem_throughput.py --device cuda \
+      --particles 1e4 1e5 3e5 1e6 --reorder 1 ;;
+    previous) part dem_previous 200 env -C results/previous python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --reorder 1 ;;
     fast) part dem_fast 150 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 1 ;;

@@ -539,7 +539,8 @@ class DEMEngine:
                 a["rid"],
                 a["active"],
                 a["tau_r"],
-                *self._kick_parameters(moving),
+                *self._kick_parameters(),
+                *self._clock_parameters(moving),
                 a["wall_p0"],
                 a["wall_p1"],
                 a["wall_u"],
@@ -553,12 +554,15 @@ class DEMEngine:
             ],
         )
 
-    def _kick_parameters(self, moving: bool) -> list:
-        """Kick-drift arguments after the time steps: skin, step limit, loading, segments."""
+    def _kick_parameters(self) -> list:
+        """Kick-drift arguments after the time steps: the rebuild skin and the step limit."""
+        real = self.kern.real
+        return [real(0.5 * self.skin), real(0.1 * float(self.radius_np.min()))]
+
+    def _clock_parameters(self, moving: bool) -> list:
+        """Clock arguments: whether the boundary moves, the loading and the segments' motion."""
         a, real = self._a, self.kern.real
         return [
-            real(0.5 * self.skin),
-            real(0.1 * float(self.radius_np.min())),
             int(moving),
             a["ds_r"],
             a["ramp_r"],
@@ -570,9 +574,58 @@ class DEMEngine:
             a["wall_w"],
         ]
 
-    def _step_launch(self, moving: bool, b: int) -> tuple[str, wp.Kernel, int, list]:
-        """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""
+    def _wall_forces(self) -> list[wp.array]:
+        """The segments' force and torque on each particle near one, summed by ``boundary``
+        and read by the force kernels in the same step (scratch, not state)."""
+        a = self._a
+        if "wall_f" not in a or a["wall_f"].shape[0] != self.n:
+            a["wall_f"] = wp.zeros(self.n, dtype=self.kern.vec, device=self.device)
+            a["wall_t"] = wp.zeros(self.n, dtype=self.kern.real, device=self.device)
+        return [a["wall_f"], a["wall_t"]]
+
+    def _boundary_launch(self, moving: bool, b: int, advance: bool) -> tuple[str, wp.Kernel, int, list]:
+        """The segment contacts of a step whose state is in buffer b; with ``advance`` (the
+        fused steps) also the clock and segments of the next step, into buffer 1 - b."""
         a, real = self._a, self.kern.real
+        src, dst = self._buffer(b), self._buffer(1 - b)
+        args = [
+            src["x"],
+            a["radius"],
+            a["material"],
+            a["law"],
+            self.n_mat,
+            self.contact_params,
+            a["wall_mask"],
+            src["wall_p0"],
+            src["wall_p1"],
+            a["wall_flag"],
+            a["wall_hist"],
+            src["wall_u"],
+            a["rid"],
+            self.n_wall,
+            src["v"],
+            src["omega"],
+            a["active"],
+            a["tau_r"],
+            *self._wall_forces(),
+            int(advance),
+            self._kick_parameters()[0],
+            *self._clock_parameters(moving),
+            real(self.boundaries.speed_per_slip),
+            a["clock"],
+            a["slip"],
+            dst["wall_p0"],
+            dst["wall_p1"],
+            dst["wall_u"],
+            a["flags"],
+            self._REBUILD_SLOT[1 - b],
+            self.n,
+        ]
+        return ("boundary", self.kern.boundary, self.n + (self.n_real if advance else 0), args)
+
+    def _step_launch(self, b: int) -> tuple[str, wp.Kernel, int, list]:
+        """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""
+        a = self._a
         src, dst = self._buffer(b), self._buffer(1 - b)
         n = self.n
         args = [
@@ -580,23 +633,17 @@ class DEMEngine:
             src["v"],
             src["omega"],
             a["broken"],
-            src["wall_u"],
+            *self._wall_forces(),
             a["flags"],
             a["active"],
             a["tau_r"],
             a["inv_mass"],
             a["inv_inertia"],
             a["x_ref"],
-            *self._kick_parameters(moving),
-            real(self.boundaries.speed_per_slip),
-            a["clock"],
-            a["slip"],
+            *self._kick_parameters(),
             dst["x"],
             dst["v"],
             dst["omega"],
-            dst["wall_p0"],
-            dst["wall_p1"],
-            dst["wall_u"],
             self._REBUILD_SLOT[b],
             self._REBUILD_SLOT[1 - b],
             a["cell_count"],
@@ -604,10 +651,11 @@ class DEMEngine:
             self.cap,
             n,
         ]
-        return ("step", self.kern.step, n + self.n_real, args)
+        return ("step", self.kern.step, n, args)
 
     def _rebuild_force_launches(self, b: int = 0) -> list[tuple[str, wp.Kernel, int, list]]:
-        """The three rebuild kernels and the force kernel of a step whose state is in buffer b."""
+        """The three rebuild kernels, the segment contacts and the force kernel of a step
+        whose state is in buffer b."""
         a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
         buf = self._buffer(b)
         slot = self._REBUILD_SLOT[b]
@@ -647,7 +695,7 @@ class DEMEngine:
             buf["v"],
             buf["omega"],
             a["broken"],
-            buf["wall_u"],
+            *self._wall_forces(),
             a["flags"],
             a["active"],
             a["tau_r"],
@@ -664,6 +712,7 @@ class DEMEngine:
             ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], slot, a["cell_count"]]),
             ("bin", k.bin_particles, n, binning),
             ("build", k.build_lists, n + self.n_real, build),
+            self._boundary_launch(False, b, advance=False),
             ("forces", k.forces, n, forces),
         ]
 
@@ -718,14 +767,26 @@ class DEMEngine:
         def group(items: list) -> list[Callable[[], None]]:
             return [call(item) for item in items]
 
+        def chain(items: list) -> Callable[[], None]:
+            launches = group(items)
+
+            def run() -> None:
+                for launch in launches:
+                    launch()
+
+            return run
+
         per_buffer = [self._rebuild_force_launches(b) for b in ((0, 1) if fused else (0,))]
+        steps = None
+        if fused:
+            steps = tuple(chain([self._boundary_launch(moving, b, advance=True), self._step_launch(b)]) for b in (0, 1))
         return _StepPlan(
             integrate=call(self._integrate_launch(moving)),
             # bin and build: the force kernel before them left the cells empty (``clear`` is
             # for the rebuilds the host starts, whatever ran before)
             rebuild=tuple(group(items[1:3]) for items in per_buffer),
-            forces=tuple(call(items[3]) for items in per_buffer),
-            step=tuple(call(self._step_launch(moving, b)) for b in (0, 1)) if fused else None,
+            forces=tuple(chain(items[3:]) for items in per_buffer),  # boundary, then forces
+            step=steps,
             copy_back=self._copy_back,
         )
 

@@ -335,6 +335,7 @@ class KernelSet:
     bin_particles: wp.Kernel
     build_lists: wp.Kernel
     forces: wp.Kernel
+    boundary: wp.Kernel
     step: wp.Kernel
     form_bonds: wp.Kernel
     contact_state: wp.Kernel
@@ -783,6 +784,62 @@ def make_kernels(
             cell_count[c] = 0
 
     @wp.func
+    def wall_forces(
+        i: int,
+        wb: int,
+        tau: Any,
+        xi: Any,
+        vi: Any,
+        ri: Any,
+        wi: Any,
+        mask: int,
+        pl: Any,
+        params: params_t,
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_flag: wp.array(dtype=wp.int32),
+        wall_hist: wp.array(dtype=wp.float32),
+        wall_u: wp.array(dtype=vec),
+        n: int,
+    ):
+        """The force and torque of the boundary segments (``wb`` the realization's first) on
+        particle i, near the segments of ``mask`` (eqs. 1-4 against a segment moving at
+        ``wall_u``), updating its wall contact history."""
+        fi = vec(real(0.0), real(0.0))
+        ti = real(0.0)
+        best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag, wb)
+        for k in range(32):
+            if (mask >> k) == 0:
+                break
+            if ((mask >> k) & 1) == 1:
+                active, d, dist2 = wall_contact(xi, ri, wall_p0[wb + k], wall_p1[wb + k], wall_flag[wb + k], best)
+                if active:
+                    dist = wp.sqrt(dist2)
+                    h = d * (real(1.0) / dist)
+                    fn = normal_force(pl, ri - dist)
+                    fi = fi + h * fn
+                    if FRICTION:
+                        t = perp(h)
+                        widx = k * n + i
+                        slip_rate = wp.dot(vi - wall_u[wb + k], t)
+                        if ROTATION:  # the contact point on the segment, dist from the centre
+                            slip_rate = slip_rate - wi * dist
+                        inc = slip_rate * tau
+                        dt = tangential_spring(
+                            real(wall_hist[widx]), inc, wp.abs(fn), pl.k_tan, params.wall_mu_s, params.wall_mu_d
+                        )
+                        stored = wp.float32(dt)
+                        wall_hist[widx] = stored
+                        ft = tangential_force(pl.k_tan, real(stored))
+                        fi = fi + t * ft
+                        if ROTATION:
+                            ti = ti - dist * ft
+                else:
+                    if FRICTION:
+                        wall_hist[k * n + i] = wp.float32(0.0)
+        return fi, ti
+
+    @wp.func
     def contact_forces(
         i: int,
         r: int,
@@ -799,24 +856,20 @@ def make_kernels(
         n_mat: int,
         params: params_t,
         wall_mask: wp.array(dtype=wp.int32),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_flag: wp.array(dtype=wp.int32),
-        wall_hist: wp.array(dtype=wp.float32),
-        n_wall: int,
+        wall_f: wp.array(dtype=vec),
+        wall_t: wp.array(dtype=real),
         v: wp.array(dtype=vec),
         omega: wp.array(dtype=real),
         broken: wp.array(dtype=wp.int32),
-        wall_u: wp.array(dtype=vec),
         cap: int,
         n: int,
     ):
         """The contact force and torque on particle i of realization r (eqs. 1-4: pairs, then
-        segments, then damping and gravity), updating its contact history and bonds."""
+        the segments' sum from :func:`wall_forces`, then damping and gravity), updating its
+        contact history and bonds."""
         tau = params.tau
         if BATCHED:
             tau = tau_r[r]
-        wb = r * n_wall
         xi = x[i]
         vi = v[i]
         ri = radius[i]
@@ -872,39 +925,10 @@ def make_kernels(
         if BONDS:
             if nbroken > 0:
                 broken[i] = broken[i] + nbroken
-        mask = wall_mask[i]
-        if mask != 0:
-            pl = own
-            best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag, wb)
-            for k in range(32):
-                if (mask >> k) == 0:
-                    break
-                if ((mask >> k) & 1) == 1:
-                    active, d, dist2 = wall_contact(xi, ri, wall_p0[wb + k], wall_p1[wb + k], wall_flag[wb + k], best)
-                    if active:
-                        dist = wp.sqrt(dist2)
-                        h = d * (real(1.0) / dist)
-                        fn = normal_force(pl, ri - dist)
-                        fi = fi + h * fn
-                        if FRICTION:
-                            t = perp(h)
-                            widx = k * n + i
-                            slip_rate = wp.dot(vi - wall_u[wb + k], t)
-                            if ROTATION:  # the contact point on the segment, dist from the centre
-                                slip_rate = slip_rate - wi * dist
-                            inc = slip_rate * tau
-                            dt = tangential_spring(
-                                real(wall_hist[widx]), inc, wp.abs(fn), pl.k_tan, params.wall_mu_s, params.wall_mu_d
-                            )
-                            stored = wp.float32(dt)
-                            wall_hist[widx] = stored
-                            ft = tangential_force(pl.k_tan, real(stored))
-                            fi = fi + t * ft
-                            if ROTATION:
-                                ti = ti - dist * ft
-                    else:
-                        if FRICTION:
-                            wall_hist[k * n + i] = wp.float32(0.0)
+        if wall_mask[i] != 0:  # near a segment: the boundary kernel's sum of its contacts
+            fi = fi + wall_f[i]
+            if ROTATION:
+                ti = ti + wall_t[i]
         if DAMPING:
             fi = fi - vi * params.damping
         if GRAVITY:
@@ -939,7 +963,8 @@ def make_kernels(
         v: wp.array(dtype=vec),
         omega: wp.array(dtype=real),
         broken: wp.array(dtype=wp.int32),
-        wall_u: wp.array(dtype=vec),
+        wall_f: wp.array(dtype=vec),
+        wall_t: wp.array(dtype=real),
         flags: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
         tau_r: wp.array(dtype=real),
@@ -974,15 +999,11 @@ def make_kernels(
             n_mat,
             params,
             wall_mask,
-            wall_p0,
-            wall_p1,
-            wall_flag,
-            wall_hist,
-            n_wall,
+            wall_f,
+            wall_t,
             v,
             omega,
             broken,
-            wall_u,
             cap,
             n,
         )
@@ -1013,7 +1034,8 @@ def make_kernels(
         v: wp.array(dtype=vec),
         omega: wp.array(dtype=real),
         broken: wp.array(dtype=wp.int32),
-        wall_u: wp.array(dtype=vec),
+        wall_f: wp.array(dtype=vec),
+        wall_t: wp.array(dtype=real),
         flags: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
         tau_r: wp.array(dtype=real),
@@ -1022,6 +1044,102 @@ def make_kernels(
         x_ref: wp.array(dtype=vec),
         half_skin: real,
         step_limit: real,
+        x_out: wp.array(dtype=vec),
+        v_out: wp.array(dtype=vec),
+        omega_out: wp.array(dtype=real),
+        read_slot: int,
+        write_slot: int,
+        cell_count: wp.array(dtype=wp.int32),
+        n_cells: int,
+        cap: int,
+        n: int,
+    ):
+        # the forces of one step and the kick-drift of the next, in one pass: the same
+        # arithmetic as ``forces`` then ``integrate`` (bit for bit), without storing the force
+        # and reading it back. Positions, velocities and spins are read from one buffer and
+        # written to the other (every thread reads its neighbours' old values); the next
+        # step's rebuild flag goes to ``write_slot``. The segments' forces and the clock are
+        # the ``boundary`` kernel's, launched just before. A realization that is not active is
+        # copied unchanged.
+        i = wp.tid()
+        if i == 0:  # this step's rebuild is done
+            flags[read_slot] = 0
+        empty_cells(cell_count, n_cells, i, n)
+        r = realization(rid, i)
+        if not is_active(live, r):
+            x_out[i] = x[i]
+            v_out[i] = v[i]
+            if ROTATION:
+                omega_out[i] = omega[i]
+            return
+        fi, ti = contact_forces(
+            i,
+            r,
+            tau_r,
+            x,
+            radius,
+            material,
+            weight,
+            nbr,
+            nbr_count,
+            hist,
+            bond,
+            law,
+            n_mat,
+            params,
+            wall_mask,
+            wall_f,
+            wall_t,
+            v,
+            omega,
+            broken,
+            cap,
+            n,
+        )
+        kick_drift(
+            i,
+            tau_r[r],
+            fi,
+            ti,
+            x,
+            v,
+            omega,
+            x_out,
+            v_out,
+            omega_out,
+            inv_mass,
+            inv_inertia,
+            x_ref,
+            half_skin,
+            step_limit,
+            flags,
+            write_slot,
+        )
+
+    @wp.kernel
+    def boundary(
+        x: wp.array(dtype=vec),
+        radius: wp.array(dtype=real),
+        material: wp.array(dtype=wp.int32),
+        law: wp.array(dtype=law_t),
+        n_mat: int,
+        params: params_t,
+        wall_mask: wp.array(dtype=wp.int32),
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_flag: wp.array(dtype=wp.int32),
+        wall_hist: wp.array(dtype=wp.float32),
+        wall_u: wp.array(dtype=vec),
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
+        v: wp.array(dtype=vec),
+        omega: wp.array(dtype=real),
+        live: wp.array(dtype=wp.int32),
+        tau_r: wp.array(dtype=real),
+        wall_f: wp.array(dtype=vec),
+        wall_t: wp.array(dtype=real),
+        advance: int,
+        half_skin: real,
         moving: int,
         ds_r: wp.array(dtype=real),
         ramp_r: wp.array(dtype=real),
@@ -1034,85 +1152,55 @@ def make_kernels(
         wall_bmax: real,
         clock: wp.array(dtype=wp.int64),
         slip: wp.array(dtype=real),
-        x_out: wp.array(dtype=vec),
-        v_out: wp.array(dtype=vec),
-        omega_out: wp.array(dtype=real),
         wall_p0_out: wp.array(dtype=vec),
         wall_p1_out: wp.array(dtype=vec),
         wall_u_out: wp.array(dtype=vec),
-        read_slot: int,
+        flags: wp.array(dtype=wp.int32),
         write_slot: int,
-        cell_count: wp.array(dtype=wp.int32),
-        n_cells: int,
-        cap: int,
         n: int,
     ):
-        # the forces of one step and the kick-drift of the next, in one pass: the same
-        # arithmetic as ``forces`` then ``integrate`` (bit for bit), without storing the force
-        # and reading it back. Positions, velocities, spins and segments are read from one
-        # buffer and written to the other (every thread reads its neighbours' old values);
-        # the next step's rebuild flag goes to ``write_slot``. Threads n..n+R-1 advance the
-        # realizations' clocks. A realization that is not active is copied unchanged.
+        # the boundary's part of a step, apart from the pair contacts so that the force
+        # kernels hold fewer registers (more resident warps): threads 0..n-1 sum the segment
+        # contacts of the particles near a segment into wall_f, wall_t (read by ``forces``
+        # or ``step``); with ``advance`` (the fused steps), threads n..n+R-1 move realization
+        # i - n's clock and segments one step on, into the other buffer
         i = wp.tid()
         if i < n:
-            if i == 0:  # this step's rebuild is done
-                flags[read_slot] = 0
-            empty_cells(cell_count, n_cells, i, n)
+            mask = wall_mask[i]
+            if mask == 0:
+                return
             r = realization(rid, i)
             if not is_active(live, r):
-                x_out[i] = x[i]
-                v_out[i] = v[i]
-                if ROTATION:
-                    omega_out[i] = omega[i]
                 return
-            fi, ti = contact_forces(
+            tau = params.tau
+            if BATCHED:
+                tau = tau_r[r]
+            wi = real(0.0)
+            if ROTATION:
+                wi = omega[i]
+            mi = material[i]
+            fw, tw = wall_forces(
                 i,
-                r,
-                tau_r,
-                x,
-                radius,
-                material,
-                weight,
-                nbr,
-                nbr_count,
-                hist,
-                bond,
-                law,
-                n_mat,
+                r * n_wall,
+                tau,
+                x[i],
+                v[i],
+                radius[i],
+                wi,
+                mask,
+                law[pair_index(mi, mi, n_mat)],
                 params,
-                wall_mask,
                 wall_p0,
                 wall_p1,
                 wall_flag,
                 wall_hist,
-                n_wall,
-                v,
-                omega,
-                broken,
                 wall_u,
-                cap,
                 n,
             )
-            kick_drift(
-                i,
-                tau_r[r],
-                fi,
-                ti,
-                x,
-                v,
-                omega,
-                x_out,
-                v_out,
-                omega_out,
-                inv_mass,
-                inv_inertia,
-                x_ref,
-                half_skin,
-                step_limit,
-                flags,
-                write_slot,
-            )
-        else:
+            wall_f[i] = fw
+            if ROTATION:
+                wall_t[i] = tw
+        elif advance != 0:
             r = i - n
             if not is_active(live, r):
                 for k0 in range(n_wall):
@@ -1268,6 +1356,7 @@ def make_kernels(
         bin_particles=bin_particles,
         build_lists=build_lists,
         forces=forces,
+        boundary=boundary,
         step=step,
         form_bonds=form_bonds,
         contact_state=contact_state,
