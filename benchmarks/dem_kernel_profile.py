@@ -127,6 +127,7 @@ def kernel_resources(device: str) -> list[dict]:
             continue
         for name in names:
             function = module.get_function(name.decode())
+            function = getattr(function, "kernel", function)  # CuPy's RawKernel wraps a Function
             regs = cupy.cuda.driver.funcGetAttribute(4, function.ptr)  # CU_FUNC_ATTRIBUTE_NUM_REGS
             local = cupy.cuda.driver.funcGetAttribute(3, function.ptr)  # ..._LOCAL_SIZE_BYTES
             # registers are allocated per warp in units of 256 (32 threads x 8)
