@@ -152,17 +152,3 @@ def test_without_rotation_the_spins_stay_zero_whatever_the_second_buffer_held():
     eng._buffer(1)["omega"].fill_(float("nan"))
     eng.run(37, moving=True)
     assert np.array_equal(eng.angular_velocities(), np.zeros(eng.n))
-
-
-@pytest.mark.parametrize("fused", [False, True])
-def test_the_boundary_kernel_lists_every_particle_near_a_segment_whatever_its_threads(fused):
-    """The segment contacts run over a list of the particles near a segment, made at every
-    rebuild; one thread walking the whole list gives the bits of the default thread count."""
-    one, default = faulting_block(fused), faulting_block(fused)
-    one._wall_threads = 1
-    run_both(one, default)
-    mask = one._a["wall_mask"].numpy()
-    count, items = (arr.numpy() for arr in one._wall_list())
-    assert count[0] == np.count_nonzero(mask) > 10
-    assert np.array_equal(np.sort(items[: count[0]]), np.flatnonzero(mask))
-    assert default._boundary_threads() > 1

@@ -585,34 +585,6 @@ class DEMEngine:
             a["wall_t"] = wp.zeros(self.n, dtype=self.kern.real, device=self.device)
         return [a["wall_f"], a["wall_t"]]
 
-    def _wall_list(self) -> list[wp.array]:
-        """The number and indices of the particles near a segment (a segment bit in
-        ``wall_mask``): made anew at every rebuild and by :meth:`_list_walls`."""
-        a = self._a
-        if "wall_list" not in a or a["wall_list"].shape[0] != self.n:
-            a["wall_count"] = wp.zeros(1, dtype=wp.int32, device=self.device)
-            a["wall_list"] = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        return [a["wall_count"], a["wall_list"]]
-
-    def _list_walls(self) -> None:
-        """List the particles near a segment from the masks alone: the state or the order may
-        have been set on the host since the last rebuild (run before every batch)."""
-        count, items = self._wall_list()
-        count.zero_()
-        wp.launch(self.kern.list_walls, dim=self.n, inputs=[self._a["wall_mask"], count, items], device=self.device)
-
-    #: threads of the boundary kernel's segment contacts (see :meth:`_boundary_threads`)
-    _wall_threads: int | None = None
-
-    def _boundary_threads(self) -> int:
-        """Twice the particles near a segment when first asked (at least 256, at most n):
-        each thread takes every threads-th listed particle, so any later number is handled;
-        the number only sets how many run in parallel."""
-        if self._wall_threads is None:
-            near = int(np.count_nonzero(self._a["wall_mask"].numpy()))
-            self._wall_threads = min(self.n, max(256, 2 * near))
-        return self._wall_threads
-
     def _boundary_launch(self, moving: bool, b: int, advance: bool) -> tuple[str, wp.Kernel, int, list]:
         """The segment contacts of a step whose state is in buffer b; with ``advance`` (the
         fused steps) also the clock and segments of the next step, into buffer 1 - b."""
@@ -638,8 +610,6 @@ class DEMEngine:
             a["active"],
             a["tau_r"],
             *self._wall_forces(),
-            *self._wall_list(),
-            self._boundary_threads(),
             int(advance),
             self._kick_parameters()[0],
             *self._clock_parameters(moving),
@@ -653,7 +623,7 @@ class DEMEngine:
             self._REBUILD_SLOT[1 - b],
             self.n,
         ]
-        return ("boundary", self.kern.boundary, self._boundary_threads() + (self.n_real if advance else 0), args)
+        return ("boundary", self.kern.boundary, self.n + (self.n_real if advance else 0), args)
 
     def _step_launch(self, b: int) -> tuple[str, wp.Kernel, int, list]:
         """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""
@@ -719,7 +689,6 @@ class DEMEngine:
             real(self.skin),
             self.n_wall,
             a["slip"],
-            *self._wall_list(),
             self.cap,
             n,
         ]
@@ -740,16 +709,7 @@ class DEMEngine:
             self.cap,
             n,
         ]
-        binning = [
-            a["flags"],
-            slot,
-            buf["x"],
-            a["rid"],
-            *cells[:5],
-            a["cell_count"],
-            a["cell_items"],
-            self._wall_list()[0],
-        ]
+        binning = [a["flags"], slot, buf["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]
         return [
             ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], slot, a["cell_count"]]),
             ("bin", k.bin_particles, n, binning),
@@ -791,7 +751,6 @@ class DEMEngine:
             wp.launch(kernel, dim=dim, inputs=args, device=self.device, block_dim=self.block_dim, max_blocks=blocks)
 
     def _rebuild_and_forces(self) -> None:
-        self._list_walls()
         self._launch(self._rebuild_force_launches())
 
     def _copy_back(self) -> None:
@@ -960,7 +919,6 @@ class DEMEngine:
 
     def _run_batch(self, m: int, moving: bool) -> None:
         fused = self.fused_steps and self.kernel_times is None
-        self._list_walls()
         if self.device.is_cuda:
             if self.fast_graphs and self._cooldown == 0:
                 self._run_fast(m, moving)
@@ -1079,9 +1037,8 @@ class DEMEngine:
             # size other than the module's, would reload it at their first launch, inside the
             # capture, where unloading is not permitted
             wp.get_module(K.__name__).load(self.device, self.block_dim)
-            self._buffer(1)  # scratch allocated and sized outside the capture
+            self._buffer(1)  # scratch allocated outside the capture
             self._wall_forces()
-            self._boundary_threads()
             with wp.ScopedCapture(device=self.device) as capture:
                 record()
             graph = capture.graph

@@ -334,7 +334,6 @@ class KernelSet:
     clear_cells: wp.Kernel
     bin_particles: wp.Kernel
     build_lists: wp.Kernel
-    list_walls: wp.Kernel
     forces: wp.Kernel
     boundary: wp.Kernel
     step: wp.Kernel
@@ -643,12 +642,9 @@ def make_kernels(
         cell_cap: int,
         cell_count: wp.array(dtype=wp.int32),
         cell_items: wp.array(dtype=wp.int32),
-        wall_count: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
         if flags[rebuild_slot] != 0:  # no early return: safe in grid-stride launches
-            if i == 0:  # the list of particles near a segment is made anew by build_lists
-                wall_count[0] = 0
             c = cell_of(x[i], origin, inv_cell, ncx, ncz)
             cell = (realization(rid, i) * ncz + c[1]) * ncx + c[0]
             slot = wp.atomic_add(cell_count, cell, 1)
@@ -688,8 +684,6 @@ def make_kernels(
         wall_reach: real,
         n_wall: int,
         slip: wp.array(dtype=real),
-        wall_count: wp.array(dtype=wp.int32),
-        wall_list: wp.array(dtype=wp.int32),
         cap: int,
         n: int,
     ):
@@ -780,18 +774,6 @@ def make_kernels(
                 elif FRICTION:
                     wall_hist[k * n + i] = wp.float32(0.0)
             wall_mask[i] = mask
-            if mask != 0:  # listed for the boundary kernel (in any order: each is on its own)
-                wall_list[wp.atomic_add(wall_count, 0, 1)] = i
-
-    @wp.kernel
-    def list_walls(
-        wall_mask: wp.array(dtype=wp.int32), wall_count: wp.array(dtype=wp.int32), wall_list: wp.array(dtype=wp.int32)
-    ):
-        # the particles near a segment, from the masks alone (after a state or an order was
-        # set on the host); wall_count zeroed before
-        i = wp.tid()
-        if wall_mask[i] != 0:
-            wall_list[wp.atomic_add(wall_count, 0, 1)] = i
 
     @wp.func
     def empty_cells(cell_count: wp.array(dtype=wp.int32), n_cells: int, i: int, n: int):
@@ -1156,9 +1138,6 @@ def make_kernels(
         tau_r: wp.array(dtype=real),
         wall_f: wp.array(dtype=vec),
         wall_t: wp.array(dtype=real),
-        wall_count: wp.array(dtype=wp.int32),
-        wall_list: wp.array(dtype=wp.int32),
-        threads: int,
         advance: int,
         half_skin: real,
         moving: int,
@@ -1181,47 +1160,48 @@ def make_kernels(
         n: int,
     ):
         # the boundary's part of a step, apart from the pair contacts so that the force
-        # kernels hold fewer registers (more resident warps): threads 0..threads-1 sum the
-        # segment contacts of the listed particles (those near a segment, each thread every
-        # threads-th) into wall_f, wall_t (read by ``forces`` or ``step``); with ``advance``
-        # (the fused steps), threads threads..threads+R-1 move realization i - threads's
-        # clock and segments one step on, into the other buffer
+        # kernels hold fewer registers (more resident warps): threads 0..n-1 sum the segment
+        # contacts of the particles near a segment into wall_f, wall_t (read by ``forces``
+        # or ``step``); with ``advance`` (the fused steps), threads n..n+R-1 move realization
+        # i - n's clock and segments one step on, into the other buffer
         i = wp.tid()
-        if i < threads:
-            for q in range(i, wall_count[0], threads):
-                p = wall_list[q]
-                r = realization(rid, p)
-                if is_active(live, r):
-                    tau = params.tau
-                    if BATCHED:
-                        tau = tau_r[r]
-                    wi = real(0.0)
-                    if ROTATION:
-                        wi = omega[p]
-                    mi = material[p]
-                    fw, tw = wall_forces(
-                        p,
-                        r * n_wall,
-                        tau,
-                        x[p],
-                        v[p],
-                        radius[p],
-                        wi,
-                        wall_mask[p],
-                        law[pair_index(mi, mi, n_mat)],
-                        params,
-                        wall_p0,
-                        wall_p1,
-                        wall_flag,
-                        wall_hist,
-                        wall_u,
-                        n,
-                    )
-                    wall_f[p] = fw
-                    if ROTATION:
-                        wall_t[p] = tw
+        if i < n:
+            mask = wall_mask[i]
+            if mask == 0:
+                return
+            r = realization(rid, i)
+            if not is_active(live, r):
+                return
+            tau = params.tau
+            if BATCHED:
+                tau = tau_r[r]
+            wi = real(0.0)
+            if ROTATION:
+                wi = omega[i]
+            mi = material[i]
+            fw, tw = wall_forces(
+                i,
+                r * n_wall,
+                tau,
+                x[i],
+                v[i],
+                radius[i],
+                wi,
+                mask,
+                law[pair_index(mi, mi, n_mat)],
+                params,
+                wall_p0,
+                wall_p1,
+                wall_flag,
+                wall_hist,
+                wall_u,
+                n,
+            )
+            wall_f[i] = fw
+            if ROTATION:
+                wall_t[i] = tw
         elif advance != 0:
-            r = i - threads
+            r = i - n
             if not is_active(live, r):
                 for k0 in range(n_wall):
                     k = r * n_wall + k0
@@ -1375,7 +1355,6 @@ def make_kernels(
         clear_cells=clear_cells,
         bin_particles=bin_particles,
         build_lists=build_lists,
-        list_walls=list_walls,
         forces=forces,
         boundary=boundary,
         step=step,
