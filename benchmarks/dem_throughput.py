@@ -38,7 +38,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pipeline.fault.boundaries import fault_boundaries  # noqa: E402
-from pipeline.fault.engine import ContactMaterial, DEMEngine  # noqa: E402
+from pipeline.fault.engine import REBUILD_BLOCKS, ContactMaterial, DEMEngine  # noqa: E402
 from pipeline.fault.lattice import hex_lattice  # noqa: E402
 
 PAPER = {
@@ -87,7 +87,7 @@ def build(
     device: str,
     radius: float = 1.0,
     block_dim: int = 256,
-    rebuild_blocks: int = 0,
+    rebuild_blocks: int = REBUILD_BLOCKS,
     fast_graphs: bool = False,
     fused_steps: bool | None = None,
 ) -> DEMEngine:
@@ -147,7 +147,7 @@ def bench(
     steps: int | None,
     bandwidth: float,
     block_dim: int = 256,
-    rebuild_blocks: int = 0,
+    rebuild_blocks: int = REBUILD_BLOCKS,
     fast_graphs: bool = False,
     reorder: bool = False,
     fused: bool | None = None,
@@ -242,8 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         "--rebuild-blocks",
         type=int,
         nargs="+",
-        default=[0],
-        help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each)",
+        default=[REBUILD_BLOCKS],
+        help="CUDA blocks of the (mostly idle) rebuild kernels to try (0: one thread each; default the engine's)",
     )
     parser.add_argument(
         "--fast-graphs",

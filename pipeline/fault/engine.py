@@ -52,6 +52,12 @@ def _morton(ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
     return spread(ix) | (spread(iz) << np.uint64(1))
 
 
+#: CUDA blocks of the idle rebuild kernels: four per SM of an H100/H200 (132 SMs). Measured
+#: on an H200 (benchmarks/dem_throughput.py --rebuild-blocks): 0, 264, 528, 1056 blocks gave
+#: 4.23, 4.27, 4.30, 4.29e9 particle-steps/s at 3e5 discs and 5.44, 5.54, 5.59, 5.56e9 at 1e6.
+REBUILD_BLOCKS = 528
+
+
 @dataclass
 class KernelTimes:
     """Wall seconds of each kernel group over the CPU steps run while recording.
@@ -220,14 +226,18 @@ class DEMEngine:
         CUDA threads per block of the per-particle kernels.
     rebuild_blocks : int
         CUDA blocks of the neighbour-rebuild kernels, which run every step and return at
-        once unless a rebuild is due (grid-stride loops; 0: one thread per particle).
+        once unless a rebuild is due (grid-stride loops; 0: one thread per particle). The
+        default, :data:`REBUILD_BLOCKS`, is four per SM of an H100/H200; any number gives
+        the same bits.
     fast_graphs : bool
         On CUDA, run batches as graphs of [integrate, forces] only: the lists are rebuilt
         between batches once anything moved a quarter of the skin; a batch in which
         something moved more than half the skin (a contact could have been missed) is
         rolled back and re-run with the rebuild kernels in every step. Forces do not depend
         on when the (complete) lists were rebuilt, so both paths give the same bits.
-        Off by default until measured and verified on a GPU (tests/test_fault_gpu.py).
+        Verified bitwise on an H200 (tests/test_fault_gpu.py), but measured slower there
+        (2.97e9 against 5.17e9 particle-steps/s at 3e5 discs: the host reads the flags
+        before and after every batch), so off by default.
     fused_steps : bool, optional
         Evaluate the forces of each step and the kick-drift of the next in one kernel (one
         pass over the particles instead of two; positions, velocities and segments then
@@ -281,7 +291,7 @@ class DEMEngine:
         device: str = "cpu",
         batch: int = 200,
         block_dim: int = 256,
-        rebuild_blocks: int = 0,
+        rebuild_blocks: int = REBUILD_BLOCKS,
         fast_graphs: bool = False,
         fused_steps: bool | None = None,
         variable_damping: bool = False,
