@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from dem_throughput import build  # noqa: E402
 
-REBUILD_KERNELS = ("clear", "bin", "build")
+REBUILD_KERNELS = ("clear", "build")
 
 
 def kernel_name(result_name: str) -> str:
@@ -42,10 +42,9 @@ def kernel_name(result_name: str) -> str:
     for short, key in (
         ("integrate", "integrate"),
         ("clear", "clear_cells"),
-        ("bin", "bin_particles"),
+        ("walls", "bin_and_walls"),  # binning at a rebuild, the segment contacts (fused: the clock)
         ("build", "build_lists"),
         ("forces", "forces"),
-        ("boundary", "boundary"),  # the segment contacts (and, fused, the next step's clock)
         ("step", "step"),  # fused: forces, then the next kick-drift
     ):
         if key in name:  # a closure's kernel name carries its qualification and hash

@@ -67,8 +67,8 @@ class KernelTimes:
     """
 
     integrate: float = 0.0
-    rebuild: float = 0.0  # the three neighbour-rebuild kernels, in the steps that needed them
-    forces: float = 0.0
+    rebuild: float = 0.0  # the neighbour-list kernel, in the steps that needed it
+    forces: float = 0.0  # the segment contacts (with the binning at a rebuild), then the pairs
     steps: int = 0
     rebuilds: int = 0
 
@@ -82,14 +82,18 @@ class KernelTimes:
 class _StepPlan:
     """The launches of a batch of steps (:meth:`DEMEngine._steps`), as zero-argument callables.
 
-    ``rebuild`` and ``forces`` hold one entry per state buffer (one unless fused), ``step`` the
-    fused steps from buffer 0 and from buffer 1 (None: unfused), ``copy_back`` moves buffer 1
-    into buffer 0.
+    ``walls``, ``rebuild`` and ``forces`` hold one entry per state buffer (one unless fused):
+    the first kernel of a step (binning at a rebuild, the segment contacts), the
+    neighbour-list kernel (run when a rebuild is due) and the force kernel. ``step`` holds
+    the fused steps from buffer 0 and from buffer 1 (None: unfused), ``step_walls`` their
+    first kernels, which also advance the clock; ``copy_back`` moves buffer 1 into buffer 0.
     """
 
     integrate: Callable[[], None]
+    walls: tuple[Callable[[], None], ...]
     rebuild: tuple[list[Callable[[], None]], ...]
     forces: tuple[Callable[[], None], ...]
+    step_walls: tuple[Callable[[], None], Callable[[], None]] | None
     step: tuple[Callable[[], None], Callable[[], None]] | None
     copy_back: Callable[[], None]
 
@@ -595,24 +599,35 @@ class DEMEngine:
             a["wall_t"] = wp.zeros(self.n, dtype=self.kern.real, device=self.device)
         return [a["wall_f"], a["wall_t"]]
 
-    def _boundary_launch(self, moving: bool, b: int, advance: bool) -> tuple[str, wp.Kernel, int, list]:
-        """The segment contacts of a step whose state is in buffer b; with ``advance`` (the
-        fused steps) also the clock and segments of the next step, into buffer 1 - b."""
-        a, real = self._a, self.kern.real
+    def _walls_launch(self, moving: bool, b: int, advance: bool) -> tuple[str, wp.Kernel, int, list]:
+        """The first kernel of a step whose state is in buffer b: binning and the segments
+        within reach at a rebuild, then the segment contacts; with ``advance`` (the fused
+        steps) also the clock and segments of the next step, into buffer 1 - b."""
+        a, real, vec = self._a, self.kern.real, self.kern.vec
         src, dst = self._buffer(b), self._buffer(1 - b)
         args = [
+            a["flags"],
+            self._REBUILD_SLOT[b],
             src["x"],
             a["radius"],
             a["material"],
             a["law"],
             self.n_mat,
             self.contact_params,
+            vec(float(self.origin[0]), float(self.origin[1])),
+            real(1.0 / self.cell_size),
+            self.ncx,
+            self.ncz,
+            self.cell_cap,
+            a["cell_count"],
+            a["cell_items"],
             a["wall_mask"],
             src["wall_p0"],
             src["wall_p1"],
             a["wall_flag"],
             a["wall_hist"],
             src["wall_u"],
+            real(self.skin),
             a["rid"],
             self.n_wall,
             src["v"],
@@ -629,11 +644,10 @@ class DEMEngine:
             dst["wall_p0"],
             dst["wall_p1"],
             dst["wall_u"],
-            a["flags"],
             self._REBUILD_SLOT[1 - b],
             self.n,
         ]
-        return ("boundary", self.kern.boundary, self.n + (self.n_real if advance else 0), args)
+        return ("walls", self.kern.bin_and_walls, self.n + self.n_real, args)
 
     def _step_launch(self, b: int) -> tuple[str, wp.Kernel, int, list]:
         """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""
@@ -666,8 +680,9 @@ class DEMEngine:
         return ("step", self.kern.step, n, args)
 
     def _rebuild_force_launches(self, b: int = 0) -> list[tuple[str, wp.Kernel, int, list]]:
-        """The three rebuild kernels, the segment contacts and the force kernel of a step
-        whose state is in buffer b."""
+        """The kernels of a step whose state is in buffer b, a rebuild started by the host
+        included: clearing the cells, binning with the segment contacts, the neighbour lists,
+        the forces."""
         a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
         buf = self._buffer(b)
         slot = self._REBUILD_SLOT[b]
@@ -692,13 +707,6 @@ class DEMEngine:
             a["s_hist"],
             a["s_bond"],
             a["x_ref"],
-            buf["wall_p0"],
-            buf["wall_p1"],
-            a["wall_mask"],
-            a["wall_hist"],
-            real(self.skin),
-            self.n_wall,
-            a["slip"],
             self.cap,
             n,
         ]
@@ -719,12 +727,10 @@ class DEMEngine:
             self.cap,
             n,
         ]
-        binning = [a["flags"], slot, buf["x"], a["rid"], *cells[:5], a["cell_count"], a["cell_items"]]
         return [
             ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], slot, a["cell_count"]]),
-            ("bin", k.bin_particles, n, binning),
-            ("build", k.build_lists, n + self.n_real, build),
-            self._boundary_launch(False, b, advance=False),
+            self._walls_launch(False, b, advance=False),
+            ("build", k.build_lists, n, build),
             ("forces", k.forces, n, forces),
         ]
 
@@ -757,7 +763,7 @@ class DEMEngine:
 
     def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
         for name, kernel, dim, args in items:
-            blocks = self.rebuild_blocks if name in ("clear", "bin", "build") else 0
+            blocks = self.rebuild_blocks if name in ("clear", "build") else 0
             wp.launch(kernel, dim=dim, inputs=args, device=self.device, block_dim=self.block_dim, max_blocks=blocks)
 
     def _rebuild_and_forces(self) -> None:
@@ -781,44 +787,38 @@ class DEMEngine:
         def group(items: list) -> list[Callable[[], None]]:
             return [call(item) for item in items]
 
-        def chain(items: list) -> Callable[[], None]:
-            launches = group(items)
-
-            def run() -> None:
-                for launch in launches:
-                    launch()
-
-            return run
-
         per_buffer = [self._rebuild_force_launches(b) for b in ((0, 1) if fused else (0,))]
-        steps = None
-        if fused:
-            steps = tuple(chain([self._boundary_launch(moving, b, advance=True), self._step_launch(b)]) for b in (0, 1))
         return _StepPlan(
             integrate=call(self._integrate_launch(moving)),
-            # bin and build: the force kernel before them left the cells empty (``clear`` is
-            # for the rebuilds the host starts, whatever ran before)
-            rebuild=tuple(group(items[1:3]) for items in per_buffer),
-            forces=tuple(chain(items[3:]) for items in per_buffer),  # boundary, then forces
-            step=steps,
+            # binning and the lists: the force kernel before them left the cells empty
+            # (``clear`` is for the rebuilds the host starts, whatever ran before)
+            walls=tuple(call(items[1]) for items in per_buffer),
+            rebuild=tuple(group(items[2:3]) for items in per_buffer),
+            forces=tuple(call(items[3]) for items in per_buffer),
+            step_walls=tuple(call(self._walls_launch(moving, b, advance=True)) for b in (0, 1)) if fused else None,
+            step=tuple(call(self._step_launch(b)) for b in (0, 1)) if fused else None,
             copy_back=self._copy_back,
         )
 
     def _steps(self, plan: _StepPlan, m: int, rebuild: Callable[[list, int], None]) -> None:
-        """m steps of ``plan``: kick-drift, ``rebuild(kernels, flag slot)``, forces, in order;
-        fused, the forces of each step but the last and the next kick-drift are one launch."""
+        """m steps of ``plan``: kick-drift, then in each step the first kernel (binning and
+        segment contacts), ``rebuild(kernels, flag slot)`` (the lists), forces; fused, the
+        forces of each step but the last and the next kick-drift are one launch (after a
+        first kernel that also advances the clock)."""
         buf = 0
         plan.integrate()
-        rebuild(plan.rebuild[buf], self._REBUILD_SLOT[buf])
-        for _ in range(m - 1):
-            if plan.step is not None:
+        for k in range(m):
+            last = k == m - 1
+            fused = plan.step is not None and not last
+            (plan.step_walls if fused else plan.walls)[buf]()
+            rebuild(plan.rebuild[buf], self._REBUILD_SLOT[buf])
+            if fused:
                 plan.step[buf]()
                 buf = 1 - buf
             else:
-                plan.forces[0]()
-                plan.integrate()
-            rebuild(plan.rebuild[buf], self._REBUILD_SLOT[buf])
-        plan.forces[buf]()
+                plan.forces[buf]()
+                if not last:
+                    plan.integrate()
         if buf == 1:
             plan.copy_back()
 
@@ -976,8 +976,10 @@ class DEMEngine:
 
         return _StepPlan(
             integrate=timed(plan.integrate, "integrate"),
+            walls=(timed(plan.walls[0], "forces"),),
             rebuild=([timed(rebuild, "rebuild")],),
             forces=(timed(plan.forces[0], "forces"),),
+            step_walls=None,
             step=None,
             copy_back=plan.copy_back,
         )

@@ -332,10 +332,9 @@ class KernelSet:
     contact_params: type
     integrate: wp.Kernel
     clear_cells: wp.Kernel
-    bin_particles: wp.Kernel
     build_lists: wp.Kernel
     forces: wp.Kernel
-    boundary: wp.Kernel
+    bin_and_walls: wp.Kernel
     step: wp.Kernel
     form_bonds: wp.Kernel
     contact_state: wp.Kernel
@@ -630,30 +629,6 @@ def make_kernels(
         return wp.vec2i(cx, cz)
 
     @wp.kernel
-    def bin_particles(
-        flags: wp.array(dtype=wp.int32),
-        rebuild_slot: int,
-        x: wp.array(dtype=vec),
-        rid: wp.array(dtype=wp.int32),
-        origin: vec,
-        inv_cell: real,
-        ncx: int,
-        ncz: int,
-        cell_cap: int,
-        cell_count: wp.array(dtype=wp.int32),
-        cell_items: wp.array(dtype=wp.int32),
-    ):
-        i = wp.tid()
-        if flags[rebuild_slot] != 0:  # no early return: safe in grid-stride launches
-            c = cell_of(x[i], origin, inv_cell, ncx, ncz)
-            cell = (realization(rid, i) * ncz + c[1]) * ncx + c[0]
-            slot = wp.atomic_add(cell_count, cell, 1)
-            if slot < cell_cap:
-                cell_items[cell * cell_cap + slot] = i
-            else:
-                wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
-
-    @wp.kernel
     def build_lists(
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
@@ -677,23 +652,12 @@ def make_kernels(
         s_hist: wp.array(dtype=wp.float32),
         s_bond: wp.array(dtype=wp.int8),
         x_ref: wp.array(dtype=vec),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_mask: wp.array(dtype=wp.int32),
-        wall_hist: wp.array(dtype=wp.float32),
-        wall_reach: real,
-        n_wall: int,
-        slip: wp.array(dtype=real),
         cap: int,
         n: int,
     ):
-        # threads 0..n-1: particles; n..n+R-1: realization i - n records its slip
+        # one thread a particle (the segments within reach are bin_and_walls's)
         i = wp.tid()
-        rebuild = flags[rebuild_slot] != 0
-        if rebuild and i >= n:
-            r = i - n
-            slip[2 * r + 1] = slip[2 * r]
-        if rebuild and i < n:  # no early return: safe in grid-stride launches
+        if flags[rebuild_slot] != 0:  # no early return: safe in grid-stride launches
             # keep the old row (contact history and bond states travel with the pair)
             old = nbr_count[i]
             for k in range(old):
@@ -758,22 +722,6 @@ def make_kernels(
                         b = s_bond[slot(i, p, n, cap)]
                     bond[idx] = b
             x_ref[i] = xi
-            # boundary segments within reach
-            mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-            wb = ri_id * n_wall
-            for k in range(n_wall):
-                s = closest_on_segment(xi, wall_p0[wb + k], wall_p1[wb + k])
-                near = False
-                if s >= real(0.0):
-                    qp = wall_p0[wb + k] + (wall_p1[wb + k] - wall_p0[wb + k]) * s
-                    dd = xi - qp
-                    lim = ri + wall_reach
-                    near = wp.dot(dd, dd) < lim * lim
-                if near:
-                    mask = mask | (1 << k)
-                elif FRICTION:
-                    wall_hist[k * n + i] = wp.float32(0.0)
-            wall_mask[i] = mask
 
     @wp.func
     def empty_cells(cell_count: wp.array(dtype=wp.int32), n_cells: int, i: int, n: int):
@@ -925,7 +873,7 @@ def make_kernels(
         if BONDS:
             if nbroken > 0:
                 broken[i] = broken[i] + nbroken
-        if wall_mask[i] != 0:  # near a segment: the boundary kernel's sum of its contacts
+        if wall_mask[i] != 0:  # near a segment: bin_and_walls summed its contacts
             fi = fi + wall_f[i]
             if ROTATION:
                 ti = ti + wall_t[i]
@@ -1059,7 +1007,7 @@ def make_kernels(
         # and reading it back. Positions, velocities and spins are read from one buffer and
         # written to the other (every thread reads its neighbours' old values); the next
         # step's rebuild flag goes to ``write_slot``. The segments' forces and the clock are
-        # the ``boundary`` kernel's, launched just before. A realization that is not active is
+        # those of ``bin_and_walls``, launched before. A realization that is not active is
         # copied unchanged.
         i = wp.tid()
         if i == 0:  # this step's rebuild is done
@@ -1116,20 +1064,60 @@ def make_kernels(
             write_slot,
         )
 
+    @wp.func
+    def near_segments(
+        i: int,
+        xi: Any,
+        ri: Any,
+        wb: int,
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_reach: Any,
+        wall_hist: wp.array(dtype=wp.float32),
+        n_wall: int,
+        n: int,
+    ) -> int:
+        """The bit mask of the segments within ``wall_reach`` of particle i's surface (from
+        ``wb`` on, its realization's); the contact history of the others is reset."""
+        mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+        for k in range(n_wall):
+            s = closest_on_segment(xi, wall_p0[wb + k], wall_p1[wb + k])
+            near = False
+            if s >= real(0.0):
+                qp = wall_p0[wb + k] + (wall_p1[wb + k] - wall_p0[wb + k]) * s
+                dd = xi - qp
+                lim = ri + wall_reach
+                near = wp.dot(dd, dd) < lim * lim
+            if near:
+                mask = mask | (1 << k)
+            elif FRICTION:
+                wall_hist[k * n + i] = wp.float32(0.0)
+        return mask
+
     @wp.kernel
-    def boundary(
+    def bin_and_walls(
+        flags: wp.array(dtype=wp.int32),
+        rebuild_slot: int,
         x: wp.array(dtype=vec),
         radius: wp.array(dtype=real),
         material: wp.array(dtype=wp.int32),
         law: wp.array(dtype=law_t),
         n_mat: int,
         params: params_t,
+        origin: vec,
+        inv_cell: real,
+        ncx: int,
+        ncz: int,
+        cell_cap: int,
+        cell_count: wp.array(dtype=wp.int32),
+        cell_items: wp.array(dtype=wp.int32),
         wall_mask: wp.array(dtype=wp.int32),
         wall_p0: wp.array(dtype=vec),
         wall_p1: wp.array(dtype=vec),
         wall_flag: wp.array(dtype=wp.int32),
         wall_hist: wp.array(dtype=wp.float32),
         wall_u: wp.array(dtype=vec),
+        wall_reach: real,
         rid: wp.array(dtype=wp.int32),
         n_wall: int,
         v: wp.array(dtype=vec),
@@ -1155,21 +1143,39 @@ def make_kernels(
         wall_p0_out: wp.array(dtype=vec),
         wall_p1_out: wp.array(dtype=vec),
         wall_u_out: wp.array(dtype=vec),
-        flags: wp.array(dtype=wp.int32),
         write_slot: int,
         n: int,
     ):
-        # the boundary's part of a step, apart from the pair contacts so that the force
-        # kernels hold fewer registers (more resident warps): threads 0..n-1 sum the segment
-        # contacts of the particles near a segment into wall_f, wall_t (read by ``forces``
-        # or ``step``); with ``advance`` (the fused steps), threads n..n+R-1 move realization
-        # i - n's clock and segments one step on, into the other buffer
+        # The first kernel of every step, apart from the pair contacts so that the force
+        # kernels hold fewer registers (more resident warps). Threads 0..n-1, particle i: at
+        # a rebuild, bin it into its cell (build_lists reads the cells next) and find the
+        # segments within reach; then, near a segment, sum its segment contacts into
+        # wall_f, wall_t (read by ``forces`` or ``step``). Threads n..n+R-1, realization
+        # i - n: at a rebuild, record the slip; with ``advance`` (the fused steps), move the
+        # clock and the segments one step on, into the other buffer. Everything a thread
+        # reads of the rebuild is its own, so one kernel does both; launched one thread each
+        # (no grid-stride loop: it returns early).
         i = wp.tid()
+        rebuild = flags[rebuild_slot] != 0
         if i < n:
-            mask = wall_mask[i]
+            r = realization(rid, i)
+            xi = x[i]
+            ri = radius[i]
+            mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+            if rebuild:
+                c = cell_of(xi, origin, inv_cell, ncx, ncz)
+                cell = (r * ncz + c[1]) * ncx + c[0]
+                slot = wp.atomic_add(cell_count, cell, 1)
+                if slot < cell_cap:
+                    cell_items[cell * cell_cap + slot] = i
+                else:
+                    wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
+                mask = near_segments(i, xi, ri, r * n_wall, wall_p0, wall_p1, wall_reach, wall_hist, n_wall, n)
+                wall_mask[i] = mask
+            else:
+                mask = wall_mask[i]
             if mask == 0:
                 return
-            r = realization(rid, i)
             if not is_active(live, r):
                 return
             tau = params.tau
@@ -1183,9 +1189,9 @@ def make_kernels(
                 i,
                 r * n_wall,
                 tau,
-                x[i],
+                xi,
                 v[i],
-                radius[i],
+                ri,
                 wi,
                 mask,
                 law[pair_index(mi, mi, n_mat)],
@@ -1200,38 +1206,41 @@ def make_kernels(
             wall_f[i] = fw
             if ROTATION:
                 wall_t[i] = tw
-        elif advance != 0:
+        else:
             r = i - n
-            if not is_active(live, r):
-                for k0 in range(n_wall):
-                    k = r * n_wall + k0
-                    wall_p0_out[k] = wall_p0[k]
-                    wall_p1_out[k] = wall_p1[k]
-                    wall_u_out[k] = wall_u[k]
-                return
-            advance_clock(
-                r,
-                tau_r[r],
-                half_skin,
-                moving,
-                ds_r,
-                ramp_r,
-                rate,
-                wall_a0,
-                wall_b0,
-                wall_a1,
-                wall_b1,
-                wall_w,
-                wall_p0_out,
-                wall_p1_out,
-                wall_u_out,
-                wall_bmax,
-                n_wall,
-                clock,
-                slip,
-                flags,
-                write_slot,
-            )
+            if rebuild:
+                slip[2 * r + 1] = slip[2 * r]
+            if advance != 0:
+                if not is_active(live, r):
+                    for k0 in range(n_wall):
+                        k = r * n_wall + k0
+                        wall_p0_out[k] = wall_p0[k]
+                        wall_p1_out[k] = wall_p1[k]
+                        wall_u_out[k] = wall_u[k]
+                    return
+                advance_clock(
+                    r,
+                    tau_r[r],
+                    half_skin,
+                    moving,
+                    ds_r,
+                    ramp_r,
+                    rate,
+                    wall_a0,
+                    wall_b0,
+                    wall_a1,
+                    wall_b1,
+                    wall_w,
+                    wall_p0_out,
+                    wall_p1_out,
+                    wall_u_out,
+                    wall_bmax,
+                    n_wall,
+                    clock,
+                    slip,
+                    flags,
+                    write_slot,
+                )
 
     @wp.kernel
     def form_bonds(
@@ -1353,10 +1362,9 @@ def make_kernels(
         contact_params=params_t,
         integrate=integrate,
         clear_cells=clear_cells,
-        bin_particles=bin_particles,
         build_lists=build_lists,
         forces=forces,
-        boundary=boundary,
+        bin_and_walls=bin_and_walls,
         step=step,
         form_bonds=form_bonds,
         contact_state=contact_state,
