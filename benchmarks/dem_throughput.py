@@ -133,7 +133,7 @@ def bytes_per_particle_step(eng: DEMEngine, slots: float, real_bytes: int) -> fl
     v2 = 2 * real_bytes
     integrate = real_bytes + v2 + 2 * v2  # read inv_mass x_ref, write x v
     own = 2 * v2 + 2 * real_bytes + 4 + 4 + 4  # x v radius weight material count mask
-    own += 4  # the boundary kernel's mask read (its segment contacts: a few boundary discs)
+    own += 4  # the first kernel's mask read (its segment contacts: a few boundary discs)
     if not eng.fused_steps:  # separate kernels: the force is written, then read with x and v again
         integrate += 3 * v2 + v2
     neighbours = 2 * v2 + real_bytes + 4  # x_j v_j r_j mat_j (once per particle)

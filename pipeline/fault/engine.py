@@ -591,7 +591,7 @@ class DEMEngine:
         ]
 
     def _wall_forces(self) -> list[wp.array]:
-        """The segments' force and torque on each particle near one, summed by ``boundary``
+        """The segments' force and torque on each particle near one, summed by ``bin_and_walls``
         and read by the force kernels in the same step (scratch, not state)."""
         a = self._a
         if "wall_f" not in a or a["wall_f"].shape[0] != self.n:
