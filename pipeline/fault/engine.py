@@ -599,11 +599,18 @@ class DEMEngine:
             a["wall_t"] = wp.zeros(self.n, dtype=self.kern.real, device=self.device)
         return [a["wall_f"], a["wall_t"]]
 
+    def _cell_arguments(self) -> list:
+        """The cell grid as the binning and list kernels take it: origin, inverse cell size,
+        cells across and up, capacity of a cell, the counts and the items."""
+        a, real, vec = self._a, self.kern.real, self.kern.vec
+        origin = vec(float(self.origin[0]), float(self.origin[1]))
+        return [origin, real(1.0 / self.cell_size), self.ncx, self.ncz, self.cell_cap, a["cell_count"], a["cell_items"]]
+
     def _walls_launch(self, moving: bool, b: int, advance: bool) -> tuple[str, wp.Kernel, int, list]:
         """The first kernel of a step whose state is in buffer b: binning and the segments
         within reach at a rebuild, then the segment contacts; with ``advance`` (the fused
         steps) also the clock and segments of the next step, into buffer 1 - b."""
-        a, real, vec = self._a, self.kern.real, self.kern.vec
+        a, real = self._a, self.kern.real
         src, dst = self._buffer(b), self._buffer(1 - b)
         args = [
             a["flags"],
@@ -614,13 +621,7 @@ class DEMEngine:
             a["law"],
             self.n_mat,
             self.contact_params,
-            vec(float(self.origin[0]), float(self.origin[1])),
-            real(1.0 / self.cell_size),
-            self.ncx,
-            self.ncz,
-            self.cell_cap,
-            a["cell_count"],
-            a["cell_items"],
+            *self._cell_arguments(),
             a["wall_mask"],
             src["wall_p0"],
             src["wall_p1"],
@@ -683,20 +684,17 @@ class DEMEngine:
         """The kernels of a step whose state is in buffer b, a rebuild started by the host
         included: clearing the cells, binning with the segment contacts, the neighbour lists,
         the forces."""
-        a, k, real, vec = self._a, self.kern, self.kern.real, self.kern.vec
+        a, k, real = self._a, self.kern, self.kern.real
         buf = self._buffer(b)
         slot = self._REBUILD_SLOT[b]
         n = self.n
-        origin = vec(float(self.origin[0]), float(self.origin[1]))
-        inv_cell = real(1.0 / self.cell_size)
-        cells = [origin, inv_cell, self.ncx, self.ncz, self.cell_cap, a["cell_count"], a["cell_items"]]
         build = [
             a["flags"],
             slot,
             buf["x"],
             a["radius"],
             real(self.reach),
-            *cells,
+            *self._cell_arguments(),
             a["rid"],
             a["nbr"],
             a["nbr_count"],
