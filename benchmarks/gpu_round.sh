@@ -23,12 +23,17 @@ for what in "$@"; do
       --particles 1e4 1e5 3e5 1e6 --reorder 1 ;;
     previous) part dem_previous 200 env -C results/previous python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --reorder 1 ;;
+    # the default throughput runs of any source tree (tree:DIR; DIR . is this one), at the
+    # sizes in $PARTICLES: variants of one change measured side by side in one call
+    tree:*) dir=${what#tree:}; name=$(basename "$(cd "$dir" && pwd)")
+      part "tree_$name" 200 env -C "$dir" python3 benchmarks/dem_throughput.py --device cuda \
+      --particles ${PARTICLES:-1e4 1e5 3e5 1e6} --reorder 1 ;;
     fast) part dem_fast 150 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e4 1e5 3e5 1e6 --fast-graphs 0 1 --reorder 1 ;;
     blockdim) part dem_blockdim 150 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 1e5 3e5 1e6 --block-dim 128 256 --fused 0 1 --reorder 1 ;;
     profile) part dem_profile 200 python3 benchmarks/dem_kernel_profile.py --device cuda \
-      --particles 1e5 1e6 --fused 0 1 --rebuild-blocks 0 528 ;;
+      ${PROFILE_ARGS:---particles 1e5 1e6 --fused 0 1 --rebuild-blocks 0 528} ;;
     blocks) part dem_blocks 240 python3 benchmarks/dem_throughput.py --device cuda \
       --particles 3e5 1e6 --rebuild-blocks 0 264 528 1056 ;;
     cpu) part dem_cpu 120 python3 benchmarks/dem_throughput.py --device cpu --particles 1e5 ;;
