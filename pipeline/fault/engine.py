@@ -653,17 +653,14 @@ class DEMEngine:
     def _step_launch(self, b: int) -> tuple[str, wp.Kernel, int, list]:
         """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""
         a = self._a
-        src, dst = self._buffer(b), self._buffer(1 - b)
-        n = self.n
+        dst = self._buffer(1 - b)
         args = [
-            *self._contact_inputs(b),
-            src["v"],
-            src["omega"],
-            a["broken"],
-            *self._wall_forces(),
-            a["flags"],
+            self._contact_arrays(b),
+            self.contact_params,
+            a["rid"],
             a["active"],
             a["tau_r"],
+            a["flags"],
             a["inv_mass"],
             a["inv_inertia"],
             a["x_ref"],
@@ -675,10 +672,8 @@ class DEMEngine:
             self._REBUILD_SLOT[1 - b],
             a["cell_count"],
             self.ncx * self.ncz * self.n_real,
-            self.cap,
-            n,
         ]
-        return ("step", self.kern.step, n, args)
+        return ("step", self.kern.step, self.n, args)
 
     def _rebuild_force_launches(self, b: int = 0) -> list[tuple[str, wp.Kernel, int, list]]:
         """The kernels of a step whose state is in buffer b, a rebuild started by the host
@@ -709,21 +704,17 @@ class DEMEngine:
             n,
         ]
         forces = [
-            *self._contact_inputs(b),
-            buf["v"],
-            buf["omega"],
-            a["broken"],
-            *self._wall_forces(),
-            a["flags"],
+            self._contact_arrays(b),
+            self.contact_params,
+            a["rid"],
             a["active"],
             a["tau_r"],
+            a["flags"],
             a["f"],
             a["torque"],
             slot,
             a["cell_count"],
             self.ncx * self.ncz * self.n_real,
-            self.cap,
-            n,
         ]
         return [
             ("clear", k.clear_cells, self.ncx * self.ncz * self.n_real, [a["flags"], slot, a["cell_count"]]),
@@ -732,32 +723,18 @@ class DEMEngine:
             ("forces", k.forces, n, forces),
         ]
 
-    def _contact_inputs(self, b: int = 0) -> list:
-        """The leading arguments of the contact kernels (``forces``, ``step``,
-        ``contact_state``): positions (of buffer b), radii, materials, weights, neighbour slots
-        with their history and bonds, the contact law and the boundary segments' state."""
+    def _contact_arrays(self, b: int = 0) -> object:
+        """The arrays of the contact kernels (``forces``, ``step``, ``contact_state``) by name,
+        with the positions, velocities and spins of buffer b (:func:`kernels.CONTACT_ARRAYS`)."""
         a = self._a
         buf = self._buffer(b)
-        return [
-            buf["x"],
-            a["radius"],
-            a["material"],
-            a["weight"],
-            a["nbr"],
-            a["nbr_count"],
-            a["hist"],
-            a["bond"],
-            a["law"],
-            self.n_mat,
-            self.contact_params,
-            a["wall_mask"],
-            buf["wall_p0"],
-            buf["wall_p1"],
-            a["wall_flag"],
-            a["wall_hist"],
-            a["rid"],
-            self.n_wall,
-        ]
+        c = self.kern.contact_arrays()
+        c.x, c.v, c.omega = buf["x"], buf["v"], buf["omega"]
+        for key in ("radius", "material", "weight", "nbr", "nbr_count", "hist", "bond", "law", "wall_mask", "broken"):
+            setattr(c, key, a[key])
+        c.wall_f, c.wall_t = self._wall_forces()
+        c.n_mat, c.cap, c.n = self.n_mat, self.cap, self.n
+        return c
 
     def _launch(self, items: list[tuple[str, wp.Kernel, int, list]]) -> None:
         for name, kernel, dim, args in items:
@@ -1294,13 +1271,18 @@ class DEMEngine:
             self.kern.contact_state,
             dim=n,
             inputs=[
-                *self._contact_inputs(),
+                self._contact_arrays(),
+                self.contact_params,
+                a["wall_p0"],
+                a["wall_p1"],
+                a["wall_flag"],
+                a["wall_hist"],
+                a["rid"],
+                self.n_wall,
                 a["energy"],
                 a["unbalanced"],
                 a["contact_sum"],
                 a["contact_count"],
-                self.cap,
-                n,
             ],
             device=self.device,
         )

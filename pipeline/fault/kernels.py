@@ -156,6 +156,43 @@ CONTACT_PARAMS = {"float64": _CP64, "float32": _CP32}
 PAIR_LAW_FIELDS = ("k_rep", "k_att", "k_tan", "mu_s", "mu_d")
 
 
+def _contact_struct(real: type, vec: type, law_t: type, suffix: str) -> type:
+    class ContactArrays:
+        """What the pair-contact evaluation of a step reads and updates, by name: the
+        particles (positions, velocities and spins of one state buffer), their neighbour slots
+        with contact history and bond states, the pair table, and the segments' share that
+        ``bin_and_walls`` summed."""
+
+        x: wp.array(dtype=vec)  # positions [m]
+        v: wp.array(dtype=vec)  # velocities [m/s]
+        omega: wp.array(dtype=real)  # spins [1/s] (read with rotation only)
+        radius: wp.array(dtype=real)  # [m]
+        material: wp.array(dtype=wp.int32)  # row of the material of each particle
+        weight: wp.array(dtype=real)  # m g [N/m]
+        nbr: wp.array(dtype=wp.int32)  # neighbour of each slot
+        nbr_count: wp.array(dtype=wp.int32)  # listed neighbours of each particle
+        hist: wp.array(dtype=wp.float32)  # tangential spring of each slot [m]
+        bond: wp.array(dtype=wp.int8)  # bond state of each slot (BOND_*)
+        law: wp.array(dtype=law_t)  # the pair table
+        n_mat: int  # materials (the pair table is n_mat x n_mat)
+        wall_mask: wp.array(dtype=wp.int32)  # segments within reach of each particle
+        wall_f: wp.array(dtype=vec)  # the segments' force on each particle near one [N/m]
+        wall_t: wp.array(dtype=real)  # ... and torque [N m/m] (with rotation)
+        broken: wp.array(dtype=wp.int32)  # bonds each particle has lost
+        cap: int  # neighbour slots a particle
+        n: int  # particles
+
+    ContactArrays.__qualname__ = ContactArrays.__name__ = "ContactArrays" + suffix
+    return wp.struct(ContactArrays)
+
+
+#: the contact-arrays struct of each precision (one instance per state buffer)
+CONTACT_ARRAYS = {
+    "float64": _contact_struct(wp.float64, wp.vec2d, _PL64, "64"),
+    "float32": _contact_struct(wp.float32, wp.vec2f, _PL32, "32"),
+}
+
+
 # ------------------------------------------------------------------ geometry
 @wp.func
 def perp(h: Any):
@@ -330,6 +367,7 @@ class KernelSet:
     vec: type
     pair_law: type
     contact_params: type
+    contact_arrays: type
     integrate: wp.Kernel
     clear_cells: wp.Kernel
     build_lists: wp.Kernel
@@ -388,7 +426,7 @@ def make_kernels(
         real, vec = wp.float32, wp.vec2f
     else:
         raise ValueError(f"precision must be 'float64' or 'float32', not {precision!r}")
-    law_t, params_t = PAIR_LAW[precision], CONTACT_PARAMS[precision]
+    law_t, params_t, arrays_t = PAIR_LAW[precision], CONTACT_PARAMS[precision], CONTACT_ARRAYS[precision]
     GRAVITY = bool(gravity)
     BONDS = bool(bonds)
     FRICTION = bool(friction)
@@ -788,205 +826,115 @@ def make_kernels(
         return fi, ti
 
     @wp.func
-    def contact_forces(
-        i: int,
-        r: int,
-        tau_r: wp.array(dtype=real),
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
-        material: wp.array(dtype=wp.int32),
-        weight: wp.array(dtype=real),
-        nbr: wp.array(dtype=wp.int32),
-        nbr_count: wp.array(dtype=wp.int32),
-        hist: wp.array(dtype=wp.float32),
-        bond: wp.array(dtype=wp.int8),
-        law: wp.array(dtype=law_t),
-        n_mat: int,
-        params: params_t,
-        wall_mask: wp.array(dtype=wp.int32),
-        wall_f: wp.array(dtype=vec),
-        wall_t: wp.array(dtype=real),
-        v: wp.array(dtype=vec),
-        omega: wp.array(dtype=real),
-        broken: wp.array(dtype=wp.int32),
-        cap: int,
-        n: int,
-    ):
+    def contact_forces(i: int, r: int, tau_r: wp.array(dtype=real), c: arrays_t, params: params_t):
         """The contact force and torque on particle i of realization r (eqs. 1-4: pairs, then
         the segments' sum from :func:`wall_forces`, then damping and gravity), updating its
         contact history and bonds."""
         tau = params.tau
         if BATCHED:
             tau = tau_r[r]
-        xi = x[i]
-        vi = v[i]
-        ri = radius[i]
-        mi = material[i]
+        xi = c.x[i]
+        vi = c.v[i]
+        ri = c.radius[i]
+        mi = c.material[i]
         fi = vec(real(0.0), real(0.0))
         ti = real(0.0)  # torque [N m / m], with rotation
         wi = real(0.0)
         if ROTATION:
-            wi = omega[i]
+            wi = c.omega[i]
         nbroken = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-        own = law[pair_index(mi, mi, n_mat)]  # one material: the only row, loaded once
-        cnt = nbr_count[i]
+        own = c.law[pair_index(mi, mi, c.n_mat)]  # one material: the only row, loaded once
+        cnt = c.nbr_count[i]
         for k in range(cnt):
-            idx = slot(i, k, n, cap)
-            j = nbr[idx]
-            d = xi - x[j]
+            idx = slot(i, k, c.n, c.cap)
+            j = c.nbr[idx]
+            d = xi - c.x[j]
             dist2 = wp.dot(d, d)
-            rsum = ri + radius[j]
-            state = pair_contact(dist2, rsum, bond_state(bond, idx), params.bond_range)
+            rsum = ri + c.radius[j]
+            state = pair_contact(dist2, rsum, bond_state(c.bond, idx), params.bond_range)
             if BONDS:
                 if state == PAIR_BREAKS:
-                    bond[idx] = wp.int8(BOND_BROKEN)
+                    c.bond[idx] = wp.int8(BOND_BROKEN)
                     nbroken = nbroken + 1
             if state == PAIR_ACTIVE:
                 pl = own
                 if not SINGLE_MATERIAL:
-                    pl = law[pair_index(mi, material[j], n_mat)]
+                    pl = c.law[pair_index(mi, c.material[j], c.n_mat)]
                 dist = wp.sqrt(dist2)
                 h = d * (real(1.0) / dist)
                 fn = normal_force(pl, rsum - dist)
                 fi = fi + h * fn
                 if FRICTION:
                     t = perp(h)
-                    slip_rate = wp.dot(vi - v[j], t)
+                    slip_rate = wp.dot(vi - c.v[j], t)
                     arm = real(0.0)
                     if ROTATION:
                         # the contact point divides the centre line in the ratio of the radii:
                         # lever arms dist ri / rsum and dist rj / rsum add up to dist, so the
                         # pair's torques and moments cancel (angular momentum is conserved)
                         arm = dist * ri / rsum
-                        slip_rate = slip_rate - (wi * arm + omega[j] * (dist - arm))
+                        slip_rate = slip_rate - (wi * arm + c.omega[j] * (dist - arm))
                     inc = slip_rate * tau
-                    dt = tangential_spring(real(hist[idx]), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
+                    dt = tangential_spring(real(c.hist[idx]), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
                     stored = wp.float32(dt)
-                    hist[idx] = stored
+                    c.hist[idx] = stored
                     ft = tangential_force(pl.k_tan, real(stored))
                     fi = fi + t * ft
                     if ROTATION:  # lever arm -arm h, force ft t: torque -arm ft (h x t = 1)
                         ti = ti - arm * ft
             else:
                 if FRICTION:
-                    hist[idx] = wp.float32(0.0)
+                    c.hist[idx] = wp.float32(0.0)
         if BONDS:
             if nbroken > 0:
-                broken[i] = broken[i] + nbroken
-        if wall_mask[i] != 0:  # near a segment: bin_and_walls summed its contacts
-            fi = fi + wall_f[i]
+                c.broken[i] = c.broken[i] + nbroken
+        if c.wall_mask[i] != 0:  # near a segment: bin_and_walls summed its contacts
+            fi = fi + c.wall_f[i]
             if ROTATION:
-                ti = ti + wall_t[i]
+                ti = ti + c.wall_t[i]
         if DAMPING:
             fi = fi - vi * params.damping
         if GRAVITY:
-            fi = fi - vec(real(0.0), weight[i])
+            fi = fi - vec(real(0.0), c.weight[i])
         if ROTATION:
             if DAMPING:  # the translational damping rate nu / M on the spin too: I / M = R^2 / 2
                 ti = ti - wi * (params.damping * real(0.5) * ri * ri)
         return fi, ti
 
-    # the contact kernels (forces, step, contact_state) take the same leading arguments, the
-    # contact state (the engine's ``_contact_inputs``), then their own
     @wp.kernel
     def forces(
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
-        material: wp.array(dtype=wp.int32),
-        weight: wp.array(dtype=real),
-        nbr: wp.array(dtype=wp.int32),
-        nbr_count: wp.array(dtype=wp.int32),
-        hist: wp.array(dtype=wp.float32),
-        bond: wp.array(dtype=wp.int8),
-        law: wp.array(dtype=law_t),
-        n_mat: int,
+        c: arrays_t,
         params: params_t,
-        wall_mask: wp.array(dtype=wp.int32),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_flag: wp.array(dtype=wp.int32),
-        wall_hist: wp.array(dtype=wp.float32),
         rid: wp.array(dtype=wp.int32),
-        n_wall: int,
-        v: wp.array(dtype=vec),
-        omega: wp.array(dtype=real),
-        broken: wp.array(dtype=wp.int32),
-        wall_f: wp.array(dtype=vec),
-        wall_t: wp.array(dtype=real),
-        flags: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
         tau_r: wp.array(dtype=real),
+        flags: wp.array(dtype=wp.int32),
         f: wp.array(dtype=vec),
         torque: wp.array(dtype=real),
         rebuild_slot: int,
         cell_count: wp.array(dtype=wp.int32),
         n_cells: int,
-        cap: int,
-        n: int,
     ):
         i = wp.tid()
         if i == 0:  # the step's rebuild is done: its flag is cleared (nothing here reads it)
             flags[rebuild_slot] = 0
-        empty_cells(cell_count, n_cells, i, n)
+        empty_cells(cell_count, n_cells, i, c.n)
         r = realization(rid, i)
         if not is_active(live, r):
             return  # a realization at rest in a batch: its state stays exactly as it is
-        fi, ti = contact_forces(
-            i,
-            r,
-            tau_r,
-            x,
-            radius,
-            material,
-            weight,
-            nbr,
-            nbr_count,
-            hist,
-            bond,
-            law,
-            n_mat,
-            params,
-            wall_mask,
-            wall_f,
-            wall_t,
-            v,
-            omega,
-            broken,
-            cap,
-            n,
-        )
+        fi, ti = contact_forces(i, r, tau_r, c, params)
         f[i] = fi
         if ROTATION:
             torque[i] = ti
 
     @wp.kernel
     def step(
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
-        material: wp.array(dtype=wp.int32),
-        weight: wp.array(dtype=real),
-        nbr: wp.array(dtype=wp.int32),
-        nbr_count: wp.array(dtype=wp.int32),
-        hist: wp.array(dtype=wp.float32),
-        bond: wp.array(dtype=wp.int8),
-        law: wp.array(dtype=law_t),
-        n_mat: int,
+        c: arrays_t,
         params: params_t,
-        wall_mask: wp.array(dtype=wp.int32),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_flag: wp.array(dtype=wp.int32),
-        wall_hist: wp.array(dtype=wp.float32),
         rid: wp.array(dtype=wp.int32),
-        n_wall: int,
-        v: wp.array(dtype=vec),
-        omega: wp.array(dtype=real),
-        broken: wp.array(dtype=wp.int32),
-        wall_f: wp.array(dtype=vec),
-        wall_t: wp.array(dtype=real),
-        flags: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
         tau_r: wp.array(dtype=real),
+        flags: wp.array(dtype=wp.int32),
         inv_mass: wp.array(dtype=real),
         inv_inertia: wp.array(dtype=real),
         x_ref: wp.array(dtype=vec),
@@ -999,59 +947,34 @@ def make_kernels(
         write_slot: int,
         cell_count: wp.array(dtype=wp.int32),
         n_cells: int,
-        cap: int,
-        n: int,
     ):
         # the forces of one step and the kick-drift of the next, in one pass: the same
         # arithmetic as ``forces`` then ``integrate`` (bit for bit), without storing the force
-        # and reading it back. Positions, velocities and spins are read from one buffer and
-        # written to the other (every thread reads its neighbours' old values); the next
+        # and reading it back. Positions, velocities and spins are read from one buffer (c's)
+        # and written to the other (every thread reads its neighbours' old values); the next
         # step's rebuild flag goes to ``write_slot``. The segments' forces and the clock are
         # those of ``bin_and_walls``, launched before. A realization that is not active is
         # copied unchanged.
         i = wp.tid()
         if i == 0:  # this step's rebuild is done
             flags[read_slot] = 0
-        empty_cells(cell_count, n_cells, i, n)
+        empty_cells(cell_count, n_cells, i, c.n)
         r = realization(rid, i)
         if not is_active(live, r):
-            x_out[i] = x[i]
-            v_out[i] = v[i]
+            x_out[i] = c.x[i]
+            v_out[i] = c.v[i]
             if ROTATION:
-                omega_out[i] = omega[i]
+                omega_out[i] = c.omega[i]
             return
-        fi, ti = contact_forces(
-            i,
-            r,
-            tau_r,
-            x,
-            radius,
-            material,
-            weight,
-            nbr,
-            nbr_count,
-            hist,
-            bond,
-            law,
-            n_mat,
-            params,
-            wall_mask,
-            wall_f,
-            wall_t,
-            v,
-            omega,
-            broken,
-            cap,
-            n,
-        )
+        fi, ti = contact_forces(i, r, tau_r, c, params)
         kick_drift(
             i,
             tau_r[r],
             fi,
             ti,
-            x,
-            v,
-            omega,
+            c.x,
+            c.v,
+            c.omega,
             x_out,
             v_out,
             omega_out,
@@ -1158,10 +1081,14 @@ def make_kernels(
         i = wp.tid()
         rebuild = flags[rebuild_slot] != 0
         if i < n:
+            # the stored mask is read at once and the disc only where it is needed: most
+            # discs are near no segment, and most steps rebuild nothing
+            mask = wall_mask[i]
+            if not rebuild and mask == 0:
+                return
             r = realization(rid, i)
             xi = x[i]
             ri = radius[i]
-            mask = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
             if rebuild:
                 c = cell_of(xi, origin, inv_cell, ncx, ncz)
                 cell = (r * ncz + c[1]) * ncx + c[0]
@@ -1172,8 +1099,6 @@ def make_kernels(
                     wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
                 mask = near_segments(i, xi, ri, r * n_wall, wall_p0, wall_p1, wall_reach, wall_hist, n_wall, n)
                 wall_mask[i] = mask
-            else:
-                mask = wall_mask[i]
             if mask == 0:
                 return
             if not is_active(live, r):
@@ -1265,18 +1190,8 @@ def make_kernels(
 
     @wp.kernel
     def contact_state(
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
-        material: wp.array(dtype=wp.int32),
-        weight: wp.array(dtype=real),
-        nbr: wp.array(dtype=wp.int32),
-        nbr_count: wp.array(dtype=wp.int32),
-        hist: wp.array(dtype=wp.float32),
-        bond: wp.array(dtype=wp.int8),
-        law: wp.array(dtype=law_t),
-        n_mat: int,
+        c: arrays_t,
         params: params_t,
-        wall_mask: wp.array(dtype=wp.int32),
         wall_p0: wp.array(dtype=vec),
         wall_p1: wp.array(dtype=vec),
         wall_flag: wp.array(dtype=wp.int32),
@@ -1287,8 +1202,6 @@ def make_kernels(
         unbalanced: wp.array(dtype=real),
         contact_sum: wp.array(dtype=real),
         contact_count: wp.array(dtype=wp.int32),
-        cap: int,
-        n: int,
     ):
         # per particle, from the state alone (the history holds the spring of the last force
         # evaluation): the elastic energy of its contacts (pairs halved, walls whole),
@@ -1296,35 +1209,35 @@ def make_kernels(
         # contact force magnitudes and their number
         i = wp.tid()
         wb = realization(rid, i) * n_wall
-        xi = x[i]
-        ri = radius[i]
-        mi = material[i]
+        xi = c.x[i]
+        ri = c.radius[i]
+        mi = c.material[i]
         e = real(0.0)
         fi = vec(real(0.0), real(0.0))
         total = real(0.0)
         count = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-        for k in range(nbr_count[i]):
-            idx = slot(i, k, n, cap)
-            j = nbr[idx]
-            d = xi - x[j]
+        for k in range(c.nbr_count[i]):
+            idx = slot(i, k, c.n, c.cap)
+            j = c.nbr[idx]
+            d = xi - c.x[j]
             dist2 = wp.dot(d, d)
-            rsum = ri + radius[j]
-            if pair_contact(dist2, rsum, bond_state(bond, idx), params.bond_range) == PAIR_ACTIVE:
-                pl = law[pair_index(mi, material[j], n_mat)]
+            rsum = ri + c.radius[j]
+            if pair_contact(dist2, rsum, bond_state(c.bond, idx), params.bond_range) == PAIR_ACTIVE:
+                pl = c.law[pair_index(mi, c.material[j], c.n_mat)]
                 dist = wp.sqrt(dist2)
                 h = d * (real(1.0) / dist)
                 e = e + real(0.5) * normal_energy(pl, rsum - dist)
                 fc = h * normal_force(pl, rsum - dist)
                 if FRICTION:
-                    delta = real(hist[idx])
+                    delta = real(c.hist[idx])
                     e = e + real(0.5) * tangential_energy(pl.k_tan, delta)
                     fc = fc + perp(h) * tangential_force(pl.k_tan, delta)
                 fi = fi + fc
                 total = total + wp.length(fc)
                 count = count + 1
-        mask = wall_mask[i]
+        mask = c.wall_mask[i]
         if mask != 0:
-            pl = law[pair_index(mi, mi, n_mat)]
+            pl = c.law[pair_index(mi, mi, c.n_mat)]
             best = wall_interior_min(xi, ri, mask, wall_p0, wall_p1, wall_flag, wb)
             for k in range(32):
                 if (mask >> k) == 0:
@@ -1337,14 +1250,14 @@ def make_kernels(
                         e = e + normal_energy(pl, ri - dist)
                         fc = h * normal_force(pl, ri - dist)
                         if FRICTION:
-                            delta = real(wall_hist[k * n + i])
+                            delta = real(wall_hist[k * c.n + i])
                             e = e + tangential_energy(pl.k_tan, delta)
                             fc = fc + perp(h) * tangential_force(pl.k_tan, delta)
                         fi = fi + fc
                         total = total + wp.length(fc)
                         count = count + 1
         if GRAVITY:
-            fi = fi - vec(real(0.0), weight[i])
+            fi = fi - vec(real(0.0), c.weight[i])
         energy[i] = e
         unbalanced[i] = wp.length(fi)
         contact_sum[i] = total
@@ -1360,6 +1273,7 @@ def make_kernels(
         vec=vec,
         pair_law=law_t,
         contact_params=params_t,
+        contact_arrays=arrays_t,
         integrate=integrate,
         clear_cells=clear_cells,
         build_lists=build_lists,
