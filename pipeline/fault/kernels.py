@@ -845,13 +845,30 @@ def make_kernels(
         nbroken = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         own = c.law[pair_index(mi, mi, c.n_mat)]  # one material: the only row, loaded once
         cnt = c.nbr_count[i]
+        # a slot's neighbour, history and bond state are loaded one contact ahead, and the
+        # neighbour's position, radius and velocity all at once: a contact then waits on one
+        # memory access instead of three in a row (slot 0 always exists, so it is read
+        # before the count is known; the arithmetic, and so the bits, are unchanged)
+        j_next = c.nbr[slot(i, 0, c.n, c.cap)]
+        bond_next = bond_state(c.bond, slot(i, 0, c.n, c.cap))
+        hist_next = wp.float32(0.0)
+        if FRICTION:
+            hist_next = c.hist[slot(i, 0, c.n, c.cap)]
         for k in range(cnt):
             idx = slot(i, k, c.n, c.cap)
-            j = c.nbr[idx]
+            j = j_next
+            bond_k = bond_next
+            hist_k = hist_next
+            if k + 1 < cnt:
+                j_next = c.nbr[slot(i, k + 1, c.n, c.cap)]
+                bond_next = bond_state(c.bond, slot(i, k + 1, c.n, c.cap))
+                if FRICTION:
+                    hist_next = c.hist[slot(i, k + 1, c.n, c.cap)]
             d = xi - c.x[j]
+            vj = c.v[j]
             dist2 = wp.dot(d, d)
             rsum = ri + c.radius[j]
-            state = pair_contact(dist2, rsum, bond_state(c.bond, idx), params.bond_range)
+            state = pair_contact(dist2, rsum, bond_k, params.bond_range)
             if BONDS:
                 if state == PAIR_BREAKS:
                     c.bond[idx] = wp.int8(BOND_BROKEN)
@@ -866,7 +883,7 @@ def make_kernels(
                 fi = fi + h * fn
                 if FRICTION:
                     t = perp(h)
-                    slip_rate = wp.dot(vi - c.v[j], t)
+                    slip_rate = wp.dot(vi - vj, t)
                     arm = real(0.0)
                     if ROTATION:
                         # the contact point divides the centre line in the ratio of the radii:
@@ -875,7 +892,7 @@ def make_kernels(
                         arm = dist * ri / rsum
                         slip_rate = slip_rate - (wi * arm + c.omega[j] * (dist - arm))
                     inc = slip_rate * tau
-                    dt = tangential_spring(real(c.hist[idx]), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
+                    dt = tangential_spring(real(hist_k), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
                     stored = wp.float32(dt)
                     c.hist[idx] = stored
                     ft = tangential_force(pl.k_tan, real(stored))
