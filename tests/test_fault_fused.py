@@ -31,6 +31,7 @@ def faulting_block(
     batch: int = 37,
     device: str = "cpu",
     fast_graphs: bool = False,
+    slot_major: bool | None = None,
 ) -> DEMEngine:
     """A bonded lattice between normal-fault boundaries, shaken so that it breaks and slides."""
     x, z = hex_lattice(WIDTH, HEIGHT, R)
@@ -55,6 +56,7 @@ def faulting_block(
         rotation=rotation,
         device=device,
         fast_graphs=fast_graphs,
+        slot_major=slot_major,
     )
     eng.form_bonds()
     eng.set_velocities(rng.normal(0.0, 3.0, size=(n, 2)))
@@ -92,6 +94,19 @@ def test_fused_steps_give_the_bits_of_separate_kernels(rotation):
         assert_same_state(fused, separate)
     assert fused.elastic_energy() == separate.elastic_energy()
     assert fused.kinetic_energy() == separate.kinetic_energy()
+
+
+@pytest.mark.parametrize("fused, rotation", [(True, False), (False, False), (True, True)])
+def test_the_gpu_slot_layout_gives_the_bits_of_the_cpu_layout(fused, rotation):
+    """The slot-major layout of a GPU (whose pair loop loads each slot one contact ahead)
+    run on the CPU gives the bits of the particle-major layout, through bond breaks, sliding
+    and rebuilds: the contact a slot's history and bond state are applied to is the same."""
+    gpu_layout = faulting_block(fused, rotation, slot_major=True)
+    cpu_layout = faulting_block(fused, rotation, slot_major=False)
+    assert gpu_layout.slot_major and not cpu_layout.slot_major
+    run_both(gpu_layout, cpu_layout)
+    assert gpu_layout.broken_bonds().sum() > 0
+    assert sum(v != 0 for v in gpu_layout.contact_history().values()) > 10
 
 
 def test_fused_steps_rebuild_in_both_buffers_and_clear_both_flags():

@@ -264,6 +264,11 @@ class DEMEngine:
         includes the surfaces' spin, and the damping acts on the spin at the same rate nu / M
         as on the translation. Off (the paper's model, Hardy and Finch 2005): the discs only
         translate. Needs friction.
+    slot_major : bool, optional
+        Layout of the neighbour slots: slot-major (``k * n + i``: coalesced loads, and the
+        pair loop loads each slot one contact ahead) or particle-major (``i * cap + k``: one
+        cache line a particle). Default: slot-major on CUDA, particle-major on a CPU. Both
+        give the same bits (tests/test_fault_fused.py runs the GPU layout on the CPU).
     """
 
     #: kernel timing of the CPU steps, off unless :meth:`record_kernel_times` starts it (a class
@@ -301,6 +306,7 @@ class DEMEngine:
         variable_damping: bool = False,
         reorder_every: int = 0,
         rotation: bool = False,
+        slot_major: bool | None = None,
     ) -> None:
         wp.init()
         self.device = wp.get_device(device)
@@ -322,7 +328,7 @@ class DEMEngine:
         self.gravity = float(gravity)
         self.damping = float(damping)
         self.damping_compiled = damping != 0.0 or bool(variable_damping)
-        self.slot_major = self.device.is_cuda
+        self.slot_major = self.device.is_cuda if slot_major is None else bool(slot_major)
         self.rotation = bool(rotation)
         if self.rotation and not self.friction_on:
             raise DEMError("rotation needs friction: without tangential forces nothing turns a disc")
