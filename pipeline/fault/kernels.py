@@ -845,37 +845,32 @@ def make_kernels(
         nbroken = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         own = c.law[pair_index(mi, mi, c.n_mat)]  # one material: the only row, loaded once
         cnt = c.nbr_count[i]
-        # On a GPU (slot-major slots), a slot's neighbour, history and bond state are loaded
-        # one contact ahead, so that with the neighbour's position, radius and velocity,
-        # loaded at once, a contact waits on one memory access instead of three in a row
+        # On a GPU (slot-major slots), a slot's neighbour and bond state are loaded one
+        # contact ahead, and the slot's history with the neighbour's position, radius and
+        # velocity, so that a contact waits on one memory access instead of three in a row
         # (slot 0 always exists, so it is read before the count is known). A CPU core
         # reorders loads itself and runs the plain loop faster. Same arithmetic, same bits.
         j_next = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         bond_next = wp.int8(BOND_NONE)
-        hist_next = wp.float32(0.0)
         if SLOT_MAJOR:
             j_next = c.nbr[slot(i, 0, c.n, c.cap)]
             bond_next = bond_state(c.bond, slot(i, 0, c.n, c.cap))
-            if FRICTION:
-                hist_next = c.hist[slot(i, 0, c.n, c.cap)]
         for k in range(cnt):
             idx = slot(i, k, c.n, c.cap)
             j = j_next
             bond_k = bond_next
-            hist_k = hist_next
             if SLOT_MAJOR:
                 if k + 1 < cnt:
                     j_next = c.nbr[slot(i, k + 1, c.n, c.cap)]
                     bond_next = bond_state(c.bond, slot(i, k + 1, c.n, c.cap))
-                    if FRICTION:
-                        hist_next = c.hist[slot(i, k + 1, c.n, c.cap)]
             else:
                 j = c.nbr[idx]
                 bond_k = bond_state(c.bond, idx)
-                if FRICTION:
-                    hist_k = c.hist[idx]
             d = xi - c.x[j]
             vj = c.v[j]
+            hist_k = wp.float32(0.0)
+            if FRICTION:
+                hist_k = c.hist[idx]
             dist2 = wp.dot(d, d)
             rsum = ri + c.radius[j]
             state = pair_contact(dist2, rsum, bond_k, params.bond_range)
