@@ -14,7 +14,12 @@ Fields: per kernel the launches, total device milliseconds and microseconds per 
 the rebuild kernels also the median idle launch and the mean rebuild launch; the sum over
 kernels per step, the wall time per step of the same steps captured in a CUDA graph (what the
 engine runs), and the gap between the two (launch and scheduling cost the kernel times do
-not show). A last line gives each compiled kernel's registers and spill memory per thread.
+not show). ``isolated_microseconds``: each kernel of a fused step alone, a CUDA graph of
+many launches of it timed on the host, so without the timer's own cost: the first kernel
+(``walls``), the same with the segments not moving or without the clock, and with every
+stored segment mask cleared (its cost away from the segments), the idle ``build`` and the
+``step``, and an empty one-thread kernel (the cost of a graph node). ``boundary``: the discs near a segment and their mean segments. A last line
+gives each compiled kernel's registers and spill memory per thread.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -34,6 +40,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from dem_throughput import build  # noqa: E402
 
 REBUILD_KERNELS = ("clear", "build")
+
+
+@wp.kernel
+def empty_kernel(flags: wp.array(dtype=wp.int32)):
+    flags[0] = flags[0]
 
 
 def kernel_name(result_name: str) -> str:
@@ -87,6 +98,13 @@ def profile(n_target: int, device: str, steps: int, rebuild_blocks: int, fused: 
     eng.run(steps, moving=True)
     wp.synchronize_device(eng.device)
     graph_us = 1e6 * (time.perf_counter() - t0) / steps
+    masks = eng._a["wall_mask"].numpy()
+    near = masks[masks != 0]
+    boundary = {
+        "discs": int(near.size),
+        "mean_segments": float(np.mean([bin(int(m)).count("1") for m in near])) if near.size else 0.0,
+    }
+    isolated = isolated_kernel_times(eng) if eng.fused_steps else {}
     return {
         "benchmark": "dem_kernel_profile",
         "device_name": eng.device.name if eng.device.is_cuda else "cpu",
@@ -101,7 +119,55 @@ def profile(n_target: int, device: str, steps: int, rebuild_blocks: int, fused: 
         "graph_microseconds_per_step": graph_us,
         "graph_gap_microseconds_per_step": graph_us - kernel_us,
         "graph_particle_steps_per_second": eng.n / (graph_us * 1e-6),
+        "isolated_microseconds": isolated,
+        "boundary": boundary,
     }
+
+
+def graph_microseconds(eng, launch, reps: int = 200) -> float:
+    """Microseconds a launch of ``launch()`` takes in a CUDA graph of ``reps`` of them."""
+    launch()  # loads the kernel's module before the capture
+    wp.capture_begin(eng.device)
+    try:
+        for _ in range(reps):
+            launch()
+    finally:
+        graph = wp.capture_end(eng.device)
+    wp.capture_launch(graph)
+    wp.synchronize_device(eng.device)
+    t0 = time.perf_counter()
+    for _ in range(3):
+        wp.capture_launch(graph)
+    wp.synchronize_device(eng.device)
+    return 1e6 * (time.perf_counter() - t0) / (3 * reps)
+
+
+def isolated_kernel_times(eng) -> dict[str, float]:
+    """Each kernel of a fused step alone (see the module docstring). Leaves the engine's
+    state changed: run it after the measurements that need the state."""
+    a = eng._a
+    walls = eng._walls_launch(True, 0, advance=True)
+    build = eng._rebuild_force_launches(0)[2]
+    step = eng._step_launch(0)
+    times = {
+        "empty": graph_microseconds(
+            eng, lambda: wp.launch(empty_kernel, dim=1, inputs=[a["flags"]], device=eng.device)
+        ),
+        "walls": graph_microseconds(eng, lambda: eng._launch([walls])),
+        "build_idle": graph_microseconds(eng, lambda: eng._launch([build])),
+        "step": graph_microseconds(eng, lambda: eng._launch([step])),
+    }
+    # the clock's share: segments not moving (no ramp), and no clock at all
+    still = eng._walls_launch(False, 0, advance=True)
+    no_clock = eng._walls_launch(True, 0, advance=False)
+    times["walls_not_moving"] = graph_microseconds(eng, lambda: eng._launch([still]))
+    times["walls_no_clock"] = graph_microseconds(eng, lambda: eng._launch([no_clock]))
+    saved = wp.clone(a["wall_mask"])
+    a["wall_mask"].zero_()
+    times["walls_no_segments"] = graph_microseconds(eng, lambda: eng._launch([walls]))
+    times["walls_no_segments_no_clock"] = graph_microseconds(eng, lambda: eng._launch([no_clock]))
+    wp.copy(a["wall_mask"], saved)
+    return times
 
 
 def kernel_resources(device: str) -> list[dict]:

@@ -32,6 +32,8 @@ def faulting_block(
     device: str = "cpu",
     fast_graphs: bool = False,
     slot_major: bool | None = None,
+    rebuild_blocks: int | None = None,
+    block_dim: int = 256,
 ) -> DEMEngine:
     """A bonded lattice between normal-fault boundaries, shaken so that it breaks and slides."""
     x, z = hex_lattice(WIDTH, HEIGHT, R)
@@ -57,6 +59,8 @@ def faulting_block(
         device=device,
         fast_graphs=fast_graphs,
         slot_major=slot_major,
+        block_dim=block_dim,
+        **({} if rebuild_blocks is None else {"rebuild_blocks": rebuild_blocks}),
     )
     eng.form_bonds()
     eng.set_velocities(rng.normal(0.0, 3.0, size=(n, 2)))
@@ -107,6 +111,36 @@ def test_the_gpu_slot_layout_gives_the_bits_of_the_cpu_layout(fused, rotation):
     run_both(gpu_layout, cpu_layout)
     assert gpu_layout.broken_bonds().sum() > 0
     assert sum(v != 0 for v in gpu_layout.contact_history().values()) > 10
+
+
+@pytest.mark.parametrize("fused, rotation", [(True, False), (False, True)])
+def test_a_few_threads_striding_over_the_discs_give_the_bits_of_one_a_disc(fused, rotation):
+    """``bin_and_walls`` on fewer threads than discs (each loads ``WALL_LANES`` stored
+    segment masks at a time, then bins, finds segments and sums segment contacts for those
+    discs) gives the bits of one thread a disc, through rebuilds, bond breaks and sliding on
+    the segments. 7 threads for 58 discs: a full group of eight each, then a short one."""
+    striding = faulting_block(fused, rotation, rebuild_blocks=1, block_dim=7)
+    one_each = faulting_block(fused, rotation, rebuild_blocks=0)
+    assert striding._walls_threads() == 7 and one_each._walls_threads() == striding.n
+    assert 7 * K.WALL_LANES < striding.n < 14 * K.WALL_LANES
+    run_both(striding, one_each)
+    assert (striding._a["wall_mask"].numpy() != 0).sum() > 5
+    assert striding.broken_bonds().sum() > 0 and striding.slip > 0
+
+
+def test_a_batch_on_fewer_walls_threads_than_realizations_gives_the_bits_of_one_a_disc():
+    """A batch whose ``bin_and_walls`` strides over its particles on fewer threads than it
+    has realizations (each of which has a thread of its own for its clock and segments)
+    gives the bits of one thread a particle."""
+    runs = []
+    for blocks, dim in ((1, 2), (0, 256)):
+        engines = [faulting_block(True, seed=s) for s in (3, 4, 5)]
+        batch = BatchEngine(engines, rebuild_blocks=blocks, block_dim=dim)
+        assert (batch._walls_threads() == 2) == (blocks == 1)
+        batch.run(300, moving=True)
+        runs.append(batch)
+    assert_same_state(*runs)
+    assert all(runs[0].realization_state(r)["slip"][0] > 0 for r in range(3))
 
 
 def test_fused_steps_rebuild_in_both_buffers_and_clear_both_flags():

@@ -653,8 +653,17 @@ class DEMEngine:
             dst["wall_u"],
             self._REBUILD_SLOT[1 - b],
             self.n,
+            self._walls_threads(),
         ]
-        return ("walls", self.kern.bin_and_walls, self.n + self.n_real, args)
+        return ("walls", self.kern.bin_and_walls, self._walls_threads() + self.n_real, args)
+
+    def _walls_threads(self) -> int:
+        """Threads of ``bin_and_walls`` over the particles (a realization has one more of
+        its own): one a particle, or with ``rebuild_blocks`` at most that many blocks'
+        worth, striding over them."""
+        if self.rebuild_blocks <= 0:
+            return self.n
+        return min(self.n, self.rebuild_blocks * self.block_dim)
 
     def _step_launch(self, b: int) -> tuple[str, wp.Kernel, int, list]:
         """The fused step from buffer b to buffer 1 - b: forces of one step, kick-drift of the next."""

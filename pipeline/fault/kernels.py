@@ -116,6 +116,10 @@ BOND_NONE = 0
 BOND_INTACT = 1
 BOND_BROKEN = 2
 
+# stored segment masks that one thread of ``bin_and_walls`` loads at once (independent
+# loads, waiting together), and their vector type
+WALL_LANES = 8
+
 # what a listed pair does this step (:func:`pair_contact`)
 PAIR_APART = 0  # no force
 PAIR_ACTIVE = 1  # in contact (touching, or bonded within r0)
@@ -1039,6 +1043,88 @@ def make_kernels(
                 wall_hist[k * n + i] = wp.float32(0.0)
         return mask
 
+    @wp.func
+    def disc_segments(
+        i: int,
+        rebuild: bool,
+        mask: int,
+        flags: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec),
+        radius: wp.array(dtype=real),
+        material: wp.array(dtype=wp.int32),
+        law: wp.array(dtype=law_t),
+        n_mat: int,
+        params: params_t,
+        origin: vec,
+        inv_cell: real,
+        ncx: int,
+        ncz: int,
+        cell_cap: int,
+        cell_count: wp.array(dtype=wp.int32),
+        cell_items: wp.array(dtype=wp.int32),
+        wall_mask: wp.array(dtype=wp.int32),
+        wall_p0: wp.array(dtype=vec),
+        wall_p1: wp.array(dtype=vec),
+        wall_flag: wp.array(dtype=wp.int32),
+        wall_hist: wp.array(dtype=wp.float32),
+        wall_u: wp.array(dtype=vec),
+        wall_reach: real,
+        rid: wp.array(dtype=wp.int32),
+        n_wall: int,
+        v: wp.array(dtype=vec),
+        omega: wp.array(dtype=real),
+        live: wp.array(dtype=wp.int32),
+        tau_r: wp.array(dtype=real),
+        wall_f: wp.array(dtype=vec),
+        wall_t: wp.array(dtype=real),
+        n: int,
+    ):
+        """Disc i's part of ``bin_and_walls`` (``mask``: its stored segment mask): at a
+        rebuild, bin it into its cell and find the segments within reach; then, near a
+        segment, sum its segment contacts into wall_f, wall_t."""
+        r = realization(rid, i)
+        xi = x[i]
+        ri = radius[i]
+        if rebuild:
+            c = cell_of(xi, origin, inv_cell, ncx, ncz)
+            cell = (r * ncz + c[1]) * ncx + c[0]
+            slot = wp.atomic_add(cell_count, cell, 1)
+            if slot < cell_cap:
+                cell_items[cell * cell_cap + slot] = i
+            else:
+                wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
+            mask = near_segments(i, xi, ri, r * n_wall, wall_p0, wall_p1, wall_reach, wall_hist, n_wall, n)
+            wall_mask[i] = mask
+        if mask != 0 and is_active(live, r):
+            tau = params.tau
+            if BATCHED:
+                tau = tau_r[r]
+            wi = real(0.0)
+            if ROTATION:
+                wi = omega[i]
+            mi = material[i]
+            fw, tw = wall_forces(
+                i,
+                r * n_wall,
+                tau,
+                xi,
+                v[i],
+                ri,
+                wi,
+                mask,
+                law[pair_index(mi, mi, n_mat)],
+                params,
+                wall_p0,
+                wall_p1,
+                wall_flag,
+                wall_hist,
+                wall_u,
+                n,
+            )
+            wall_f[i] = fw
+            if ROTATION:
+                wall_t[i] = tw
+
     @wp.kernel
     def bin_and_walls(
         flags: wp.array(dtype=wp.int32),
@@ -1090,104 +1176,109 @@ def make_kernels(
         wall_u_out: wp.array(dtype=vec),
         write_slot: int,
         n: int,
+        threads: int,
     ):
         # The first kernel of every step, apart from the pair contacts so that the force
-        # kernels hold fewer registers (more resident warps). Threads 0..n-1, particle i: at
-        # a rebuild, bin it into its cell (build_lists reads the cells next) and find the
-        # segments within reach; then, near a segment, sum its segment contacts into
-        # wall_f, wall_t (read by ``forces`` or ``step``). Threads n..n+R-1, realization
-        # i - n: at a rebuild, record the slip; with ``advance`` (the fused steps), move the
-        # clock and the segments one step on, into the other buffer. Everything a thread
-        # reads of the rebuild is its own, so one kernel does both; launched one thread each
-        # (no grid-stride loop: it returns early).
-        i = wp.tid()
+        # kernels hold fewer registers (more resident warps). For each particle i, in
+        # :func:`disc_segments`: at a rebuild, bin it into its cell (build_lists reads the
+        # cells next) and find the segments within reach; then, near a segment, sum its
+        # segment contacts into wall_f, wall_t (read by ``forces`` or ``step``). For each
+        # realization r: at a rebuild, record the slip; with ``advance`` (the fused steps),
+        # move the clock and the segments one step on, into the other buffer. Everything a
+        # thread reads of the rebuild is its own, so one kernel does both.
+        #
+        # Threads 0..threads-1 stride over the particles, WALL_LANES at a time (on a GPU
+        # fewer threads than particles): most particles are near no segment and most steps
+        # rebuild nothing, so a group of particles costs one load of each stored mask, all
+        # independent and waiting together, and the segment loops of the particles near a
+        # boundary (neighbours in memory) fall to different threads. The threads after
+        # those take one realization each.
+        t = wp.tid()
         rebuild = flags[rebuild_slot] != 0
-        if i < n:
-            # the stored mask is read at once and the disc only where it is needed: most
-            # discs are near no segment, and most steps rebuild nothing
-            mask = wall_mask[i]
-            if not rebuild and mask == 0:
-                return
-            r = realization(rid, i)
-            xi = x[i]
-            ri = radius[i]
-            if rebuild:
-                c = cell_of(xi, origin, inv_cell, ncx, ncz)
-                cell = (r * ncz + c[1]) * ncx + c[0]
-                slot = wp.atomic_add(cell_count, cell, 1)
-                if slot < cell_cap:
-                    cell_items[cell * cell_cap + slot] = i
-                else:
-                    wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
-                mask = near_segments(i, xi, ri, r * n_wall, wall_p0, wall_p1, wall_reach, wall_hist, n_wall, n)
-                wall_mask[i] = mask
-            if mask == 0:
-                return
-            if not is_active(live, r):
-                return
-            tau = params.tau
-            if BATCHED:
-                tau = tau_r[r]
-            wi = real(0.0)
-            if ROTATION:
-                wi = omega[i]
-            mi = material[i]
-            fw, tw = wall_forces(
-                i,
-                r * n_wall,
-                tau,
-                xi,
-                v[i],
-                ri,
-                wi,
-                mask,
-                law[pair_index(mi, mi, n_mat)],
-                params,
-                wall_p0,
-                wall_p1,
-                wall_flag,
-                wall_hist,
-                wall_u,
-                n,
-            )
-            wall_f[i] = fw
-            if ROTATION:
-                wall_t[i] = tw
-        else:
-            r = i - n
+        if t < threads:
+            i0 = t
+            while i0 < n:
+                near = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
+                for u in range(WALL_LANES):  # unrolled: independent loads
+                    iu = i0 + u * threads
+                    if iu < n:
+                        near = near | wall_mask[iu]
+                if rebuild or near != 0:  # the masks again, from the cache
+                    for u in range(wp.min(WALL_LANES, (n - i0 + threads - 1) // threads)):
+                        iu = i0 + u * threads
+                        mask = wall_mask[iu]
+                        if rebuild or mask != 0:
+                            disc_segments(
+                                iu,
+                                rebuild,
+                                mask,
+                                flags,
+                                x,
+                                radius,
+                                material,
+                                law,
+                                n_mat,
+                                params,
+                                origin,
+                                inv_cell,
+                                ncx,
+                                ncz,
+                                cell_cap,
+                                cell_count,
+                                cell_items,
+                                wall_mask,
+                                wall_p0,
+                                wall_p1,
+                                wall_flag,
+                                wall_hist,
+                                wall_u,
+                                wall_reach,
+                                rid,
+                                n_wall,
+                                v,
+                                omega,
+                                live,
+                                tau_r,
+                                wall_f,
+                                wall_t,
+                                n,
+                            )
+                i0 = i0 + WALL_LANES * threads
+        else:  # one thread a realization, beside the particles' (its chain is long)
+            r = t - threads
             if rebuild:
                 slip[2 * r + 1] = slip[2 * r]
             if advance != 0:
-                if not is_active(live, r):
+                if not is_active(live, r):  # at rest: the segments stay where they are
                     for k0 in range(n_wall):
                         k = r * n_wall + k0
                         wall_p0_out[k] = wall_p0[k]
                         wall_p1_out[k] = wall_p1[k]
                         wall_u_out[k] = wall_u[k]
-                    return
-                advance_clock(
-                    r,
-                    tau_r[r],
-                    half_skin,
-                    moving,
-                    ds_r,
-                    ramp_r,
-                    rate,
-                    wall_a0,
-                    wall_b0,
-                    wall_a1,
-                    wall_b1,
-                    wall_w,
-                    wall_p0_out,
-                    wall_p1_out,
-                    wall_u_out,
-                    wall_bmax,
-                    n_wall,
-                    clock,
-                    slip,
-                    flags,
-                    write_slot,
-                )
+                else:
+                    advance_clock(
+                        r,
+                        tau_r[r],
+                        half_skin,
+                        moving,
+                        ds_r,
+                        ramp_r,
+                        rate,
+                        wall_a0,
+                        wall_b0,
+                        wall_a1,
+                        wall_b1,
+                        wall_w,
+                        wall_p0_out,
+                        wall_p1_out,
+                        wall_u_out,
+                        wall_bmax,
+                        n_wall,
+                        clock,
+                        slip,
+                        flags,
+                        write_slot,
+                    )
 
     @wp.kernel
     def form_bonds(
