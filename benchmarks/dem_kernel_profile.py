@@ -18,8 +18,9 @@ not show). ``isolated_microseconds``: each kernel of a fused step alone, a CUDA 
 many launches of it timed on the host, so without the timer's own cost: the first kernel
 (``walls``), the same with the segments not moving or without the clock, and with every
 stored segment mask cleared (its cost away from the segments), the idle ``build`` and the
-``step``, and an empty one-thread kernel (the cost of a graph node). ``boundary``: the discs near a segment and their mean segments. A last line
-gives each compiled kernel's registers and spill memory per thread.
+``step``, and an empty one-thread kernel (the cost of a graph node). ``boundary``: the
+discs near a segment and their mean segments. A last line gives each compiled kernel's
+registers and spill memory per thread.
 """
 
 from __future__ import annotations
