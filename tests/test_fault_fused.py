@@ -176,6 +176,23 @@ def test_fused_batch_with_a_frozen_realization_gives_the_bits_of_separate_kernel
     assert_same_state(runs[True], runs[False])
 
 
+def test_a_realization_frozen_after_moving_keeps_its_segments_clock_and_slip():
+    """A realization frozen after its segments moved stays exactly where it stopped, in
+    fused steps too: the second buffer of its segments, clock and slip (older values from
+    the steps before) is overwritten with the current ones, never read."""
+    batch = BatchEngine([faulting_block(True, seed=s, batch=36) for s in (3, 4)])
+    batch.run(143, moving=True)  # batches that end in either buffer
+    batch.set_active([True, False])
+    start = batch.realization_state(1)
+    batch.run(150, moving=True)
+    frozen = batch.realization_state(1)
+    for key in ("x", "v", "wall_p0", "wall_p1", "wall_u", "clock"):
+        assert np.array_equal(frozen[key], start[key]), key
+    # the slip; its second entry, the slip at the last rebuild, follows the batch's rebuilds
+    assert frozen["slip"][0] == start["slip"][0] and frozen["slip"][1] == frozen["slip"][0]
+    assert batch.realization_state(0)["clock"][0] == start["clock"][0] + 150
+
+
 def test_a_state_saved_before_the_second_rebuild_slot_resumes_to_the_same_bits():
     """Checkpoints of the previous layout hold six flags; the seventh (the second buffer's
     rebuild request) is clear between batches, so such a state continues bit for bit."""
