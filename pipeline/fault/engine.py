@@ -524,7 +524,7 @@ class DEMEngine:
 
     # ---------------------------------------------------------------- launches
     #: arrays the fused steps read from one buffer and write to the other (``key + "_alt"``)
-    _BUFFERED = ("x", "v", "omega", "wall_p0", "wall_p1", "wall_u", "clock", "slip")
+    _BUFFERED = ("x", "v", "omega", "wall_p0", "wall_p1", "wall_u")
     #: the rebuild-request flag of a step whose state is in buffer 0 or 1
     _REBUILD_SLOT = (K.FLAG_REBUILD, K.FLAG_REBUILD_ALT)
 
@@ -615,7 +615,7 @@ class DEMEngine:
     def _walls_launch(self, moving: bool, b: int, advance: bool) -> tuple[str, wp.Kernel, int, list]:
         """The first kernel of a step whose state is in buffer b: binning and the segments
         within reach at a rebuild, then the segment contacts; with ``advance`` (the fused
-        steps) also the clock, slip and segments of the next step, into buffer 1 - b."""
+        steps) also the clock and segments of the next step, into buffer 1 - b."""
         a, real = self._a, self.kern.real
         src, dst = self._buffer(b), self._buffer(1 - b)
         args = [
@@ -646,24 +646,21 @@ class DEMEngine:
             self._kick_parameters()[0],
             *self._clock_parameters(moving),
             real(self.boundaries.speed_per_slip),
-            src["clock"],
-            src["slip"],
+            a["clock"],
+            a["slip"],
             dst["wall_p0"],
             dst["wall_p1"],
             dst["wall_u"],
-            dst["clock"],
-            dst["slip"],
             self._REBUILD_SLOT[1 - b],
             self.n,
             self._walls_threads(),
         ]
-        segment_threads = self.n_real * max(self.n_wall, 1)
-        return ("walls", self.kern.bin_and_walls, self._walls_threads() + segment_threads, args)
+        return ("walls", self.kern.bin_and_walls, self._walls_threads() + self.n_real, args)
 
     def _walls_threads(self) -> int:
-        """Threads of ``bin_and_walls`` over the particles (each segment of a realization
-        has one more of its own): one a particle, or with ``rebuild_blocks`` at most that
-        many blocks' worth, striding over them."""
+        """Threads of ``bin_and_walls`` over the particles (a realization has one more of
+        its own): one a particle, or with ``rebuild_blocks`` at most that many blocks'
+        worth, striding over them."""
         if self.rebuild_blocks <= 0:
             return self.n
         return min(self.n, self.rebuild_blocks * self.block_dim)

@@ -515,69 +515,6 @@ def make_kernels(
             wp.atomic_max(flags, FLAG_BAD, i + 1)
 
     @wp.func
-    def next_slip(
-        r: int,
-        tau: Any,
-        moving: int,
-        ds_r: wp.array(dtype=real),
-        ramp_r: wp.array(dtype=real),
-        rate: Any,
-        clock: wp.array(dtype=wp.int64),
-        slip: wp.array(dtype=real),
-    ):
-        """Realization r's clock, boundary slip and segment speed factor one step on from
-        ``clock`` and ``slip`` (unchanged, speed 0, unless ``moving``)."""
-        c = clock[r]
-        s = slip[2 * r]
-        u = rate
-        if moving != 0:
-            c = c + wp.int64(1)
-            n_ramp = ramp_r[r]
-            s = ramp_slip(real(c), n_ramp, ds_r[r])
-            if real(c - wp.int64(1)) < n_ramp:  # the material speed of this step's motion
-                u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, ds_r[r])) / tau
-        else:
-            u = real(0.0)
-        return c, s, u
-
-    @wp.func
-    def move_segment(
-        k: int,
-        s: Any,
-        u: Any,
-        wall_a0: wp.array(dtype=vec),
-        wall_b0: wp.array(dtype=vec),
-        wall_a1: wp.array(dtype=vec),
-        wall_b1: wp.array(dtype=vec),
-        wall_w: wp.array(dtype=vec),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_u: wp.array(dtype=vec),
-    ):
-        """Segment k placed at slip s, moving at ``u`` times its speed per unit slip rate."""
-        wall_p0[k] = wall_a0[k] + wall_b0[k] * s
-        wall_p1[k] = wall_a1[k] + wall_b1[k] * s
-        wall_u[k] = wall_w[k] * u
-
-    @wp.func
-    def flag_wall_motion(
-        s: Any,
-        rebuilt_at: Any,
-        wall_bmax: Any,
-        half_skin: Any,
-        flags: wp.array(dtype=wp.int32),
-        rebuild_slot: int,
-    ):
-        """Flags a rebuild once a segment moved half the skin since the last (at slip
-        ``rebuilt_at``), a rebuild at the next batch once it moved a quarter."""
-        wall_move = wp.abs(s - rebuilt_at) * wall_bmax
-        if wall_move > real(0.5) * half_skin:
-            wp.atomic_max(flags, FLAG_SOFT, 1)
-            if wall_move > half_skin:
-                wp.atomic_max(flags, rebuild_slot, 1)
-                wp.atomic_max(flags, FLAG_STALE, 1)
-
-    @wp.func
     def advance_clock(
         r: int,
         tau: Any,
@@ -601,16 +538,31 @@ def make_kernels(
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
     ):
-        """Realization r's clock and boundary slip one step on, in place (when ``moving``),
-        its segments placed at the new slip; flags a rebuild once a segment moved half the
-        skin. (The fused steps do the same, a thread a segment, into the other buffer.)"""
-        c, s, u = next_slip(r, tau, moving, ds_r, ramp_r, rate, clock, slip)
+        """Realization r's clock and boundary slip one step on (when ``moving``), its segments
+        placed at the new slip; flags a rebuild once a segment moved half the skin."""
+        s = slip[2 * r]
+        u = rate
         if moving != 0:
+            c = clock[r] + wp.int64(1)
             clock[r] = c
+            n_ramp = ramp_r[r]
+            s = ramp_slip(real(c), n_ramp, ds_r[r])
             slip[2 * r] = s
+            if real(c - wp.int64(1)) < n_ramp:  # the material speed of this step's motion
+                u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, ds_r[r])) / tau
+        else:
+            u = real(0.0)
         for k0 in range(n_wall):
-            move_segment(r * n_wall + k0, s, u, wall_a0, wall_b0, wall_a1, wall_b1, wall_w, wall_p0, wall_p1, wall_u)
-        flag_wall_motion(s, slip[2 * r + 1], wall_bmax, half_skin, flags, rebuild_slot)
+            k = r * n_wall + k0
+            wall_p0[k] = wall_a0[k] + wall_b0[k] * s
+            wall_p1[k] = wall_a1[k] + wall_b1[k] * s
+            wall_u[k] = wall_w[k] * u
+        wall_move = wp.abs(s - slip[2 * r + 1]) * wall_bmax
+        if wall_move > real(0.5) * half_skin:
+            wp.atomic_max(flags, FLAG_SOFT, 1)
+            if wall_move > half_skin:
+                wp.atomic_max(flags, rebuild_slot, 1)
+                wp.atomic_max(flags, FLAG_STALE, 1)
 
     @wp.kernel
     def integrate(
@@ -1222,8 +1174,6 @@ def make_kernels(
         wall_p0_out: wp.array(dtype=vec),
         wall_p1_out: wp.array(dtype=vec),
         wall_u_out: wp.array(dtype=vec),
-        clock_out: wp.array(dtype=wp.int64),
-        slip_out: wp.array(dtype=real),
         write_slot: int,
         n: int,
         threads: int,
@@ -1234,7 +1184,7 @@ def make_kernels(
         # cells next) and find the segments within reach; then, near a segment, sum its
         # segment contacts into wall_f, wall_t (read by ``forces`` or ``step``). For each
         # realization r: at a rebuild, record the slip; with ``advance`` (the fused steps),
-        # move the clock, the slip and the segments one step on, into the other buffer. Everything a
+        # move the clock and the segments one step on, into the other buffer. Everything a
         # thread reads of the rebuild is its own, so one kernel does both.
         #
         # Threads 0..threads-1 stride over the particles, WALL_LANES at a time (on a GPU
@@ -1242,20 +1192,20 @@ def make_kernels(
         # rebuild nothing, so a group of particles costs one load of each stored mask, all
         # independent and waiting together, and the segment loops of the particles near a
         # boundary (neighbours in memory) fall to different threads. The threads after
-        # those take the realizations' segments, one each.
+        # those take one realization each.
         t = wp.tid()
         rebuild = flags[rebuild_slot] != 0
         if t < threads:
             i0 = t
             while i0 < n:
                 near = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-                for lane in range(WALL_LANES):  # unrolled: independent loads
-                    iu = i0 + lane * threads
+                for u in range(WALL_LANES):  # unrolled: independent loads
+                    iu = i0 + u * threads
                     if iu < n:
                         near = near | wall_mask[iu]
                 if rebuild or near != 0:  # the masks again, from the cache
-                    for lane in range(wp.min(WALL_LANES, (n - i0 + threads - 1) // threads)):
-                        iu = i0 + lane * threads
+                    for u in range(wp.min(WALL_LANES, (n - i0 + threads - 1) // threads)):
+                        iu = i0 + u * threads
                         mask = wall_mask[iu]
                         if rebuild or mask != 0:
                             disc_segments(
@@ -1294,42 +1244,41 @@ def make_kernels(
                                 n,
                             )
                 i0 = i0 + WALL_LANES * threads
-        else:
-            # a thread a segment of each realization (one if it has none), beside the
-            # particles': each works out the realization's next slip (the same arithmetic,
-            # the same bits) from the clock and slip of this buffer, and the first writes
-            # them to the other, so no thread reads what another writes
-            per = wp.max(n_wall, 1)
-            r = (t - threads) // per
-            k0 = t - threads - r * per
-            if advance == 0:  # the segments stay, in this buffer
-                if rebuild and k0 == 0:
-                    slip[2 * r + 1] = slip[2 * r]  # the slip of this rebuild
-            else:
-                rebuilt_at = slip[2 * r + 1]
-                if rebuild:
-                    rebuilt_at = slip[2 * r]
-                k = r * n_wall + k0
+        else:  # one thread a realization, beside the particles' (its chain is long)
+            r = t - threads
+            if rebuild:
+                slip[2 * r + 1] = slip[2 * r]
+            if advance != 0:
                 if not is_active(live, r):  # at rest: the segments stay where they are
-                    if k0 < n_wall:
+                    for k0 in range(n_wall):
+                        k = r * n_wall + k0
                         wall_p0_out[k] = wall_p0[k]
                         wall_p1_out[k] = wall_p1[k]
                         wall_u_out[k] = wall_u[k]
-                    if k0 == 0:
-                        clock_out[r] = clock[r]
-                        slip_out[2 * r] = slip[2 * r]
-                        slip_out[2 * r + 1] = rebuilt_at
                 else:
-                    c, s, u = next_slip(r, tau_r[r], moving, ds_r, ramp_r, rate, clock, slip)
-                    if k0 < n_wall:
-                        move_segment(
-                            k, s, u, wall_a0, wall_b0, wall_a1, wall_b1, wall_w, wall_p0_out, wall_p1_out, wall_u_out
-                        )
-                    if k0 == 0:
-                        clock_out[r] = c
-                        slip_out[2 * r] = s
-                        slip_out[2 * r + 1] = rebuilt_at
-                        flag_wall_motion(s, rebuilt_at, wall_bmax, half_skin, flags, write_slot)
+                    advance_clock(
+                        r,
+                        tau_r[r],
+                        half_skin,
+                        moving,
+                        ds_r,
+                        ramp_r,
+                        rate,
+                        wall_a0,
+                        wall_b0,
+                        wall_a1,
+                        wall_b1,
+                        wall_w,
+                        wall_p0_out,
+                        wall_p1_out,
+                        wall_u_out,
+                        wall_bmax,
+                        n_wall,
+                        clock,
+                        slip,
+                        flags,
+                        write_slot,
+                    )
 
     @wp.kernel
     def form_bonds(
