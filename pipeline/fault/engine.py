@@ -230,9 +230,10 @@ class DEMEngine:
         CUDA threads per block of the per-particle kernels.
     rebuild_blocks : int
         CUDA blocks of the neighbour-rebuild kernels, which run every step and return at
-        once unless a rebuild is due (grid-stride loops; 0: one thread per particle). The
-        default, :data:`REBUILD_BLOCKS`, is four per SM of an H100/H200; any number gives
-        the same bits.
+        once unless a rebuild is due (grid-stride loops; 0: one thread per particle), and
+        at most as many blocks' worth of threads stride over the particles in the first
+        kernel of a step (``bin_and_walls``). The default, :data:`REBUILD_BLOCKS`, is four
+        per SM of an H100/H200; any number gives the same bits.
     fast_graphs : bool
         On CUDA, run batches as graphs of [integrate, forces] only: the lists are rebuilt
         between batches once anything moved a quarter of the skin; a batch in which
