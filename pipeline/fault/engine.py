@@ -618,31 +618,12 @@ class DEMEngine:
         within reach at a rebuild, then the segment contacts; with ``advance`` (the fused
         steps) also the clock and segments of the next step, into buffer 1 - b."""
         a, real = self._a, self.kern.real
-        src, dst = self._buffer(b), self._buffer(1 - b)
+        dst = self._buffer(1 - b)
         args = [
             a["flags"],
             self._REBUILD_SLOT[b],
-            src["x"],
-            a["radius"],
-            a["material"],
-            a["law"],
-            self.n_mat,
+            self._segment_arrays(b),
             self.contact_params,
-            *self._cell_arguments(),
-            a["wall_mask"],
-            src["wall_p0"],
-            src["wall_p1"],
-            a["wall_flag"],
-            a["wall_hist"],
-            src["wall_u"],
-            real(self.skin),
-            a["rid"],
-            self.n_wall,
-            src["v"],
-            src["omega"],
-            a["active"],
-            a["tau_r"],
-            *self._wall_forces(),
             int(advance),
             self._kick_parameters()[0],
             *self._clock_parameters(moving),
@@ -653,7 +634,6 @@ class DEMEngine:
             dst["wall_p1"],
             dst["wall_u"],
             self._REBUILD_SLOT[1 - b],
-            self.n,
             self._walls_threads(),
         ]
         return ("walls", self.kern.bin_and_walls, self._walls_threads() + self.n_real, args)
@@ -738,6 +718,24 @@ class DEMEngine:
             ("build", k.build_lists, n, build),
             ("forces", k.forces, n, forces),
         ]
+
+    def _segment_arrays(self, b: int = 0) -> object:
+        """The arrays of ``bin_and_walls`` by name, with the particles and segments of buffer
+        b (:data:`kernels.SEGMENT_ARRAYS`)."""
+        a, real = self._a, self.kern.real
+        buf = self._buffer(b)
+        seg = self.kern.segment_arrays()
+        for key in ("x", "v", "omega", "wall_p0", "wall_p1", "wall_u"):
+            setattr(seg, key, buf[key])
+        for key in ("radius", "material", "law", "rid", "tau_r", "wall_mask", "wall_flag", "wall_hist"):
+            setattr(seg, key, a[key])
+        seg.live = a["active"]
+        cells = self._cell_arguments()
+        seg.origin, seg.inv_cell, seg.ncx, seg.ncz, seg.cell_cap, seg.cell_count, seg.cell_items = cells
+        seg.wall_f, seg.wall_t = self._wall_forces()
+        seg.n_mat, seg.n_wall, seg.n = self.n_mat, self.n_wall, self.n
+        seg.wall_reach = real(self.skin)
+        return seg
 
     def _contact_arrays(self, b: int = 0) -> object:
         """The arrays of the contact kernels (``forces``, ``step``, ``contact_state``) by name,

@@ -197,6 +197,54 @@ CONTACT_ARRAYS = {
 }
 
 
+def _segment_struct(real: type, vec: type, law_t: type, suffix: str) -> type:
+    class SegmentArrays:
+        """What the first kernel of a step (``bin_and_walls``) reads and updates of the
+        particles and the boundary segments, by name: the particles of one state buffer, the
+        cell grid they are binned into at a rebuild, the segments of that buffer with each
+        particle's segment mask and contact history, and the sums it leaves for the force
+        kernels."""
+
+        x: wp.array(dtype=vec)  # positions [m]
+        v: wp.array(dtype=vec)  # velocities [m/s]
+        omega: wp.array(dtype=real)  # spins [1/s] (read with rotation only)
+        radius: wp.array(dtype=real)  # [m]
+        material: wp.array(dtype=wp.int32)  # row of the material of each particle
+        law: wp.array(dtype=law_t)  # the pair table
+        n_mat: int  # materials
+        rid: wp.array(dtype=wp.int32)  # realization of each particle (batched only)
+        live: wp.array(dtype=wp.int32)  # whether each realization is advanced (batched only)
+        tau_r: wp.array(dtype=real)  # time step of each realization [s] (batched only)
+        origin: vec  # lower corner of the cell grid [m]
+        inv_cell: real  # 1 / cell size [1/m]
+        ncx: int  # cells across
+        ncz: int  # cells up
+        cell_cap: int  # particles a cell holds
+        cell_count: wp.array(dtype=wp.int32)  # particles binned into each cell
+        cell_items: wp.array(dtype=wp.int32)  # ... and which
+        wall_mask: wp.array(dtype=wp.int32)  # segments within reach of each particle
+        wall_p0: wp.array(dtype=vec)  # segment ends [m]
+        wall_p1: wp.array(dtype=vec)
+        wall_flag: wp.array(dtype=wp.int32)  # which ends a segment owns (WALL_SKIP_*)
+        wall_hist: wp.array(dtype=wp.float32)  # tangential spring of each particle and segment [m]
+        wall_u: wp.array(dtype=vec)  # segment velocities [m/s]
+        wall_reach: real  # a segment is within reach closer than this to the surface [m]
+        n_wall: int  # segments a realization
+        wall_f: wp.array(dtype=vec)  # the segments' force on each particle near one [N/m]
+        wall_t: wp.array(dtype=real)  # ... and torque [N m/m] (with rotation)
+        n: int  # particles
+
+    SegmentArrays.__qualname__ = SegmentArrays.__name__ = "SegmentArrays" + suffix
+    return wp.struct(SegmentArrays)
+
+
+#: the segment-arrays struct of each precision (one instance per state buffer)
+SEGMENT_ARRAYS = {
+    "float64": _segment_struct(wp.float64, wp.vec2d, _PL64, "64"),
+    "float32": _segment_struct(wp.float32, wp.vec2f, _PL32, "32"),
+}
+
+
 # ------------------------------------------------------------------ geometry
 @wp.func
 def perp(h: Any):
@@ -372,6 +420,7 @@ class KernelSet:
     pair_law: type
     contact_params: type
     contact_arrays: type
+    segment_arrays: type
     integrate: wp.Kernel
     clear_cells: wp.Kernel
     build_lists: wp.Kernel
@@ -431,6 +480,7 @@ def make_kernels(
     else:
         raise ValueError(f"precision must be 'float64' or 'float32', not {precision!r}")
     law_t, params_t, arrays_t = PAIR_LAW[precision], CONTACT_PARAMS[precision], CONTACT_ARRAYS[precision]
+    segments_t = SEGMENT_ARRAYS[precision]
     GRAVITY = bool(gravity)
     BONDS = bool(bonds)
     FRICTION = bool(friction)
@@ -1049,114 +1099,63 @@ def make_kernels(
         rebuild: bool,
         mask: int,
         flags: wp.array(dtype=wp.int32),
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
-        material: wp.array(dtype=wp.int32),
-        law: wp.array(dtype=law_t),
-        n_mat: int,
+        seg: segments_t,
         params: params_t,
-        origin: vec,
-        inv_cell: real,
-        ncx: int,
-        ncz: int,
-        cell_cap: int,
-        cell_count: wp.array(dtype=wp.int32),
-        cell_items: wp.array(dtype=wp.int32),
-        wall_mask: wp.array(dtype=wp.int32),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_flag: wp.array(dtype=wp.int32),
-        wall_hist: wp.array(dtype=wp.float32),
-        wall_u: wp.array(dtype=vec),
-        wall_reach: real,
-        rid: wp.array(dtype=wp.int32),
-        n_wall: int,
-        v: wp.array(dtype=vec),
-        omega: wp.array(dtype=real),
-        live: wp.array(dtype=wp.int32),
-        tau_r: wp.array(dtype=real),
-        wall_f: wp.array(dtype=vec),
-        wall_t: wp.array(dtype=real),
-        n: int,
     ):
         """Disc i's part of ``bin_and_walls`` (``mask``: its stored segment mask): at a
         rebuild, bin it into its cell and find the segments within reach; then, near a
         segment, sum its segment contacts into wall_f, wall_t."""
-        r = realization(rid, i)
-        xi = x[i]
-        ri = radius[i]
+        r = realization(seg.rid, i)
+        xi = seg.x[i]
+        ri = seg.radius[i]
         if rebuild:
-            c = cell_of(xi, origin, inv_cell, ncx, ncz)
-            cell = (r * ncz + c[1]) * ncx + c[0]
-            slot = wp.atomic_add(cell_count, cell, 1)
-            if slot < cell_cap:
-                cell_items[cell * cell_cap + slot] = i
+            c = cell_of(xi, seg.origin, seg.inv_cell, seg.ncx, seg.ncz)
+            cell = (r * seg.ncz + c[1]) * seg.ncx + c[0]
+            slot = wp.atomic_add(seg.cell_count, cell, 1)
+            if slot < seg.cell_cap:
+                seg.cell_items[cell * seg.cell_cap + slot] = i
             else:
                 wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
-            mask = near_segments(i, xi, ri, r * n_wall, wall_p0, wall_p1, wall_reach, wall_hist, n_wall, n)
-            wall_mask[i] = mask
-        if mask != 0 and is_active(live, r):
+            mask = near_segments(
+                i, xi, ri, r * seg.n_wall, seg.wall_p0, seg.wall_p1, seg.wall_reach, seg.wall_hist, seg.n_wall, seg.n
+            )
+            seg.wall_mask[i] = mask
+        if mask != 0 and is_active(seg.live, r):
             tau = params.tau
             if BATCHED:
-                tau = tau_r[r]
+                tau = seg.tau_r[r]
             wi = real(0.0)
             if ROTATION:
-                wi = omega[i]
-            mi = material[i]
+                wi = seg.omega[i]
+            mi = seg.material[i]
             fw, tw = wall_forces(
                 i,
-                r * n_wall,
+                r * seg.n_wall,
                 tau,
                 xi,
-                v[i],
+                seg.v[i],
                 ri,
                 wi,
                 mask,
-                law[pair_index(mi, mi, n_mat)],
+                seg.law[pair_index(mi, mi, seg.n_mat)],
                 params,
-                wall_p0,
-                wall_p1,
-                wall_flag,
-                wall_hist,
-                wall_u,
-                n,
+                seg.wall_p0,
+                seg.wall_p1,
+                seg.wall_flag,
+                seg.wall_hist,
+                seg.wall_u,
+                seg.n,
             )
-            wall_f[i] = fw
+            seg.wall_f[i] = fw
             if ROTATION:
-                wall_t[i] = tw
+                seg.wall_t[i] = tw
 
     @wp.kernel
     def bin_and_walls(
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
-        material: wp.array(dtype=wp.int32),
-        law: wp.array(dtype=law_t),
-        n_mat: int,
+        seg: segments_t,
         params: params_t,
-        origin: vec,
-        inv_cell: real,
-        ncx: int,
-        ncz: int,
-        cell_cap: int,
-        cell_count: wp.array(dtype=wp.int32),
-        cell_items: wp.array(dtype=wp.int32),
-        wall_mask: wp.array(dtype=wp.int32),
-        wall_p0: wp.array(dtype=vec),
-        wall_p1: wp.array(dtype=vec),
-        wall_flag: wp.array(dtype=wp.int32),
-        wall_hist: wp.array(dtype=wp.float32),
-        wall_u: wp.array(dtype=vec),
-        wall_reach: real,
-        rid: wp.array(dtype=wp.int32),
-        n_wall: int,
-        v: wp.array(dtype=vec),
-        omega: wp.array(dtype=real),
-        live: wp.array(dtype=wp.int32),
-        tau_r: wp.array(dtype=real),
-        wall_f: wp.array(dtype=vec),
-        wall_t: wp.array(dtype=real),
         advance: int,
         half_skin: real,
         moving: int,
@@ -1175,7 +1174,6 @@ def make_kernels(
         wall_p1_out: wp.array(dtype=vec),
         wall_u_out: wp.array(dtype=vec),
         write_slot: int,
-        n: int,
         threads: int,
     ):
         # The first kernel of every step, apart from the pair contacts so that the force
@@ -1197,68 +1195,34 @@ def make_kernels(
         rebuild = flags[rebuild_slot] != 0
         if t < threads:
             i0 = t
-            while i0 < n:
+            while i0 < seg.n:
                 near = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
                 for u in range(WALL_LANES):  # unrolled: independent loads
                     iu = i0 + u * threads
-                    if iu < n:
-                        near = near | wall_mask[iu]
+                    if iu < seg.n:
+                        near = near | seg.wall_mask[iu]
                 if rebuild or near != 0:  # the masks again, from the cache
-                    for u in range(wp.min(WALL_LANES, (n - i0 + threads - 1) // threads)):
+                    for u in range(wp.min(WALL_LANES, (seg.n - i0 + threads - 1) // threads)):
                         iu = i0 + u * threads
-                        mask = wall_mask[iu]
+                        mask = seg.wall_mask[iu]
                         if rebuild or mask != 0:
-                            disc_segments(
-                                iu,
-                                rebuild,
-                                mask,
-                                flags,
-                                x,
-                                radius,
-                                material,
-                                law,
-                                n_mat,
-                                params,
-                                origin,
-                                inv_cell,
-                                ncx,
-                                ncz,
-                                cell_cap,
-                                cell_count,
-                                cell_items,
-                                wall_mask,
-                                wall_p0,
-                                wall_p1,
-                                wall_flag,
-                                wall_hist,
-                                wall_u,
-                                wall_reach,
-                                rid,
-                                n_wall,
-                                v,
-                                omega,
-                                live,
-                                tau_r,
-                                wall_f,
-                                wall_t,
-                                n,
-                            )
+                            disc_segments(iu, rebuild, mask, flags, seg, params)
                 i0 = i0 + WALL_LANES * threads
         else:  # one thread a realization, beside the particles' (its chain is long)
             r = t - threads
             if rebuild:
                 slip[2 * r + 1] = slip[2 * r]
             if advance != 0:
-                if not is_active(live, r):  # at rest: the segments stay where they are
-                    for k0 in range(n_wall):
-                        k = r * n_wall + k0
-                        wall_p0_out[k] = wall_p0[k]
-                        wall_p1_out[k] = wall_p1[k]
-                        wall_u_out[k] = wall_u[k]
+                if not is_active(seg.live, r):  # at rest: the segments stay where they are
+                    for k0 in range(seg.n_wall):
+                        k = r * seg.n_wall + k0
+                        wall_p0_out[k] = seg.wall_p0[k]
+                        wall_p1_out[k] = seg.wall_p1[k]
+                        wall_u_out[k] = seg.wall_u[k]
                 else:
                     advance_clock(
                         r,
-                        tau_r[r],
+                        seg.tau_r[r],
                         half_skin,
                         moving,
                         ds_r,
@@ -1273,7 +1237,7 @@ def make_kernels(
                         wall_p1_out,
                         wall_u_out,
                         wall_bmax,
-                        n_wall,
+                        seg.n_wall,
                         clock,
                         slip,
                         flags,
@@ -1387,6 +1351,7 @@ def make_kernels(
         pair_law=law_t,
         contact_params=params_t,
         contact_arrays=arrays_t,
+        segment_arrays=segments_t,
         integrate=integrate,
         clear_cells=clear_cells,
         build_lists=build_lists,
