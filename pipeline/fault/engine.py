@@ -544,7 +544,7 @@ class DEMEngine:
 
     def _integrate_launch(self, moving: bool) -> tuple[str, wp.Kernel, int, list]:
         """The kick-drift of the engine's own buffer, in place from the stored forces."""
-        a, k, real = self._a, self.kern, self.kern.real
+        a, k = self._a, self.kern
         n = self.n
         return (
             "integrate",
@@ -563,11 +563,10 @@ class DEMEngine:
                 a["active"],
                 a["tau_r"],
                 *self._kick_parameters(),
-                *self._clock_parameters(moving),
+                self._loading(moving),
                 a["wall_p0"],
                 a["wall_p1"],
                 a["wall_u"],
-                real(self.boundaries.speed_per_slip),
                 self.n_wall,
                 a["clock"],
                 a["slip"],
@@ -582,20 +581,16 @@ class DEMEngine:
         real = self.kern.real
         return [real(0.5 * self.skin), real(0.1 * float(self.radius_np.min()))]
 
-    def _clock_parameters(self, moving: bool) -> list:
-        """Clock arguments: whether the boundary moves, the loading and the segments' motion."""
+    def _loading(self, moving: bool) -> object:
+        """The clock's and segments' motion (:data:`kernels.LOADING`), moving or standing."""
         a, real = self._a, self.kern.real
-        return [
-            int(moving),
-            a["ds_r"],
-            a["ramp_r"],
-            real(self.boundaries.rate),
-            a["wall_a0"],
-            a["wall_b0"],
-            a["wall_a1"],
-            a["wall_b1"],
-            a["wall_w"],
-        ]
+        load = self.kern.loading()
+        load.moving, load.rate = int(moving), real(self.boundaries.rate)
+        for key in ("ds_r", "ramp_r", "wall_a0", "wall_b0", "wall_a1", "wall_b1", "wall_w"):
+            setattr(load, key, a[key])
+        load.wall_bmax = real(self.boundaries.speed_per_slip)
+        load.half_skin = self._kick_parameters()[0]
+        return load
 
     def _wall_forces(self) -> list[wp.array]:
         """The segments' force and torque on each particle near one, summed by ``bin_and_walls``
@@ -617,17 +612,16 @@ class DEMEngine:
         """The first kernel of a step whose state is in buffer b: binning and the segments
         within reach at a rebuild, then the segment contacts; with ``advance`` (the fused
         steps) also the clock and segments of the next step, into buffer 1 - b."""
-        a, real = self._a, self.kern.real
+        a = self._a
         dst = self._buffer(1 - b)
         args = [
             a["flags"],
             self._REBUILD_SLOT[b],
+            self._contact_arrays(b),
             self._segment_arrays(b),
             self.contact_params,
             int(advance),
-            self._kick_parameters()[0],
-            *self._clock_parameters(moving),
-            real(self.boundaries.speed_per_slip),
+            self._loading(moving),
             a["clock"],
             a["slip"],
             dst["wall_p0"],
@@ -720,21 +714,19 @@ class DEMEngine:
         ]
 
     def _segment_arrays(self, b: int = 0) -> object:
-        """The arrays of ``bin_and_walls`` by name, with the particles and segments of buffer
-        b (:data:`kernels.SEGMENT_ARRAYS`)."""
+        """The cell grid, segments of buffer b and realizations of ``bin_and_walls`` by name
+        (:data:`kernels.SEGMENT_ARRAYS`; the particles are the buffer's contact arrays)."""
         a, real = self._a, self.kern.real
         buf = self._buffer(b)
         seg = self.kern.segment_arrays()
-        for key in ("x", "v", "omega", "wall_p0", "wall_p1", "wall_u"):
-            setattr(seg, key, buf[key])
-        for key in ("radius", "material", "law", "rid", "tau_r", "wall_mask", "wall_flag", "wall_hist"):
+        seg.wall_p0, seg.wall_p1, seg.wall_u = buf["wall_p0"], buf["wall_p1"], buf["wall_u"]
+        for key in ("rid", "tau_r", "wall_flag", "wall_hist"):
             setattr(seg, key, a[key])
         seg.live = a["active"]
-        cells = self._cell_arguments()
-        seg.origin, seg.inv_cell, seg.ncx, seg.ncz, seg.cell_cap, seg.cell_count, seg.cell_items = cells
-        seg.wall_f, seg.wall_t = self._wall_forces()
-        seg.n_mat, seg.n_wall, seg.n = self.n_mat, self.n_wall, self.n
-        seg.wall_reach = real(self.skin)
+        seg.origin, seg.inv_cell, seg.ncx, seg.ncz, seg.cell_cap, seg.cell_count, seg.cell_items = (
+            self._cell_arguments()
+        )
+        seg.wall_reach, seg.n_wall = real(self.skin), self.n_wall
         return seg
 
     def _contact_arrays(self, b: int = 0) -> object:

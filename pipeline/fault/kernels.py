@@ -197,21 +197,13 @@ CONTACT_ARRAYS = {
 }
 
 
-def _segment_struct(real: type, vec: type, law_t: type, suffix: str) -> type:
+def _segment_struct(real: type, vec: type, suffix: str) -> type:
     class SegmentArrays:
-        """What the first kernel of a step (``bin_and_walls``) reads and updates of the
-        particles and the boundary segments, by name: the particles of one state buffer, the
-        cell grid they are binned into at a rebuild, the segments of that buffer with each
-        particle's segment mask and contact history, and the sums it leaves for the force
-        kernels."""
+        """What the first kernel of a step (``bin_and_walls``) reads and updates besides a
+        state buffer's :data:`CONTACT_ARRAYS`, by name: the cell grid the particles are
+        binned into at a rebuild, the boundary segments of that buffer with each particle's
+        contact history on them, and each particle's realization."""
 
-        x: wp.array(dtype=vec)  # positions [m]
-        v: wp.array(dtype=vec)  # velocities [m/s]
-        omega: wp.array(dtype=real)  # spins [1/s] (read with rotation only)
-        radius: wp.array(dtype=real)  # [m]
-        material: wp.array(dtype=wp.int32)  # row of the material of each particle
-        law: wp.array(dtype=law_t)  # the pair table
-        n_mat: int  # materials
         rid: wp.array(dtype=wp.int32)  # realization of each particle (batched only)
         live: wp.array(dtype=wp.int32)  # whether each realization is advanced (batched only)
         tau_r: wp.array(dtype=real)  # time step of each realization [s] (batched only)
@@ -222,7 +214,6 @@ def _segment_struct(real: type, vec: type, law_t: type, suffix: str) -> type:
         cell_cap: int  # particles a cell holds
         cell_count: wp.array(dtype=wp.int32)  # particles binned into each cell
         cell_items: wp.array(dtype=wp.int32)  # ... and which
-        wall_mask: wp.array(dtype=wp.int32)  # segments within reach of each particle
         wall_p0: wp.array(dtype=vec)  # segment ends [m]
         wall_p1: wp.array(dtype=vec)
         wall_flag: wp.array(dtype=wp.int32)  # which ends a segment owns (WALL_SKIP_*)
@@ -230,18 +221,44 @@ def _segment_struct(real: type, vec: type, law_t: type, suffix: str) -> type:
         wall_u: wp.array(dtype=vec)  # segment velocities [m/s]
         wall_reach: real  # a segment is within reach closer than this to the surface [m]
         n_wall: int  # segments a realization
-        wall_f: wp.array(dtype=vec)  # the segments' force on each particle near one [N/m]
-        wall_t: wp.array(dtype=real)  # ... and torque [N m/m] (with rotation)
-        n: int  # particles
 
     SegmentArrays.__qualname__ = SegmentArrays.__name__ = "SegmentArrays" + suffix
     return wp.struct(SegmentArrays)
 
 
+def _loading_struct(real: type, vec: type, suffix: str) -> type:
+    class Loading:
+        """How the boundary segments move with the slip, and the clock's parameters: a
+        segment's ends are ``a + b s`` at slip s and its velocity ``w`` times the slip rate
+        (:mod:`pipeline.fault.boundaries`)."""
+
+        moving: int  # the boundaries move in these steps (faulting), or stand (settling)
+        ds_r: wp.array(dtype=real)  # slip a step at the full rate, of each realization [m]
+        ramp_r: wp.array(dtype=real)  # steps of each realization's loading ramp
+        rate: real  # full slip rate [m/s]
+        wall_a0: wp.array(dtype=vec)  # segment start at slip 0 [m]
+        wall_b0: wp.array(dtype=vec)  # ... its motion per unit slip
+        wall_a1: wp.array(dtype=vec)  # segment end at slip 0 [m]
+        wall_b1: wp.array(dtype=vec)  # ... its motion per unit slip
+        wall_w: wp.array(dtype=vec)  # segment velocity per unit slip rate
+        wall_bmax: real  # the largest segment motion per unit slip
+        half_skin: real  # a rebuild is due once a segment moved this far [m]
+
+    Loading.__qualname__ = Loading.__name__ = "Loading" + suffix
+    return wp.struct(Loading)
+
+
+#: the loading struct of each precision
+LOADING = {
+    "float64": _loading_struct(wp.float64, wp.vec2d, "64"),
+    "float32": _loading_struct(wp.float32, wp.vec2f, "32"),
+}
+
+
 #: the segment-arrays struct of each precision (one instance per state buffer)
 SEGMENT_ARRAYS = {
-    "float64": _segment_struct(wp.float64, wp.vec2d, _PL64, "64"),
-    "float32": _segment_struct(wp.float32, wp.vec2f, _PL32, "32"),
+    "float64": _segment_struct(wp.float64, wp.vec2d, "64"),
+    "float32": _segment_struct(wp.float32, wp.vec2f, "32"),
 }
 
 
@@ -421,6 +438,7 @@ class KernelSet:
     contact_params: type
     contact_arrays: type
     segment_arrays: type
+    loading: type
     integrate: wp.Kernel
     clear_cells: wp.Kernel
     build_lists: wp.Kernel
@@ -480,7 +498,7 @@ def make_kernels(
     else:
         raise ValueError(f"precision must be 'float64' or 'float32', not {precision!r}")
     law_t, params_t, arrays_t = PAIR_LAW[precision], CONTACT_PARAMS[precision], CONTACT_ARRAYS[precision]
-    segments_t = SEGMENT_ARRAYS[precision]
+    segments_t, loading_t = SEGMENT_ARRAYS[precision], LOADING[precision]
     GRAVITY = bool(gravity)
     BONDS = bool(bonds)
     FRICTION = bool(friction)
@@ -568,49 +586,39 @@ def make_kernels(
     def advance_clock(
         r: int,
         tau: Any,
-        half_skin: Any,
-        moving: int,
-        ds_r: wp.array(dtype=real),
-        ramp_r: wp.array(dtype=real),
-        rate: Any,
-        wall_a0: wp.array(dtype=vec),
-        wall_b0: wp.array(dtype=vec),
-        wall_a1: wp.array(dtype=vec),
-        wall_b1: wp.array(dtype=vec),
-        wall_w: wp.array(dtype=vec),
+        load: loading_t,
         wall_p0: wp.array(dtype=vec),
         wall_p1: wp.array(dtype=vec),
         wall_u: wp.array(dtype=vec),
-        wall_bmax: Any,
         n_wall: int,
         clock: wp.array(dtype=wp.int64),
         slip: wp.array(dtype=real),
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
     ):
-        """Realization r's clock and boundary slip one step on (when ``moving``), its segments
-        placed at the new slip; flags a rebuild once a segment moved half the skin."""
+        """Realization r's clock and boundary slip one step on (when ``load.moving``), its
+        segments placed at the new slip; flags a rebuild once a segment moved half the skin."""
         s = slip[2 * r]
-        u = rate
-        if moving != 0:
+        u = load.rate
+        if load.moving != 0:
             c = clock[r] + wp.int64(1)
             clock[r] = c
-            n_ramp = ramp_r[r]
-            s = ramp_slip(real(c), n_ramp, ds_r[r])
+            n_ramp = load.ramp_r[r]
+            s = ramp_slip(real(c), n_ramp, load.ds_r[r])
             slip[2 * r] = s
             if real(c - wp.int64(1)) < n_ramp:  # the material speed of this step's motion
-                u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, ds_r[r])) / tau
+                u = (s - ramp_slip(real(c - wp.int64(1)), n_ramp, load.ds_r[r])) / tau
         else:
             u = real(0.0)
         for k0 in range(n_wall):
             k = r * n_wall + k0
-            wall_p0[k] = wall_a0[k] + wall_b0[k] * s
-            wall_p1[k] = wall_a1[k] + wall_b1[k] * s
-            wall_u[k] = wall_w[k] * u
-        wall_move = wp.abs(s - slip[2 * r + 1]) * wall_bmax
-        if wall_move > real(0.5) * half_skin:
+            wall_p0[k] = load.wall_a0[k] + load.wall_b0[k] * s
+            wall_p1[k] = load.wall_a1[k] + load.wall_b1[k] * s
+            wall_u[k] = load.wall_w[k] * u
+        wall_move = wp.abs(s - slip[2 * r + 1]) * load.wall_bmax
+        if wall_move > real(0.5) * load.half_skin:
             wp.atomic_max(flags, FLAG_SOFT, 1)
-            if wall_move > half_skin:
+            if wall_move > load.half_skin:
                 wp.atomic_max(flags, rebuild_slot, 1)
                 wp.atomic_max(flags, FLAG_STALE, 1)
 
@@ -629,19 +637,10 @@ def make_kernels(
         tau_r: wp.array(dtype=real),
         half_skin: real,
         step_limit: real,
-        moving: int,
-        ds_r: wp.array(dtype=real),
-        ramp_r: wp.array(dtype=real),
-        rate: real,
-        wall_a0: wp.array(dtype=vec),
-        wall_b0: wp.array(dtype=vec),
-        wall_a1: wp.array(dtype=vec),
-        wall_b1: wp.array(dtype=vec),
-        wall_w: wp.array(dtype=vec),
+        load: loading_t,
         wall_p0: wp.array(dtype=vec),
         wall_p1: wp.array(dtype=vec),
         wall_u: wp.array(dtype=vec),
-        wall_bmax: real,
         n_wall: int,
         clock: wp.array(dtype=wp.int64),
         slip: wp.array(dtype=real),
@@ -683,29 +682,7 @@ def make_kernels(
             r = i - n
             if not is_active(live, r):
                 return
-            advance_clock(
-                r,
-                tau_r[r],
-                half_skin,
-                moving,
-                ds_r,
-                ramp_r,
-                rate,
-                wall_a0,
-                wall_b0,
-                wall_a1,
-                wall_b1,
-                wall_w,
-                wall_p0,
-                wall_p1,
-                wall_u,
-                wall_bmax,
-                n_wall,
-                clock,
-                slip,
-                flags,
-                rebuild_slot,
-            )
+            advance_clock(r, tau_r[r], load, wall_p0, wall_p1, wall_u, n_wall, clock, slip, flags, rebuild_slot)
 
     @wp.kernel
     def clear_cells(flags: wp.array(dtype=wp.int32), rebuild_slot: int, cell_count: wp.array(dtype=wp.int32)):
@@ -1099,6 +1076,7 @@ def make_kernels(
         rebuild: bool,
         mask: int,
         flags: wp.array(dtype=wp.int32),
+        c: arrays_t,
         seg: segments_t,
         params: params_t,
     ):
@@ -1106,68 +1084,59 @@ def make_kernels(
         rebuild, bin it into its cell and find the segments within reach; then, near a
         segment, sum its segment contacts into wall_f, wall_t."""
         r = realization(seg.rid, i)
-        xi = seg.x[i]
-        ri = seg.radius[i]
+        xi = c.x[i]
+        ri = c.radius[i]
         if rebuild:
-            c = cell_of(xi, seg.origin, seg.inv_cell, seg.ncx, seg.ncz)
-            cell = (r * seg.ncz + c[1]) * seg.ncx + c[0]
+            cxz = cell_of(xi, seg.origin, seg.inv_cell, seg.ncx, seg.ncz)
+            cell = (r * seg.ncz + cxz[1]) * seg.ncx + cxz[0]
             slot = wp.atomic_add(seg.cell_count, cell, 1)
             if slot < seg.cell_cap:
                 seg.cell_items[cell * seg.cell_cap + slot] = i
             else:
                 wp.atomic_max(flags, FLAG_CELL_OVERFLOW, slot + 1)
             mask = near_segments(
-                i, xi, ri, r * seg.n_wall, seg.wall_p0, seg.wall_p1, seg.wall_reach, seg.wall_hist, seg.n_wall, seg.n
+                i, xi, ri, r * seg.n_wall, seg.wall_p0, seg.wall_p1, seg.wall_reach, seg.wall_hist, seg.n_wall, c.n
             )
-            seg.wall_mask[i] = mask
+            c.wall_mask[i] = mask
         if mask != 0 and is_active(seg.live, r):
             tau = params.tau
             if BATCHED:
                 tau = seg.tau_r[r]
             wi = real(0.0)
             if ROTATION:
-                wi = seg.omega[i]
-            mi = seg.material[i]
+                wi = c.omega[i]
+            mi = c.material[i]
             fw, tw = wall_forces(
                 i,
                 r * seg.n_wall,
                 tau,
                 xi,
-                seg.v[i],
+                c.v[i],
                 ri,
                 wi,
                 mask,
-                seg.law[pair_index(mi, mi, seg.n_mat)],
+                c.law[pair_index(mi, mi, c.n_mat)],
                 params,
                 seg.wall_p0,
                 seg.wall_p1,
                 seg.wall_flag,
                 seg.wall_hist,
                 seg.wall_u,
-                seg.n,
+                c.n,
             )
-            seg.wall_f[i] = fw
+            c.wall_f[i] = fw
             if ROTATION:
-                seg.wall_t[i] = tw
+                c.wall_t[i] = tw
 
     @wp.kernel
     def bin_and_walls(
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
+        c: arrays_t,
         seg: segments_t,
         params: params_t,
         advance: int,
-        half_skin: real,
-        moving: int,
-        ds_r: wp.array(dtype=real),
-        ramp_r: wp.array(dtype=real),
-        rate: real,
-        wall_a0: wp.array(dtype=vec),
-        wall_b0: wp.array(dtype=vec),
-        wall_a1: wp.array(dtype=vec),
-        wall_b1: wp.array(dtype=vec),
-        wall_w: wp.array(dtype=vec),
-        wall_bmax: real,
+        load: loading_t,
         clock: wp.array(dtype=wp.int64),
         slip: wp.array(dtype=real),
         wall_p0_out: wp.array(dtype=vec),
@@ -1195,18 +1164,18 @@ def make_kernels(
         rebuild = flags[rebuild_slot] != 0
         if t < threads:
             i0 = t
-            while i0 < seg.n:
+            while i0 < c.n:
                 near = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
                 for u in range(WALL_LANES):  # unrolled: independent loads
                     iu = i0 + u * threads
-                    if iu < seg.n:
-                        near = near | seg.wall_mask[iu]
+                    if iu < c.n:
+                        near = near | c.wall_mask[iu]
                 if rebuild or near != 0:  # the masks again, from the cache
-                    for u in range(wp.min(WALL_LANES, (seg.n - i0 + threads - 1) // threads)):
+                    for u in range(wp.min(WALL_LANES, (c.n - i0 + threads - 1) // threads)):
                         iu = i0 + u * threads
-                        mask = seg.wall_mask[iu]
+                        mask = c.wall_mask[iu]
                         if rebuild or mask != 0:
-                            disc_segments(iu, rebuild, mask, flags, seg, params)
+                            disc_segments(iu, rebuild, mask, flags, c, seg, params)
                 i0 = i0 + WALL_LANES * threads
         else:  # one thread a realization, beside the particles' (its chain is long)
             r = t - threads
@@ -1223,20 +1192,10 @@ def make_kernels(
                     advance_clock(
                         r,
                         seg.tau_r[r],
-                        half_skin,
-                        moving,
-                        ds_r,
-                        ramp_r,
-                        rate,
-                        wall_a0,
-                        wall_b0,
-                        wall_a1,
-                        wall_b1,
-                        wall_w,
+                        load,
                         wall_p0_out,
                         wall_p1_out,
                         wall_u_out,
-                        wall_bmax,
                         seg.n_wall,
                         clock,
                         slip,
@@ -1352,6 +1311,7 @@ def make_kernels(
         contact_params=params_t,
         contact_arrays=arrays_t,
         segment_arrays=segments_t,
+        loading=loading_t,
         integrate=integrate,
         clear_cells=clear_cells,
         build_lists=build_lists,
