@@ -670,28 +670,19 @@ class DEMEngine:
         included: clearing the cells, binning with the segment contacts, the neighbour lists,
         the forces."""
         a, k, real = self._a, self.kern, self.kern.real
-        buf = self._buffer(b)
         slot = self._REBUILD_SLOT[b]
         n = self.n
         build = [
             a["flags"],
             slot,
-            buf["x"],
-            a["radius"],
+            self._contact_arrays(b),
+            self._segment_arrays(b),
             real(self.reach),
-            *self._cell_arguments(),
-            a["rid"],
-            a["nbr"],
-            a["nbr_count"],
-            a["hist"],
-            a["bond"],
             a["order"],
             a["s_nbr"],
             a["s_hist"],
             a["s_bond"],
             a["x_ref"],
-            self.cap,
-            n,
         ]
         forces = [
             self._contact_arrays(b),
@@ -714,8 +705,9 @@ class DEMEngine:
         ]
 
     def _segment_arrays(self, b: int = 0) -> object:
-        """The cell grid, segments of buffer b and realizations of ``bin_and_walls`` by name
-        (:data:`kernels.SEGMENT_ARRAYS`; the particles are the buffer's contact arrays)."""
+        """The cell grid, segments of buffer b and realizations of ``bin_and_walls`` and
+        ``build_lists`` by name (:data:`kernels.SEGMENT_ARRAYS`; the particles are the
+        buffer's contact arrays)."""
         a, real = self._a, self.kern.real
         buf = self._buffer(b)
         seg = self.kern.segment_arrays()

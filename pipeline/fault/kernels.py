@@ -199,10 +199,11 @@ CONTACT_ARRAYS = {
 
 def _segment_struct(real: type, vec: type, suffix: str) -> type:
     class SegmentArrays:
-        """What the first kernel of a step (``bin_and_walls``) reads and updates besides a
-        state buffer's :data:`CONTACT_ARRAYS`, by name: the cell grid the particles are
-        binned into at a rebuild, the boundary segments of that buffer with each particle's
-        contact history on them, and each particle's realization."""
+        """What the first kernel of a step (``bin_and_walls``) and the neighbour lists
+        (``build_lists``) read and update besides a state buffer's :data:`CONTACT_ARRAYS`,
+        by name: the cell grid the particles are binned into at a rebuild, the boundary
+        segments of that buffer with each particle's contact history on them, and each
+        particle's realization."""
 
         rid: wp.array(dtype=wp.int32)  # realization of each particle (batched only)
         live: wp.array(dtype=wp.int32)  # whether each realization is advanced (batched only)
@@ -701,95 +702,81 @@ def make_kernels(
     def build_lists(
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
-        x: wp.array(dtype=vec),
-        radius: wp.array(dtype=real),
+        c: arrays_t,
+        seg: segments_t,
         reach: real,
-        origin: vec,
-        inv_cell: real,
-        ncx: int,
-        ncz: int,
-        cell_cap: int,
-        cell_count: wp.array(dtype=wp.int32),
-        cell_items: wp.array(dtype=wp.int32),
-        rid: wp.array(dtype=wp.int32),
-        nbr: wp.array(dtype=wp.int32),
-        nbr_count: wp.array(dtype=wp.int32),
-        hist: wp.array(dtype=wp.float32),
-        bond: wp.array(dtype=wp.int8),
         order: wp.array(dtype=wp.int32),
         s_nbr: wp.array(dtype=wp.int32),
         s_hist: wp.array(dtype=wp.float32),
         s_bond: wp.array(dtype=wp.int8),
         x_ref: wp.array(dtype=vec),
-        cap: int,
-        n: int,
     ):
         # one thread a particle (the segments within reach are bin_and_walls's)
         i = wp.tid()
         if flags[rebuild_slot] != 0:  # no early return: safe in grid-stride launches
             # keep the old row (contact history and bond states travel with the pair)
-            old = nbr_count[i]
+            old = c.nbr_count[i]
             for k in range(old):
-                idx = slot(i, k, n, cap)
-                s_nbr[idx] = nbr[idx]
+                idx = slot(i, k, c.n, c.cap)
+                s_nbr[idx] = c.nbr[idx]
                 if FRICTION:
-                    s_hist[idx] = hist[idx]
+                    s_hist[idx] = c.hist[idx]
                 if BONDS:
-                    s_bond[idx] = bond[idx]
-            xi = x[i]
-            ri = radius[i]
-            c = cell_of(xi, origin, inv_cell, ncx, ncz)
-            ri_id = realization(rid, i)  # cells of other realizations are never visited
+                    s_bond[idx] = c.bond[idx]
+            xi = c.x[i]
+            ri = c.radius[i]
+            cxz = cell_of(xi, seg.origin, seg.inv_cell, seg.ncx, seg.ncz)
+            ri_id = realization(seg.rid, i)  # cells of other realizations are never visited
             m = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
-            for cz in range(wp.max(c[1] - 1, 0), wp.min(c[1] + 2, ncz)):
-                for cx in range(wp.max(c[0] - 1, 0), wp.min(c[0] + 2, ncx)):
-                    cell = (ri_id * ncz + cz) * ncx + cx
-                    cnt = wp.min(cell_count[cell], cell_cap)
+            for cz in range(wp.max(cxz[1] - 1, 0), wp.min(cxz[1] + 2, seg.ncz)):
+                for cx in range(wp.max(cxz[0] - 1, 0), wp.min(cxz[0] + 2, seg.ncx)):
+                    cell = (ri_id * seg.ncz + cz) * seg.ncx + cx
+                    cnt = wp.min(seg.cell_count[cell], seg.cell_cap)
                     for q in range(cnt):
-                        j = cell_items[cell * cell_cap + q]
+                        j = seg.cell_items[cell * seg.cell_cap + q]
                         if j != i:
-                            d = xi - x[j]
-                            lim = ri + radius[j] + reach
+                            d = xi - c.x[j]
+                            lim = ri + c.radius[j] + reach
                             if wp.dot(d, d) < lim * lim:
-                                if m < cap:
+                                if m < c.cap:
                                     # insertion into the row, sorted by the neighbour's
                                     # original (input) index, which reordering keeps
                                     oj = order[j]
                                     pos = m
                                     while pos > 0:
-                                        prev = nbr[slot(i, pos - 1, n, cap)]
+                                        prev = c.nbr[slot(i, pos - 1, c.n, c.cap)]
                                         if order[prev] < oj:
                                             break
-                                        nbr[slot(i, pos, n, cap)] = prev
+                                        c.nbr[slot(i, pos, c.n, c.cap)] = prev
                                         pos = pos - 1
-                                    nbr[slot(i, pos, n, cap)] = j
+                                    c.nbr[slot(i, pos, c.n, c.cap)] = j
                                 m = m + 1
-            if m > cap:
+            if m > c.cap:
                 wp.atomic_max(flags, FLAG_NBR_OVERFLOW, m)
-            cnt_new = wp.min(m, cap)
-            nbr_count[i] = cnt_new
+            cnt_new = wp.min(m, c.cap)
+            c.nbr_count[i] = cnt_new
             # carry history/bond state over by merging the two sorted rows
             p = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
             for k in range(cnt_new):
-                idx = slot(i, k, n, cap)
-                j = nbr[idx]
+                idx = slot(i, k, c.n, c.cap)
+                j = c.nbr[idx]
                 oj = order[j]
-                while p < old and order[s_nbr[slot(i, p, n, cap)]] < oj:
+                while p < old and order[s_nbr[slot(i, p, c.n, c.cap)]] < oj:
                     p = p + 1
                 found = False
                 if p < old:
-                    if s_nbr[slot(i, p, n, cap)] == j:
+                    if s_nbr[slot(i, p, c.n, c.cap)] == j:
                         found = True
                 if FRICTION:
                     h = wp.float32(0.0)
                     if found:
-                        h = s_hist[slot(i, p, n, cap)]
-                    hist[idx] = h
+                        h = s_hist[slot(i, p, c.n, c.cap)]
+                    c.hist[idx] = h
                 if BONDS:
                     b = wp.int8(0)
                     if found:
-                        b = s_bond[slot(i, p, n, cap)]
-                    bond[idx] = b
+                        b = s_bond[slot(i, p, c.n, c.cap)]
+                    c.bond[idx] = b
             x_ref[i] = xi
 
     @wp.func
