@@ -554,15 +554,12 @@ class DEMEngine:
                 a["x"],
                 a["v"],
                 a["f"],
-                a["inv_mass"],
                 a["omega"],
                 a["torque"],
-                a["inv_inertia"],
-                a["x_ref"],
+                self._kick(),
                 a["rid"],
                 a["active"],
                 a["tau_r"],
-                *self._kick_parameters(),
                 self._loading(moving),
                 a["wall_p0"],
                 a["wall_p1"],
@@ -576,10 +573,20 @@ class DEMEngine:
             ],
         )
 
-    def _kick_parameters(self) -> list:
-        """Kick-drift arguments after the time steps: the rebuild skin and the step limit."""
-        real = self.kern.real
-        return [real(0.5 * self.skin), real(0.1 * float(self.radius_np.min()))]
+    def _half_skin(self) -> object:
+        """How far a particle or segment moves before a neighbour rebuild is due [m]."""
+        return self.kern.real(0.5 * self.skin)
+
+    def _kick(self) -> object:
+        """What the kick-drift reads besides the state (:data:`kernels.KICK`): the inverse
+        inertias, the positions at the last rebuild, the rebuild distance and the step limit
+        (a tenth of the smallest radius)."""
+        a = self._a
+        kick = self.kern.kick()
+        kick.inv_mass, kick.inv_inertia, kick.x_ref = a["inv_mass"], a["inv_inertia"], a["x_ref"]
+        kick.half_skin = self._half_skin()
+        kick.step_limit = self.kern.real(0.1 * float(self.radius_np.min()))
+        return kick
 
     def _loading(self, moving: bool) -> object:
         """The clock's and segments' motion (:data:`kernels.LOADING`), moving or standing."""
@@ -589,7 +596,7 @@ class DEMEngine:
         for key in ("ds_r", "ramp_r", "wall_a0", "wall_b0", "wall_a1", "wall_b1", "wall_w"):
             setattr(load, key, a[key])
         load.wall_bmax = real(self.boundaries.speed_per_slip)
-        load.half_skin = self._kick_parameters()[0]
+        load.half_skin = self._half_skin()
         return load
 
     def _wall_forces(self) -> list[wp.array]:
@@ -646,21 +653,15 @@ class DEMEngine:
         dst = self._buffer(1 - b)
         args = [
             self._contact_arrays(b),
+            self._segment_arrays(b),
             self.contact_params,
-            a["rid"],
-            a["active"],
-            a["tau_r"],
             a["flags"],
-            a["inv_mass"],
-            a["inv_inertia"],
-            a["x_ref"],
-            *self._kick_parameters(),
+            self._kick(),
             dst["x"],
             dst["v"],
             dst["omega"],
             self._REBUILD_SLOT[b],
             self._REBUILD_SLOT[1 - b],
-            a["cell_count"],
             self.ncx * self.ncz * self.n_real,
         ]
         return ("step", self.kern.step, self.n, args)
@@ -686,15 +687,12 @@ class DEMEngine:
         ]
         forces = [
             self._contact_arrays(b),
+            self._segment_arrays(b),
             self.contact_params,
-            a["rid"],
-            a["active"],
-            a["tau_r"],
             a["flags"],
             a["f"],
             a["torque"],
             slot,
-            a["cell_count"],
             self.ncx * self.ncz * self.n_real,
         ]
         return [

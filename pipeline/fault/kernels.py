@@ -249,6 +249,25 @@ def _loading_struct(real: type, vec: type, suffix: str) -> type:
     return wp.struct(Loading)
 
 
+def _kick_struct(real: type, vec: type, suffix: str) -> type:
+    class Kick:
+        """What the kick-drift of a particle reads besides its state and force: the inverse
+        inertias, the positions at the last rebuild and the two step checks."""
+
+        inv_mass: wp.array(dtype=real)  # 1 / inertial mass [m/kg]
+        inv_inertia: wp.array(dtype=real)  # 1 / moment of inertia (read with rotation only)
+        x_ref: wp.array(dtype=vec)  # positions at the last neighbour rebuild [m]
+        half_skin: real  # a rebuild is due once a particle moved this far [m]
+        step_limit: real  # a particle moving farther in one step is a blow-up [m]
+
+    Kick.__qualname__ = Kick.__name__ = "Kick" + suffix
+    return wp.struct(Kick)
+
+
+#: the kick-drift struct of each precision
+KICK = {"float64": _kick_struct(wp.float64, wp.vec2d, "64"), "float32": _kick_struct(wp.float32, wp.vec2f, "32")}
+
+
 #: the loading struct of each precision
 LOADING = {
     "float64": _loading_struct(wp.float64, wp.vec2d, "64"),
@@ -440,6 +459,7 @@ class KernelSet:
     contact_arrays: type
     segment_arrays: type
     loading: type
+    kick: type
     integrate: wp.Kernel
     clear_cells: wp.Kernel
     build_lists: wp.Kernel
@@ -499,7 +519,7 @@ def make_kernels(
     else:
         raise ValueError(f"precision must be 'float64' or 'float32', not {precision!r}")
     law_t, params_t, arrays_t = PAIR_LAW[precision], CONTACT_PARAMS[precision], CONTACT_ARRAYS[precision]
-    segments_t, loading_t = SEGMENT_ARRAYS[precision], LOADING[precision]
+    segments_t, loading_t, kick_t = SEGMENT_ARRAYS[precision], LOADING[precision], KICK[precision]
     GRAVITY = bool(gravity)
     BONDS = bool(bonds)
     FRICTION = bool(friction)
@@ -556,31 +576,28 @@ def make_kernels(
         x_out: wp.array(dtype=vec),
         v_out: wp.array(dtype=vec),
         omega_out: wp.array(dtype=real),
-        inv_mass: wp.array(dtype=real),
-        inv_inertia: wp.array(dtype=real),
-        x_ref: wp.array(dtype=vec),
-        half_skin: Any,
-        step_limit: Any,
+        kick: kick_t,
         flags: wp.array(dtype=wp.int32),
         rebuild_slot: int,
     ):
         """Kick-drift of particle i with force fi and torque ti (eq. 5, leap-frog form); flags
         a rebuild in ``rebuild_slot`` once it moved half the skin since the last one."""
-        vi = v_in[i] + fi * (tau * inv_mass[i])
+        vi = v_in[i] + fi * (tau * kick.inv_mass[i])
         xi = x_in[i] + vi * tau
         v_out[i] = vi
         x_out[i] = xi
         if ROTATION:
-            omega_out[i] = omega_in[i] + ti * (tau * inv_inertia[i])
-        d = xi - x_ref[i]
+            omega_out[i] = omega_in[i] + ti * (tau * kick.inv_inertia[i])
+        d = xi - kick.x_ref[i]
         dd = wp.dot(d, d)
+        half_skin = kick.half_skin
         if dd > real(0.25) * half_skin * half_skin:
             wp.atomic_max(flags, FLAG_SOFT, 1)
             if dd > half_skin * half_skin:
                 wp.atomic_max(flags, rebuild_slot, 1)
                 wp.atomic_max(flags, FLAG_STALE, 1)
         step2 = wp.dot(vi, vi) * (tau * tau)
-        if not (step2 <= step_limit * step_limit):  # also catches NaN
+        if not (step2 <= kick.step_limit * kick.step_limit):  # also catches NaN
             wp.atomic_max(flags, FLAG_BAD, i + 1)
 
     @wp.func
@@ -628,16 +645,12 @@ def make_kernels(
         x: wp.array(dtype=vec),
         v: wp.array(dtype=vec),
         f: wp.array(dtype=vec),
-        inv_mass: wp.array(dtype=real),
         omega: wp.array(dtype=real),
         torque: wp.array(dtype=real),
-        inv_inertia: wp.array(dtype=real),
-        x_ref: wp.array(dtype=vec),
+        kick: kick_t,
         rid: wp.array(dtype=wp.int32),
         live: wp.array(dtype=wp.int32),
         tau_r: wp.array(dtype=real),
-        half_skin: real,
-        step_limit: real,
         load: loading_t,
         wall_p0: wp.array(dtype=vec),
         wall_p1: wp.array(dtype=vec),
@@ -671,11 +684,7 @@ def make_kernels(
                 x,
                 v,
                 omega,
-                inv_mass,
-                inv_inertia,
-                x_ref,
-                half_skin,
-                step_limit,
+                kick,
                 flags,
                 rebuild_slot,
             )
@@ -944,25 +953,22 @@ def make_kernels(
     @wp.kernel
     def forces(
         c: arrays_t,
+        seg: segments_t,
         params: params_t,
-        rid: wp.array(dtype=wp.int32),
-        live: wp.array(dtype=wp.int32),
-        tau_r: wp.array(dtype=real),
         flags: wp.array(dtype=wp.int32),
         f: wp.array(dtype=vec),
         torque: wp.array(dtype=real),
         rebuild_slot: int,
-        cell_count: wp.array(dtype=wp.int32),
         n_cells: int,
     ):
         i = wp.tid()
         if i == 0:  # the step's rebuild is done: its flag is cleared (nothing here reads it)
             flags[rebuild_slot] = 0
-        empty_cells(cell_count, n_cells, i, c.n)
-        r = realization(rid, i)
-        if not is_active(live, r):
+        empty_cells(seg.cell_count, n_cells, i, c.n)
+        r = realization(seg.rid, i)
+        if not is_active(seg.live, r):
             return  # a realization at rest in a batch: its state stays exactly as it is
-        fi, ti = contact_forces(i, r, tau_r, c, params)
+        fi, ti = contact_forces(i, r, seg.tau_r, c, params)
         f[i] = fi
         if ROTATION:
             torque[i] = ti
@@ -970,22 +976,15 @@ def make_kernels(
     @wp.kernel
     def step(
         c: arrays_t,
+        seg: segments_t,
         params: params_t,
-        rid: wp.array(dtype=wp.int32),
-        live: wp.array(dtype=wp.int32),
-        tau_r: wp.array(dtype=real),
         flags: wp.array(dtype=wp.int32),
-        inv_mass: wp.array(dtype=real),
-        inv_inertia: wp.array(dtype=real),
-        x_ref: wp.array(dtype=vec),
-        half_skin: real,
-        step_limit: real,
+        kick: kick_t,
         x_out: wp.array(dtype=vec),
         v_out: wp.array(dtype=vec),
         omega_out: wp.array(dtype=real),
         read_slot: int,
         write_slot: int,
-        cell_count: wp.array(dtype=wp.int32),
         n_cells: int,
     ):
         # the forces of one step and the kick-drift of the next, in one pass: the same
@@ -998,34 +997,16 @@ def make_kernels(
         i = wp.tid()
         if i == 0:  # this step's rebuild is done
             flags[read_slot] = 0
-        empty_cells(cell_count, n_cells, i, c.n)
-        r = realization(rid, i)
-        if not is_active(live, r):
+        empty_cells(seg.cell_count, n_cells, i, c.n)
+        r = realization(seg.rid, i)
+        if not is_active(seg.live, r):
             x_out[i] = c.x[i]
             v_out[i] = c.v[i]
             if ROTATION:
                 omega_out[i] = c.omega[i]
             return
-        fi, ti = contact_forces(i, r, tau_r, c, params)
-        kick_drift(
-            i,
-            tau_r[r],
-            fi,
-            ti,
-            c.x,
-            c.v,
-            c.omega,
-            x_out,
-            v_out,
-            omega_out,
-            inv_mass,
-            inv_inertia,
-            x_ref,
-            half_skin,
-            step_limit,
-            flags,
-            write_slot,
-        )
+        fi, ti = contact_forces(i, r, seg.tau_r, c, params)
+        kick_drift(i, seg.tau_r[r], fi, ti, c.x, c.v, c.omega, x_out, v_out, omega_out, kick, flags, write_slot)
 
     @wp.func
     def near_segments(
@@ -1299,6 +1280,7 @@ def make_kernels(
         contact_arrays=arrays_t,
         segment_arrays=segments_t,
         loading=loading_t,
+        kick=kick_t,
         integrate=integrate,
         clear_cells=clear_cells,
         build_lists=build_lists,
