@@ -5,7 +5,7 @@ For each of a few seeds the default scene (config/config.yaml) is packed, faulte
 ``fault.rate`` and at half of it, and gridded; the hanging-wall subsidence (mean vertical
 displacement of the discs more than 15 m right of the basement fault's dip line, over the
 throw) and the fault dip (:func:`pipeline.metrics.fit_fault_band` on the maximum shear strain
-of the last snapshot) are compared. Slow (several CPU minutes); run directly to print the
+of the last snapshot) are compared. Slow (about seven CPU minutes); run directly to print the
 numbers as JSON::
 
     PYTHONPATH=$PWD python tests/test_fault_quasistatic.py
@@ -31,7 +31,7 @@ from pipeline import grid, metrics, pack  # noqa: E402
 from pipeline.config import load_scene  # noqa: E402
 from pipeline.fault import driver  # noqa: E402
 
-SEEDS = (1, 2, 3)
+SEEDS = (1, 2, 3, 4, 5, 6, 7, 8)
 MARGIN = 15.0  # [m] from the dip line: the rigidly moving part of the hanging wall
 
 
@@ -107,11 +107,13 @@ def measure(tmp: Path) -> dict:
 def test_halving_the_loading_rate_changes_less_than_the_seed_spread(tmp_path):
     """The mean (paired) change of the dip is below the seed standard deviation at either
     rate; the subsidence of the hanging-wall block changes by less than 1 % of the throw
-    (its seed spread is itself only ~0.1 %: the block moves with the base). Measured on a
-    2-core CPU, seeds 1-3: subsidence/throw 1.0047 +- 0.0009 (rate 2 m/s) and 1.0037 +- 0.0005
-    (1 m/s), mean change -0.0010; dip 84.6 +- 8.1 and 84.0 +- 5.1 degrees, mean paired change
-    +4.1 degrees (one half-rate run gave no dip: a discontinuous band). At least two dips
-    are found at each rate."""
+    (its seed spread is itself only ~0.01 %: the block moves with the base). Eight seeds:
+    with three, one seed's half-rate band (92 degrees against 80) decided the mean change
+    and the spread of three dips was itself too uncertain to compare with (2.5 and 5.7
+    degrees; the test failed at a mean change of 4.4). Measured on a 2-core CPU (Warp
+    1.20.1), seeds 1-8, rate 0.5 m/s and 0.25 m/s: subsidence/throw 1.00064 +- 0.00010 and
+    1.00064 +- 0.00008, mean change -0.000005; dip 81.4 +- 2.7 and 81.8 +- 5.8 degrees, mean
+    paired change +0.4 +- 2.0 (standard error). At least two dips are found at each rate."""
     res = measure(tmp_path)
     print(json.dumps(res, indent=1))
     dip = res["dip"]
