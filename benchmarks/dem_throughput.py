@@ -270,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
+    if wp.get_device(args.device).is_cpu and not wp.is_cpu_available():
+        sys.exit(f"--device {args.device}: this Warp build cannot compile CPU kernels (a GPU-only build)")
     bw = copy_bandwidth(args.device, 1 << 24 if wp.get_device(args.device).is_cuda else 1 << 22)
     print(json.dumps({"device": args.device, "copy_bandwidth_bytes_per_second": bw, "warp": wp.__version__}))
     for n in args.particles:

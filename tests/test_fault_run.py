@@ -305,6 +305,15 @@ def test_cli_device_auto_without_gpu_runs_on_cpu_and_bad_device_exits_2(case, tm
     assert driver._check_device("auto") == "cpu"
     with pytest.raises(driver.ConfigError, match="cuda:7"):
         driver._check_device("cuda:7")
+    import warp as wp
+
+    with monkeypatch.context() as m:  # a GPU-only Warp build: refused before any work
+        m.setattr(wp, "is_cpu_available", lambda: False)
+        with pytest.raises(driver.ConfigError, match=r"--device cpu \(auto found no free GPU\): .*CPU kernels"):
+            driver._check_device("auto")
+        with pytest.raises(driver.ConfigError, match=r"--device cpu: .*CPU kernels"):
+            driver.run_fault(scene_path, packing, tmp_path / "no_cpu.nc", device="cpu")
+    assert not (tmp_path / "no_cpu.nc").exists()
     res = run_cli(
         "--scene", str(scene_path), "--input", str(packing), "--out", str(tmp_path / "d.nc"), "--device", "tpu"
     )

@@ -720,10 +720,12 @@ def run_fault(
 
 
 def _check_device(device: str) -> str:
+    """The Warp device a run uses (a GPU locked for ``auto``), or ConfigError naming why not."""
     import warp as wp
 
     from pipeline.devices import acquire_device, init_warp_quietly
 
+    requested = device
     if device in ("auto", "cuda:auto"):  # lock a free GPU of our own for this job
         try:
             device = acquire_device(device)
@@ -736,6 +738,13 @@ def _check_device(device: str) -> str:
         raise ConfigError(f"--device {device}: not available ({exc})") from None
     if device.startswith("cuda") and not wp.is_cuda_available():
         raise ConfigError(f"--device {device}: no CUDA device available")
+    # a GPU-only Warp build has no CPU compiler: fail here, not at the first kernel launch
+    if device == "cpu" and not wp.is_cpu_available():
+        via = f" ({requested} found no free GPU)" if requested != device else ""
+        raise ConfigError(
+            f"--device cpu{via}: this Warp build cannot compile CPU kernels; run on a CUDA device "
+            "or install a warp-lang build with CPU support"
+        )
     return device
 
 
