@@ -23,8 +23,9 @@ from pipeline.fault.lattice import hex_lattice
 RHO, K = 2500.0, 1.0e8
 
 
-def cloud(rotation: bool, reorder_every: int = 0, damping: float = 0.0) -> DEMEngine:
-    """Free discs of two sizes, no walls, no gravity, fast random motion and spin."""
+def cloud(rotation: bool, reorder_every: int = 0, damping: float = 0.0, box: bool = False) -> DEMEngine:
+    """Free discs of two sizes, no walls (or, with ``box``, in a rough 12 m wide box under
+    gravity), fast random motion and spin."""
     x, z = hex_lattice(12.0, 12.0, 1.0)
     rng = np.random.default_rng(11)
     radius = np.where(rng.random(x.size) < 0.5, 0.8, 1.0)
@@ -35,8 +36,8 @@ def cloud(rotation: bool, reorder_every: int = 0, damping: float = 0.0) -> DEMEn
         RHO * math.pi * radius**2,
         np.zeros(x.size, np.int32),
         [ContactMaterial(K, K, K, 0.6, 0.4)],
-        None,
-        gravity=0.0,
+        box_boundaries(12.0, 30.0, 0.4) if box else None,
+        gravity=9.81 if box else 0.0,
         damping=damping,
         bonds=False,
         friction=True,
@@ -156,3 +157,30 @@ def test_kinetic_energy_counts_translation_and_spin_at_the_same_step():
     v, omega = eng.velocities(), eng.angular_velocities()
     expected = 0.5 * (np.sum(mass * np.sum(v * v, axis=1)) + np.sum(eng.moments_of_inertia() * omega**2))
     assert eng.kinetic_energy() == pytest.approx(expected, rel=1e-12)
+
+
+def test_equilibrium_measure_counts_the_torques_the_force_kernel_applies():
+    """The settle and relaxation criterion (``force_balance``, from ``contact_state``) sees
+    the same unbalanced force and torque as the force kernel: in an undamped colliding
+    cloud, free and in a rough box under gravity, |F| and |T| / R of every disc agree to
+    rounding (the lever arms of pair and segment contacts, the sum's signs), and the ratio
+    is the larger mean over the mean contact force."""
+    for box in (False, True):
+        eng = cloud(rotation=True, box=box)
+        eng.run(300)
+        force = eng.evaluate()
+        torque = eng._external(eng._a["torque"].numpy().astype(np.float64))
+        radius = eng._external(eng.radius_np)
+        state = eng._contact_state()
+        scale = float(np.max(state["contact_sum"]))
+        assert np.max(np.abs(torque) / radius) > 0.05 * scale, box  # the couples are real
+        np.testing.assert_allclose(state["unbalanced"], np.linalg.norm(force, axis=1), rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(state["unbalanced_torque"], np.abs(torque) / radius, rtol=0, atol=1e-12 * scale)
+        balance = eng.force_balance()
+        assert balance.mean_unbalanced_torque == pytest.approx(float(np.mean(np.abs(torque) / radius)), rel=1e-12)
+        worst = max(balance.mean_unbalanced, balance.mean_unbalanced_torque)
+        assert balance.ratio == pytest.approx(worst / balance.mean_contact, rel=1e-15)
+    assert np.any(eng._a["wall_hist"].numpy() != 0)  # the box's segments held springs
+    still = cloud(rotation=False)
+    still.run(300)
+    assert still.force_balance().mean_unbalanced_torque == 0.0

@@ -6,7 +6,8 @@ Recipe (docs/design.md §3, §4.1; docs/contracts.md, dem.nc):
 2. build the engine: contact law per material pair, the fault's rigid boundaries, the time
    step from ``numerics.dt_safety`` (refused above the stability bound);
 3. settle under gravity to static equilibrium: until the mean unbalanced force over the mean
-   contact force (the PFC 'mechanical ratio', :meth:`DEMEngine.force_balance`) is below
+   contact force (the PFC 'mechanical ratio', :meth:`DEMEngine.force_balance`; with
+   rotation the unbalanced torque over the radius counts as well) is below
    ``numerics.settle_force_ratio`` and KE / (M g H) below ``numerics.settle_ke_tolerance``
    (checked every :data:`CHUNK` steps; failing past ``numerics.settle_max_time``). Settling
    uses the damping ``numerics.settle_damping_ratio`` of critical (the paper's nu is about

@@ -178,10 +178,14 @@ class ForceBalance:
 
     ``ratio`` = mean over particles of the unbalanced force |sum of contact forces +
     gravity| (damping left out) over the mean contact force magnitude (pair contacts
-    counted from both sides, segment contacts once); 0 in exact equilibrium.
+    counted from both sides, segment contacts once); 0 in exact equilibrium. With rotation
+    the unbalanced torque counts too: ``ratio`` is the larger of the two means, the torque's
+    as |sum of contact torques| / radius (a force at the disc's surface), over the mean
+    contact force, so a disc held by balanced forces but turned by a couple is not at rest.
     """
 
     mean_unbalanced: float
+    mean_unbalanced_torque: float  # |torque| / radius [N/m]; 0 without rotation
     mean_contact: float
     contacts: int
     ratio: float
@@ -1255,12 +1259,13 @@ class DEMEngine:
 
     def _contact_state(self) -> dict[str, np.ndarray]:
         """Per-particle contact diagnostics of the current state, in input order (the
-        ``contact_state`` kernel): ``energy``, ``unbalanced``, ``contact_sum`` (float64)
-        and ``contact_count``."""
+        ``contact_state`` kernel): ``energy``, ``unbalanced``, ``unbalanced_torque`` (over
+        the radius; zero without rotation), ``contact_sum`` (float64) and ``contact_count``."""
         a = self._a
         n = self.n
         if "unbalanced" not in a:
             a["unbalanced"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
+            a["unbalanced_torque"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
             a["contact_sum"] = wp.zeros(n, dtype=self.kern.real, device=self.device)
             a["contact_count"] = wp.zeros(n, dtype=wp.int32, device=self.device)
         wp.launch(
@@ -1277,6 +1282,7 @@ class DEMEngine:
                 self.n_wall,
                 a["energy"],
                 a["unbalanced"],
+                a["unbalanced_torque"],
                 a["contact_sum"],
                 a["contact_count"],
             ],
@@ -1284,7 +1290,8 @@ class DEMEngine:
         )
         # host sums in input order: the same bits whatever the memory order (reorder)
         out = {
-            key: self._external(a[key].numpy().astype(np.float64)) for key in ("energy", "unbalanced", "contact_sum")
+            key: self._external(a[key].numpy().astype(np.float64))
+            for key in ("energy", "unbalanced", "unbalanced_torque", "contact_sum")
         }
         out["contact_count"] = a["contact_count"].numpy()
         return out
@@ -1300,8 +1307,10 @@ class DEMEngine:
         total = float(np.sum(state["contact_sum"]))
         mean_contact = total / count if count > 0 else 0.0
         mean_unbalanced = float(np.mean(state["unbalanced"]))
-        ratio = mean_unbalanced / mean_contact if mean_contact > 0 else math.inf
-        return ForceBalance(mean_unbalanced, mean_contact, count, ratio)
+        mean_torque = float(np.mean(state["unbalanced_torque"]))
+        worst = max(mean_unbalanced, mean_torque)
+        ratio = worst / mean_contact if mean_contact > 0 else math.inf
+        return ForceBalance(mean_unbalanced, mean_torque, mean_contact, count, ratio)
 
     def gravitational_energy(self) -> float:
         """Potential energy sum m g z (physical masses, z above the base) [J/m]."""

@@ -1204,13 +1204,16 @@ def make_kernels(
         n_wall: int,
         energy: wp.array(dtype=real),
         unbalanced: wp.array(dtype=real),
+        unbalanced_torque: wp.array(dtype=real),
         contact_sum: wp.array(dtype=real),
         contact_count: wp.array(dtype=wp.int32),
     ):
         # per particle, from the state alone (the history holds the spring of the last force
         # evaluation): the elastic energy of its contacts (pairs halved, walls whole),
-        # |contact forces + gravity| (the unbalanced force, damping left out), the sum of its
-        # contact force magnitudes and their number
+        # |contact forces + gravity| (the unbalanced force, damping left out), with rotation
+        # |contact torque| / radius (the unbalanced torque as a force at the surface, the
+        # lever arms of ``contact_forces`` and ``wall_forces``), the sum of its contact force
+        # magnitudes and their number
         i = wp.tid()
         wb = realization(rid, i) * n_wall
         xi = c.x[i]
@@ -1218,6 +1221,7 @@ def make_kernels(
         mi = c.material[i]
         e = real(0.0)
         fi = vec(real(0.0), real(0.0))
+        ti = real(0.0)
         total = real(0.0)
         count = int(0)  # noqa: UP018 (a typed, mutable Warp variable)
         for k in range(c.nbr_count[i]):
@@ -1235,7 +1239,10 @@ def make_kernels(
                 if FRICTION:
                     delta = real(c.hist[idx])
                     e = e + real(0.5) * tangential_energy(pl.k_tan, delta)
-                    fc = fc + perp(h) * tangential_force(pl.k_tan, delta)
+                    ft = tangential_force(pl.k_tan, delta)
+                    fc = fc + perp(h) * ft
+                    if ROTATION:
+                        ti = ti - dist * ri / rsum * ft
                 fi = fi + fc
                 total = total + wp.length(fc)
                 count = count + 1
@@ -1256,7 +1263,10 @@ def make_kernels(
                         if FRICTION:
                             delta = real(wall_hist[k * c.n + i])
                             e = e + tangential_energy(pl.k_tan, delta)
-                            fc = fc + perp(h) * tangential_force(pl.k_tan, delta)
+                            ft = tangential_force(pl.k_tan, delta)
+                            fc = fc + perp(h) * ft
+                            if ROTATION:
+                                ti = ti - dist * ft
                         fi = fi + fc
                         total = total + wp.length(fc)
                         count = count + 1
@@ -1264,6 +1274,8 @@ def make_kernels(
             fi = fi - vec(real(0.0), c.weight[i])
         energy[i] = e
         unbalanced[i] = wp.length(fi)
+        if ROTATION:
+            unbalanced_torque[i] = wp.abs(ti) / ri
         contact_sum[i] = total
         contact_count[i] = count
 

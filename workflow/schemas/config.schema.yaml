@@ -150,7 +150,8 @@ properties:
         default: 1.0e-3
         description: >-
           settling, and the relaxation after bonding, end once the mean unbalanced force over
-          the mean contact force is below this (and KE / (M g H) below settle_ke_tolerance)
+          the mean contact force is below this (with dem.rotation, the mean unbalanced torque
+          over the radius too), and KE / (M g H) below settle_ke_tolerance
       settle_damping_ratio:
         type: number
         minimum: 0
