@@ -227,7 +227,7 @@ def test_seismic_grid_at_the_points_per_wavelength_limit():
 
 
 # --- throw --------------------------------------------------------------------------------
-def _fault_run(tmp_path, scene_dict, throws: list[float]):
+def _fault_run(tmp_path, scene_dict, throws: list[float], bond_range_factor: float | None = None):
     import xarray as xr
 
     from pipeline.config import scene_from_dict
@@ -241,6 +241,8 @@ def _fault_run(tmp_path, scene_dict, throws: list[float]):
     d["fault"]["throw"] = throws[-1]
     d["snapshots"]["throws"] = throws
     d["outputs"] = ["packing", "dem"]  # a throw past the cover leaves no surface to record shots on
+    if bond_range_factor is not None:
+        d["dem"]["bond_range_factor"] = bond_range_factor
     scene = scene_from_dict(d)
     scene_path = tmp_path / "scene.yaml"
     scene_path.write_text(scene.to_yaml())
@@ -262,8 +264,11 @@ def test_throw_of_a_fraction_of_a_disc(tmp_path, scene_dict):
 def test_throw_of_three_times_the_cover(tmp_path, scene_dict):
     from .test_fault_run import H
 
-    scene, ds = _fault_run(tmp_path, scene_dict, [H, 3 * H])
+    # The bonds of the shear-fault regime (Pi = (K r0 / 2 R) / (rho g H) = 0.32, the default
+    # scene's): the test lattice's own r0 = 0.05 R (Pi 2.7) holds the cover up as a bridge
+    # over the gap (measured: its lowest disc at -4.3 m after 90 m of throw).
+    scene, ds = _fault_run(tmp_path, scene_dict, [H, 3 * H], bond_range_factor=0.006)
     assert ds["wall_throw"].values[-1] == pytest.approx(3 * H, abs=1e-3)
     assert np.isfinite(ds["x"].values).all()
-    # the hanging wall fell with its base: its lowest discs are below -2H
+    # the hanging wall fell with its base: its lowest discs are below -2H (measured -89.0 m)
     assert ds["z"].values[-1].min() < -2 * H
