@@ -72,6 +72,33 @@ class Study:
     source: Path = field(repr=False)
 
 
+def find_study_files(folders: Sequence[Path]) -> dict[str, Path]:
+    """Study name -> file, the ``*.yaml`` of each existing folder in turn.
+
+    Parameters
+    ----------
+    folders : sequence of Path
+        Folders to search (a folder given twice, or missing, is skipped).
+
+    Returns
+    -------
+    dict of str to Path
+        Keyed by file stem, in the folders' order and sorted within each.
+
+    Raises
+    ------
+    ConfigError
+        Two different files name the same study.
+    """
+    found: dict[str, Path] = {}
+    for folder in dict.fromkeys(Path(f) for f in folders):
+        for path in sorted(folder.glob("*.yaml")) if folder.is_dir() else []:
+            if path.stem in found and found[path.stem] != path:
+                raise ConfigError(f"{path}: a study named '{path.stem}' exists already ({found[path.stem]})")
+            found[path.stem] = path
+    return found
+
+
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file; ConfigError names the key on refusal."""
     path = Path(path)

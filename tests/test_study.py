@@ -14,6 +14,7 @@ import yaml
 from pipeline import stages
 from pipeline.config import ConfigError, scene_from_dict
 from pipeline.study import (
+    find_study_files,
     load_study,
     noise_floor,
     plan_study,
@@ -109,6 +110,23 @@ def test_shipped_studies_validate():
     for path in sorted((ROOT / "config" / "studies").glob("*.yaml")):
         study = load_study(path)
         assert study.settings and len(study.seeds) >= 2
+
+
+def test_study_files_of_two_folders_and_a_name_given_twice(tmp_path):
+    """The workflow's and the working directory's studies: a folder listed twice or missing is
+    skipped, and two files of one name are refused, naming both."""
+    shipped, local = tmp_path / "shipped", tmp_path / "local"
+    shipped.mkdir()
+    local.mkdir()
+    (shipped / "b.yaml").write_text("{}")
+    (shipped / "a.yaml").write_text("{}")
+    (local / "c.yaml").write_text("{}")
+    found = find_study_files([shipped, shipped, local, tmp_path / "missing"])
+    assert list(found) == ["a", "b", "c"]
+    assert found["c"] == local / "c.yaml"
+    (local / "a.yaml").write_text("{}")
+    with pytest.raises(ConfigError, match=r"local/a\.yaml: a study named 'a' exists already \(.*shipped/a\.yaml\)"):
+        find_study_files([shipped, local])
 
 
 def test_study_refusals_name_the_key(tmp_path):

@@ -146,9 +146,9 @@ def upstream_files(stage_name, exclude=()):
 def runs_of(stage_name, exclude=()):
     """Regex of the {run} folders (relative to results/) where `stage_name` has a job (but for
     the output files in `exclude`, written by another rule)."""
-    suffix = "/" + stages.stage(stage_name).filename
+    filename = stages.stage(stage_name).filename  # results/{run}/{filename}
     runs = [
-        out[len("results/") : -len(suffix)]
+        out[len("results/") : -len(filename) - 1]
         for out, job in JOBS.items()
         if job.stage == stage_name and out not in exclude
     ]

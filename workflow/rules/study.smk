@@ -7,22 +7,14 @@
 # so a dry run of `study` shows the plan and a run of other targets writes none of them.
 from pathlib import Path
 
-from pipeline.study import RUNS_DIR, load_study, plan_study
+from pipeline.study import RUNS_DIR, find_study_files, load_study, plan_study
 
-
-def study_files():
-    """Study name -> file, from config/studies of the workflow and of the working directory."""
-    found = {}
-    for folder in dict.fromkeys([Path(workflow.basedir) / "config" / "studies", Path("config/studies").resolve()]):
-        for path in sorted(folder.glob("*.yaml")) if folder.is_dir() else []:
-            if path.stem in found and found[path.stem] != path:
-                print(f"error: {path}: a study named '{path.stem}' exists already ({found[path.stem]})", file=sys.stderr)
-                sys.exit(2)
-            found[path.stem] = path
-    return found
-
-
-STUDY_FILES = study_files()
+# Study name -> file, from config/studies of the workflow and of the working directory.
+try:
+    STUDY_FILES = find_study_files([Path(workflow.basedir) / "config" / "studies", Path("config/studies").resolve()])
+except ConfigError as exc:
+    print(f"error: {exc}", file=sys.stderr)
+    sys.exit(2)
 # Coarse seismic settings are the point of a dx / space-order sweep.
 STUDY_OPTIONS = {"seismic": "--allow-coarse"}
 STUDY_PLANS = {}
@@ -47,11 +39,12 @@ rule study_sweep:
     output:
         study="results/studies/{study}/study.nc",
     params:
+        runs=str(RUNS_DIR),
         plots=lambda wildcards, output: os.path.join(os.path.dirname(output.study), "plots"),
     log:
         "logs/studies/{study}.log",
     shell:
-        "python -m pipeline.study --study {input.study} --runs " + str(RUNS_DIR) + " --out {output.study} "
+        "python -m pipeline.study --study {input.study} --runs {params.runs} --out {output.study} "
         "--plot {params.plots} > {log} 2>&1"
 
 
