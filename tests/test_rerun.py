@@ -196,16 +196,36 @@ def test_removed_seed_reruns_ensemble_and_report(rundir):
 
 
 @pytest.mark.slow
-def test_stage_code_change_reruns_from_that_stage(rundir):
-    """The slice records each stage's code version: a new grid version re-runs grid onwards."""
-    scene = read_yaml(DEFAULT_SCENE)
-    for k in range(N):
-        for name in ("grid", "rockphys", "seismic"):
-            path = rundir / "results" / "demo" / "scene" / f"r{k}" / f"{name}.yaml"
-            text = yaml.safe_load(path.read_text())
-            text["code"]["grid"] = "0" * 16  # what an older grid.py would have recorded
-            path.write_text(yaml.safe_dump(text, sort_keys=True))
-    assert planned(rundir, scene) == chain_from("grid")
+def test_stage_code_change_reruns_from_that_stage(rundir, tmp_path):
+    """The slice records each stage's code version: a run made by an older grid module (a
+    copy of the workflow whose pipeline/strain.py differs by a comment) re-runs grid onwards
+    under the current code. (Editing the slice files alone is no test: the parse writes them
+    back unchanged, and Snakemake sees their content equal to what the outputs were made from.)"""
+    older = tmp_path / "older"
+    older.mkdir()
+    for name in ("Snakefile", "workflow", "pipeline", "config"):
+        source = ROOT / name
+        if source.is_dir():
+            shutil.copytree(source, older / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(source, older / name)
+    with open(older / "pipeline" / "strain.py", "a") as module:
+        module.write("# what an older grid stage would have held\n")
+    scene_file = rundir / "scene.yaml"
+    scene_file.write_text(yaml.safe_dump(read_yaml(DEFAULT_SCENE), sort_keys=False))
+    # cwd = the copy: `python -m snakemake` imports the copy's pipeline package first
+    touch = [sys.executable, "-m", "snakemake", "-s", str(older / "Snakefile"), "--touch", "--forceall"]
+    proc = subprocess.run(
+        [*touch, "--cores", "2", "--directory", str(rundir), "--configfile", str(scene_file)],
+        capture_output=True,
+        text=True,
+        cwd=older,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    recorded = yaml.safe_load((rundir / "results" / "demo" / "scene" / "r0" / "grid.yaml").read_text())
+    assert recorded["code"]["grid"] != stages.code_version("grid")  # the copy's version was recorded
+    assert planned(rundir, read_yaml(DEFAULT_SCENE)) == chain_from("grid")
 
 
 def test_scene_error_is_one_line(tmp_path):
