@@ -211,6 +211,7 @@ def test_inversion_recovers_the_targets(scene_dict, tmp_path):
     assert resolved.uncalibrated_materials == ()
     record = resolved.raw["calibration"]["rock"]
     assert record["targets"] == rock
+    assert "cohesion" not in record["measured"]  # one confining pressure: no envelope, no NaN
     got = measure_targets(resolved, "rock", st)
     assert got["youngs_modulus"] == pytest.approx(rock["youngs_modulus"], rel=TOLERANCE)
     assert got["tensile_strength"] == pytest.approx(rock["tensile_strength"], rel=TOLERANCE)

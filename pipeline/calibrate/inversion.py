@@ -114,7 +114,12 @@ def _with_micro(scene: Scene, material: str, stiffness: float, bond_stiffness: f
 
 
 def measure_targets(scene: Scene, material: str, settings: LabSettings, device: str = "cpu") -> dict[str, float]:
-    """Young's modulus and the strengths of ``material`` (seed means) for the inversion."""
+    """Young's modulus and the strengths of ``material`` (seed means) for the inversion.
+
+    ``cohesion`` is present only where it was measured: the Mohr-Coulomb envelope needs at
+    least two confining pressures (a tensile-strength inversion runs one) and a fit. An
+    unmeasured value is left out rather than stored as NaN, which no scene file may hold.
+    """
     results = [measure_specimen(scene, material, settings, s, device=device) for s in settings.seeds]
     out = {
         "youngs_modulus": float(np.mean([r.youngs_modulus for r in results])),
@@ -122,7 +127,6 @@ def measure_targets(scene: Scene, material: str, settings: LabSettings, device: 
     }
     sigma_3 = confining_pressures(scene, material, settings)
     peaks = np.mean([r.peak_strength for r in results], axis=0)
-    out["cohesion"] = math.nan
     if sigma_3.size >= 2:
         with contextlib.suppress(ValueError):
             out["cohesion"] = mohr_coulomb(sigma_3, peaks).cohesion
@@ -164,7 +168,7 @@ def invert_material(
         trial = _with_micro(scene, material, stiffness, bond_stiffness)
         got = measure_targets(trial, material, settings, device=device)
         err_e = got["youngs_modulus"] / targets["youngs_modulus"] - 1.0
-        err_s = got[strength_key] / targets[strength_key] - 1.0
+        err_s = got.get(strength_key, math.nan) / targets[strength_key] - 1.0
         history.append({"stiffness": stiffness, "bond_stiffness": bond_stiffness, **got})
         log.info(
             "calibrating %s, iteration %d: K %.4g Pa, K_r^+ %.4g Pa -> E %+.1f %%, %s %+.1f %%",
