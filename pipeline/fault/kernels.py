@@ -290,6 +290,15 @@ def perp(h: Any):
 
 
 @wp.func
+def lever_arm(dist: Any, ri: Any, rsum: Any):
+    """Lever arm of disc i (radius ri) at a pair contact, centres ``dist`` apart, radii
+    summing to ``rsum``: the contact point divides the centre line in the ratio of the radii,
+    so the arms ``dist ri / rsum`` and ``dist rj / rsum`` add up to dist and the pair's
+    torques and moments cancel (angular momentum is conserved)."""
+    return dist * ri / rsum
+
+
+@wp.func
 def closest_on_segment(p: Any, a: Any, b: Any):
     """Parameter in [0, 1] of the point of segment a-b closest to p (-1: degenerate)."""
     e = b - a
@@ -918,10 +927,7 @@ def make_kernels(
                     slip_rate = wp.dot(vi - vj, t)
                     arm = real(0.0)
                     if ROTATION:
-                        # the contact point divides the centre line in the ratio of the radii:
-                        # lever arms dist ri / rsum and dist rj / rsum add up to dist, so the
-                        # pair's torques and moments cancel (angular momentum is conserved)
-                        arm = dist * ri / rsum
+                        arm = lever_arm(dist, ri, rsum)
                         slip_rate = slip_rate - (wi * arm + c.omega[j] * (dist - arm))
                     inc = slip_rate * tau
                     dt = tangential_spring(real(hist_k), inc, wp.abs(fn), pl.k_tan, pl.mu_s, pl.mu_d)
@@ -1242,7 +1248,7 @@ def make_kernels(
                     ft = tangential_force(pl.k_tan, delta)
                     fc = fc + perp(h) * ft
                     if ROTATION:
-                        ti = ti - dist * ri / rsum * ft
+                        ti = ti - lever_arm(dist, ri, rsum) * ft
                 fi = fi + fc
                 total = total + wp.length(fc)
                 count = count + 1
