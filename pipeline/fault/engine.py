@@ -677,11 +677,12 @@ class DEMEngine:
         a, k, real = self._a, self.kern, self.kern.real
         slot = self._REBUILD_SLOT[b]
         n = self.n
+        contacts, segments = self._contact_arrays(b), self._segment_arrays(b)  # read by both kernels
         build = [
             a["flags"],
             slot,
-            self._contact_arrays(b),
-            self._segment_arrays(b),
+            contacts,
+            segments,
             real(self.reach),
             a["order"],
             a["s_nbr"],
@@ -690,8 +691,8 @@ class DEMEngine:
             a["x_ref"],
         ]
         forces = [
-            self._contact_arrays(b),
-            self._segment_arrays(b),
+            contacts,
+            segments,
             self.contact_params,
             a["flags"],
             a["f"],
