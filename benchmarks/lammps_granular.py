@@ -12,7 +12,8 @@ velocities of 1 mm/s, periodic in x and walled in z, the neighbour list checked 
 once): it does less work per contact than the engine, which is why it is a reference and not
 a copy of the engine's physics.
 
-Needs the ``lammps`` Python module with the GRANULAR package (``pip install lammps``; the
+Runs in the project's environment (the material is ``dem_throughput.PAPER``) with the
+``lammps`` Python module and its GRANULAR package (``pip install lammps``; the
 PyPI wheel links MPICH: ``pip install mpich`` and put its ``lib`` on ``LD_LIBRARY_PATH``)::
 
     OMP_NUM_THREADS=1 python benchmarks/lammps_granular.py --particles 1e5 --steps 500
@@ -26,6 +27,8 @@ import math
 import sys
 import time
 
+from dem_throughput import PAPER  # the engine benchmark's material: one owner of its values
+
 
 def lattice_commands(n_target: int, seed: int) -> list[str]:
     """The LAMMPS input of the lattice benchmark (about ``n_target`` discs)."""
@@ -36,10 +39,9 @@ def lattice_commands(n_target: int, seed: int) -> list[str]:
     width = columns * spacing
     row_height = spacing * math.sqrt(3.0) / 2.0
     height = rows * row_height
-    density = 2500.0
-    stiffness = 7.8e9
+    density, stiffness = PAPER["density"], PAPER["k"]
     mass = density * math.pi * radius**2
-    tau = 0.1 * math.sqrt(mass / stiffness)
+    tau = PAPER["dt_safety"] * math.sqrt(mass / stiffness)
     commands = [
         "units si",
         "dimension 2",
